@@ -1,0 +1,39 @@
+# The two set-up commands are `make demo` and `make test`; the rest are for developers.
+# Everything builds into build/ with the CMake preset "default" ("ci" under CI: warnings are errors).
+PRESET ?= $(if $(CI),ci,default)
+BUILD  := build
+JOBS   ?= 2
+
+.PHONY: all deps configure build test bench demo format lint clean
+
+all: build
+
+deps:
+	@toolchain/install-deps.sh
+
+$(BUILD)/build.ninja: CMakeLists.txt CMakePresets.json
+	@cmake --preset $(PRESET) >/dev/null
+
+configure: deps
+	@cmake --preset $(PRESET) >/dev/null
+
+build: configure
+	@cmake --build $(BUILD) -j $(JOBS)
+
+test: build
+	@cd $(BUILD) && ctest --output-on-failure --no-tests=error -j $(JOBS)
+
+bench: build
+	@tests/bench/run.sh $(BUILD)
+
+demo: build
+	@firmware/app/demo.sh $(BUILD)
+
+format:
+	@git ls-files '*.cc' '*.h' | xargs clang-format -i
+
+lint: configure
+	@git ls-files '*.cc' | grep -v '_test.cc$$' | xargs clang-tidy -p $(BUILD) --quiet
+
+clean:
+	rm -rf $(BUILD)

@@ -1,0 +1,1 @@
+# Cameras and GPIO behind small interfaces; each backend in its own folder.

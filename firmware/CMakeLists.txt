@@ -1,0 +1,2 @@
+# The daemon and the command-line tool.
+add_subdirectory(app)

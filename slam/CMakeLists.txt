@@ -1,0 +1,2 @@
+# The estimator. Modules in dependency order; each folder is one target.
+add_subdirectory(base)

@@ -1,0 +1,1 @@
+# Integration, end-to-end, browser and benchmark suites (unit tests live beside the code).

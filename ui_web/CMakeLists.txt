@@ -1,0 +1,1 @@
+# The phone viewer: bundled by esbuild (npm) into build/ui_web, served by fathomd.
