@@ -1,2 +1,3 @@
 # The estimator. Modules in dependency order; each folder is one target.
 add_subdirectory(base)
+add_subdirectory(camera)

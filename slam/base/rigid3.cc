@@ -21,8 +21,7 @@ Eigen::Matrix3d LeftJacobianSo3Inverse(const Eigen::Vector3d& omega) {
   if (theta < 1e-6) return Eigen::Matrix3d::Identity() - 0.5 * w + (1.0 / 12.0) * w * w;
   const double half = 0.5 * theta;
   const double cot_half = std::cos(half) / std::sin(half);
-  return Eigen::Matrix3d::Identity() - 0.5 * w +
-         (1.0 - half * cot_half) / (theta * theta) * w * w;
+  return Eigen::Matrix3d::Identity() - 0.5 * w + (1.0 - half * cot_half) / (theta * theta) * w * w;
 }
 
 }  // namespace

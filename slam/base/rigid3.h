@@ -24,7 +24,9 @@ class Rigid3d {
   static Rigid3d Identity() { return {}; }
   // From a 4×4 (or 3×4) homogeneous matrix.
   static Rigid3d FromMatrix(const Eigen::Matrix<double, 3, 4>& m);
-  static Rigid3d FromMatrix(const Eigen::Matrix4d& m) { return FromMatrix(Eigen::Matrix<double, 3, 4>(m.topRows<3>())); }
+  static Rigid3d FromMatrix(const Eigen::Matrix4d& m) {
+    return FromMatrix(Eigen::Matrix<double, 3, 4>(m.topRows<3>()));
+  }
 
   const Eigen::Quaterniond& rotation() const { return rotation_; }
   const Eigen::Vector3d& translation() const { return translation_; }
@@ -33,7 +35,9 @@ class Rigid3d {
   Eigen::Matrix<double, 3, 4> Matrix3x4() const;
 
   Rigid3d Inverse() const;
-  Eigen::Vector3d operator*(const Eigen::Vector3d& x_a) const { return rotation_ * x_a + translation_; }
+  Eigen::Vector3d operator*(const Eigen::Vector3d& x_a) const {
+    return rotation_ * x_a + translation_;
+  }
   Rigid3d operator*(const Rigid3d& a_from_c) const;
 
   // SE(3) exponential and logarithm, tangent order [v; ω].

@@ -11,11 +11,11 @@ namespace fathom {
 // on the host's monotonic clock unless a field says otherwise; exposure-start times come from
 // the cameras' own timestamps mapped to that clock where the backend can, else 0.
 struct StereoFrame {
-  uint64_t sequence = 0;          // trigger sequence number, strictly increasing per source
-  int64_t trigger_time_ns = 0;    // when the trigger was issued (dataset time for replays)
+  uint64_t sequence = 0;                  // trigger sequence number, strictly increasing per source
+  int64_t trigger_time_ns = 0;            // when the trigger was issued (dataset time for replays)
   int64_t exposure_start_ns[2] = {0, 0};  // left, right
-  double exposure_us = 0.0;       // exposure time both cameras used for this pair
-  double gain_db = 0.0;           // analogue gain both cameras used for this pair
+  double exposure_us = 0.0;               // exposure time both cameras used for this pair
+  double gain_db = 0.0;                   // analogue gain both cameras used for this pair
   Image left;
   Image right;
 

@@ -11,7 +11,7 @@ namespace fathom {
 
 enum class CameraModelType {
   kPinholeRadtan,  // OpenCV's k1 k2 p1 p2 k3 (k3 may be 0)
-  kFisheyeKb4,     // OpenCV fisheye / Kalibr "equidistant": θd = θ(1 + k1θ² + k2θ⁴ + k3θ⁶ + k4θ⁸)
+  kFisheyeKb4,  // OpenCV fisheye / Kalibr "equidistant": θd = θ(1 + k1θ² + k2θ⁴ + k3θ⁶ + k4θ⁸)
 };
 
 // "pinhole-radtan" / "fisheye-kb4", the names used in calibration files.
