@@ -1,2 +1,3 @@
 # Cameras and GPIO behind small interfaces; each backend in its own folder.
 add_subdirectory(camera/pairing)
+add_subdirectory(camera)
