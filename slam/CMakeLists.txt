@@ -1,3 +1,4 @@
 # The estimator. Modules in dependency order; each folder is one target.
 add_subdirectory(base)
 add_subdirectory(camera)
+add_subdirectory(optimize)
