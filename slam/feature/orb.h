@@ -1,0 +1,105 @@
+// ORB features: image pyramid, FAST with adaptive threshold and even spatial selection,
+// intensity-centroid orientation and steered 256-bit rBRIEF descriptors.
+#pragma once
+
+#include <opencv2/core/mat.hpp>
+
+#include <array>
+#include <cstdint>
+#include <memory>
+#include <vector>
+
+namespace fathom {
+
+// Everything that shapes the extracted features. The defaults suit 752×480 to 1280×1024 images.
+struct OrbOptions {
+  int num_features = 1500;     // target count over all levels; level l aims for a share
+                               // ∝ 1/scale_factor^l (OrbExtractor::LevelTargets)
+  int num_levels = 8;          // pyramid levels, level 0 the input
+  float scale_factor = 1.2f;   // size ratio between consecutive levels
+  int fast_threshold = 20;     // first FAST pass
+  int min_fast_threshold = 7;  // cells left empty by the first pass are searched again with this
+  int cell_size_px = 32;       // grid cell (in level pixels) for the even selection
+  int blur_kernel = 7;         // Gaussian kernel (odd; 0 = none) smoothing before the BRIEF tests
+};
+
+// One keypoint. Coordinates are level-0 pixels with (0, 0) at the centre of the top-left pixel;
+// the position at its own level is (x, y) / OrbExtractor's scale(level).
+struct Keypoint {
+  float x = 0.0f;
+  float y = 0.0f;
+  float angle_rad = 0.0f;  // orientation in [0, 2π), image axes (x right, y down)
+  float response = 0.0f;   // FAST corner strength; larger is stronger
+  int level = 0;           // pyramid level it was detected at
+};
+
+// A 256-bit rBRIEF descriptor, bit i of byte j being test 8j + i.
+using OrbDescriptor = std::array<uint8_t, 32>;
+
+// Number of differing bits (0..256).
+int HammingDistance(const OrbDescriptor& a, const OrbDescriptor& b);
+
+// The scale pyramid of one image. Levels are views into one buffer allocated once per image
+// size, so rebuilding for every frame of the same size does not allocate.
+class ImagePyramid {
+ public:
+  // Builds `num_levels` levels from an 8-bit single-channel `image` (level 0 is a copy).
+  void Build(const cv::Mat& image, int num_levels, float scale_factor);
+
+  int num_levels() const { return static_cast<int>(levels_.size()); }
+  const cv::Mat& level(int l) const { return levels_[l]; }
+  // Level-0 pixels per pixel of level `l` (scale_factor^l).
+  float scale(int l) const { return scales_[l]; }
+
+ private:
+  cv::Mat buffer_;
+  std::vector<cv::Mat> levels_;
+  std::vector<float> scales_;
+};
+
+// The features of one image; the pyramid stays with them for stereo SAD refinement and for
+// patch checks in tracking.
+struct OrbFeatures {
+  ImagePyramid pyramid;
+  std::vector<Keypoint> keypoints;
+  std::vector<OrbDescriptor> descriptors;  // descriptors[i] belongs to keypoints[i]
+
+  int size() const { return static_cast<int>(keypoints.size()); }
+};
+
+// Extracts ORB features. Deterministic: the same image and options give the same features,
+// bit for bit, on every run (no state is carried between calls). Not thread-safe: use one
+// extractor per thread (StereoFrontEnd keeps one per camera). After the first image of a given
+// size, Extract does not allocate.
+class OrbExtractor {
+ public:
+  explicit OrbExtractor(const OrbOptions& options = {});
+  ~OrbExtractor();
+  OrbExtractor(OrbExtractor&&) noexcept;
+  OrbExtractor& operator=(OrbExtractor&&) noexcept;
+
+  const OrbOptions& options() const { return options_; }
+
+  // The whole extraction: pyramid, detection, orientation, descriptors.
+  void Extract(const cv::Mat& gray, OrbFeatures* features);
+
+  // The stages, public for benchmarks and for callers that already hold a pyramid.
+  // Detect: FAST on every level, even selection to the target count; fills x, y, response,
+  // level (angle 0).
+  void Detect(const ImagePyramid& pyramid, std::vector<Keypoint>* keypoints);
+  // Orientation (intensity centroid) and steered BRIEF for each keypoint.
+  void Describe(const ImagePyramid& pyramid, std::vector<Keypoint>* keypoints,
+                std::vector<OrbDescriptor>* descriptors);
+
+  // How many features each level aims for (sums to num_features).
+  const std::vector<int>& LevelTargets() const { return level_targets_; }
+
+ private:
+  struct Scratch;  // per-extractor buffers reused from image to image
+
+  OrbOptions options_;
+  std::vector<int> level_targets_;
+  std::unique_ptr<Scratch> scratch_;
+};
+
+}  // namespace fathom

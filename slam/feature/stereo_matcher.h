@@ -1,0 +1,85 @@
+// Stereo matching of ORB features on a rectified pair: row-band candidates, Hamming best match,
+// SAD patch refinement with a parabolic sub-pixel fit, outlier rejection; depth per left keypoint.
+#pragma once
+
+#include "slam/feature/orb.h"
+
+#include <vector>
+
+namespace fathom {
+
+// The rectified pair's geometry, as far as matching needs it (from slam/camera/rectification.h:
+// fx = RectifiedStereo::focal_px, baseline_m, cx_offset_px = RectifiedStereo::CxOffsetPx()). A
+// point at depth Z seen at left x_l appears in the right image at x_r = x_l − cx_offset_px −
+// fx·baseline_m / Z, with cx_offset_px = cx_left − cx_right (0 for a parallel rig rectified with a
+// common principal point; non-zero for convergent rigs).
+struct StereoGeometry {
+  double fx = 0.0;          // rectified focal length, pixels (level 0)
+  double baseline_m = 0.0;  // distance between the rectified camera centres
+  double cx_offset_px = 0.0;
+
+  // Disparity (level-0 pixels, cx offset removed) of a point at `depth_m`, and back.
+  double DisparityFromDepth(double depth_m) const { return fx * baseline_m / depth_m; }
+  double DepthFromDisparity(double disparity_px) const { return fx * baseline_m / disparity_px; }
+};
+
+struct StereoMatcherOptions {
+  double min_depth_m = 0.2;     // nearest depth searched (largest disparity)
+  double max_depth_m = 0.0;     // farthest depth searched; 0 = infinity (disparity ≥ 0)
+  int max_hamming = 75;         // accept a descriptor match only at or below this distance
+  float ratio = 1.0f;           // best/second-best Hamming ratio test; 1 = off
+  float row_band_px = 2.0f;     // row tolerance at level 0, scaled by the keypoint's level scale
+  int sad_half_window = 5;      // SAD patch is (2w+1)², at the keypoint's level
+  int sad_search_px = 5;        // SAD search ± this many level pixels around the descriptor match
+  float outlier_factor = 2.1f;  // reject matches whose SAD exceeds factor × median SAD
+};
+
+// The stereo features of one rectified pair. Per-left-keypoint vectors have left.size() entries.
+struct StereoFeatures {
+  OrbFeatures left;
+  OrbFeatures right;
+  std::vector<float> right_x;    // sub-pixel right-image x (level-0 pixels) or -1: unmatched
+  std::vector<float> depth;      // depth along the rectified left axis, metres, or -1
+  std::vector<int> right_index;  // the matched right keypoint, or -1
+  int num_matched = 0;
+
+  bool HasDepth(int i) const { return depth[i] > 0.0f; }
+};
+
+// Matches left to right keypoints. Thread-compatible: Match may run concurrently on different
+// StereoFeatures with one matcher only if each thread has its own matcher (it keeps scratch).
+class StereoMatcher {
+ public:
+  StereoMatcher(const StereoGeometry& geometry, const StereoMatcherOptions& options = {});
+
+  const StereoGeometry& geometry() const { return geometry_; }
+  const StereoMatcherOptions& options() const { return options_; }
+
+  // Fills right_x, depth, right_index and num_matched of `frame` from its left and right
+  // features (and their pyramids, used for the SAD refinement).
+  void Match(StereoFeatures* frame);
+
+ private:
+  StereoGeometry geometry_;
+  StereoMatcherOptions options_;
+  std::vector<int> row_start_;  // scratch: right keypoints binned by row (CSR)
+  std::vector<int> row_items_;
+  std::vector<float> sad_;  // scratch: SAD of accepted matches for the outlier test
+};
+
+// The live rectification check: how far, in rows, matched features sit apart. A well
+// rectified rig gives a median near 0; a knocked rig a median of several pixels.
+struct RowDisparityReport {
+  int num_matches = 0;
+  float median_px = 0.0f;  // median of (y_left − y_right), level-0 pixels
+  float mad_px = 0.0f;     // median absolute deviation around the median
+};
+
+// Matches by descriptor alone within ±`row_search_px` rows (not the narrow band the matcher
+// uses), keeping mutual best matches with Hamming ≤ `max_hamming` and a right x left of the
+// left x (up to the cx offset), and reports the row disparity. Cheap enough to run
+// every few frames.
+RowDisparityReport MeasureRowDisparity(const OrbFeatures& left, const OrbFeatures& right,
+                                       float row_search_px = 40.0f, int max_hamming = 50);
+
+}  // namespace fathom
