@@ -6,6 +6,8 @@ find_package(spdlog REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
+# Boost.Beast/Asio (header-only in 1.74) for the web server.
+find_package(Boost 1.74 REQUIRED)
 find_package(PkgConfig REQUIRED)
 pkg_check_modules(ARAVIS IMPORTED_TARGET aravis-0.8)
 pkg_check_modules(GPIOD IMPORTED_TARGET libgpiod)

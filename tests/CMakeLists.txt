@@ -1,1 +1,2 @@
 # Integration, end-to-end, browser and benchmark suites (unit tests live beside the code).
+add_subdirectory(browser)
