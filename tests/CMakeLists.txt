@@ -1,2 +1,3 @@
 # Integration, end-to-end, browser and benchmark suites (unit tests live beside the code).
 add_subdirectory(browser)
+add_subdirectory(eval)
