@@ -1,4 +1,6 @@
 fathom_module(NAME fathom_slam_camera
-  SOURCES camera_model.cc rig.cc
-  DEPS fathom_slam_base)
+  SOURCES camera_model.cc rig.cc rig_io.cc
+  DEPS fathom_slam_base
+  PRIVATE_DEPS yaml-cpp)
 fathom_test(NAME camera_model_test SOURCES camera_model_test.cc DEPS fathom_slam_camera)
+fathom_test(NAME rig_io_test SOURCES rig_io_test.cc DEPS fathom_slam_camera)

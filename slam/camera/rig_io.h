@@ -25,7 +25,8 @@ bool ReadRigYaml(const std::string& path, RigCalibration* rig, std::string* erro
 // The same from text; `source_name` stands for the file name in error messages.
 bool ParseRigYaml(std::string_view text, std::string_view source_name, RigCalibration* rig,
                   std::string* error);
-// Writes `rig` so that ReadRigYaml gives it back exactly (shortest round-trip decimals).
+// Writes `rig` (shortest round-trip decimals): ReadRigYaml gives the intrinsics back exactly and
+// cam1_from_cam0 to ~1e-15 (it is stored as a 4×4 matrix).
 bool WriteRigYaml(const RigCalibration& rig, const std::string& path, std::string* error);
 std::string RigYamlString(const RigCalibration& rig);
 
@@ -64,10 +65,11 @@ struct OpenCvImportOptions {
   bool fisheye = false;  // D1/D2 are cv::fisheye k1..k4 instead of radtan
 };
 
-// A rig from the YAML (or XML) files OpenCV's stereo_calib sample writes: intrinsics.yml
+// A rig from the YAML files OpenCV's stereo_calib sample writes: intrinsics.yml
 // (M1 D1 M2 D2) and extrinsics.yml (R T, plus R1 R2 P1 P2 Q which are ignored), given as one
 // merged file or as both. R, T map cam0 (camera 1 in OpenCV's naming) into cam1, so they are
 // cam1_from_cam0 directly. T is in the units of the board's square size (metres expected).
+// OpenCV's XML storage is refused with a message asking for the YAML form.
 bool ImportOpenCvStereo(const std::vector<std::string>& paths, const OpenCvImportOptions& options,
                         RigCalibration* rig, std::string* error);
 
