@@ -3,3 +3,4 @@ fathom_module(NAME fathom_slam_base
   DEPS Eigen3::Eigen opencv_core)
 fathom_test(NAME rigid3_test SOURCES rigid3_test.cc DEPS fathom_slam_base)
 fathom_test(NAME image_test SOURCES image_test.cc DEPS fathom_slam_base)
+fathom_test(NAME bounded_queue_test SOURCES bounded_queue_test.cc DEPS fathom_slam_base Threads::Threads)
