@@ -1,3 +1,5 @@
 # The daemon and the command-line tool.
+add_subdirectory(guidance)
 add_subdirectory(web)
+add_subdirectory(daemon)
 add_subdirectory(app)

@@ -1,0 +1,126 @@
+// Smart capture: which stereo pairs are saved (overlap, new points, a target network, or timed),
+// behind gates for blur and localisation confidence.
+#pragma once
+
+#include "firmware/guidance/guidance.h"
+#include "slam/base/rigid3.h"
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace fathom {
+
+enum class CaptureMode : uint8_t {
+  kOverlap,    // B = (1 − overlap)·N·GSD along the motion, or rotation > (1 − overlap)·FOV
+  kNewPoints,  // enough newly triangulated points not yet in the map
+  kTargets,    // a planned camera network: save on reaching a target not yet taken
+  kTimed,      // a fixed period (1 Hz by default), for comparison
+  kOff,        // nothing saved automatically
+};
+const char* CaptureModeName(CaptureMode mode);
+bool ParseCaptureMode(const std::string& name, CaptureMode* mode);
+
+enum class CaptureReason : uint8_t {
+  kNone,
+  kFirst,     // the first good frame of a survey
+  kOverlap,   // translation budget reached
+  kRotation,  // rotation budget reached
+  kNewPoints,
+  kTarget,
+  kTimed,
+  kRequested,  // the surveyor asked (mark-a-spot button)
+};
+const char* CaptureReasonName(CaptureReason reason);
+
+struct CaptureConfig {
+  CaptureMode mode = CaptureMode::kOverlap;
+  double overlap = 0.8;                     // wanted overlap between successive saved pairs
+  int64_t timed_period_ns = 1'000'000'000;  // kTimed
+  int new_points_min = 150;                 // kNewPoints
+  double target_distance_m = 0.15;          // kTargets: within this distance...
+  double target_angle_rad = 0.26;           // ...and this angle (15°) of a target
+  bool save_first = true;                   // the first good frame starts the survey's network
+};
+
+// A target of the camera network: a pose of cam0 in the world to be taken.
+struct CaptureTarget {
+  std::string label;
+  Rigid3d world_from_cam0;
+  bool taken = false;
+};
+
+// One tracked frame as the policy sees it.
+struct CaptureInput {
+  int64_t t_ns = 0;
+  Rigid3d world_from_cam0;
+  GuidanceOutput guidance;  // gates (can_save, sharp, confident) and median GSD / distance
+  int width = 0;            // image size, pixels
+  int height = 0;
+  double focal_px = 0.0;
+  int new_points = 0;      // newly triangulated points not in the map (kNewPoints)
+  bool requested = false;  // save this one regardless of the rule (still gated)
+};
+
+struct CaptureDecision {
+  bool save = false;
+  CaptureReason reason = CaptureReason::kNone;
+  // The rule wanted a pair but a gate held it back; the next good frame is saved instead.
+  bool held_blurred = false;
+  bool held_low_confidence = false;
+};
+
+struct CaptureCounters {
+  int saved = 0;
+  int held_blurred = 0;
+  int held_low_confidence = 0;
+};
+
+// The policy. Decide() is called once per tracked frame from the tracking thread; it assumes a
+// pair it says to save is saved (the survey writer counts what it actually wrote).
+class CapturePolicy {
+ public:
+  explicit CapturePolicy(const CaptureConfig& config = {}) : config_(config) {}
+
+  const CaptureConfig& config() const { return config_; }
+  void set_config(const CaptureConfig& config) { config_ = config; }
+
+  CaptureDecision Decide(const CaptureInput& input);
+
+  // Starts over (a new survey): forgets the last saved pose; targets become untaken.
+  void Reset();
+
+  void SetTargets(std::vector<CaptureTarget> targets) { targets_ = std::move(targets); }
+  const std::vector<CaptureTarget>& targets() const { return targets_; }
+  int RemainingTargets() const;
+  const CaptureCounters& counters() const { return counters_; }
+
+  // The overlap rule's progress towards the next pair: translation (1 = baseline reached) and
+  // rotation (1 = the FOV share reached), relative to the last saved pose. Exposed for tests
+  // and the viewer.
+  struct Progress {
+    double translation = 0.0;
+    double rotation = 0.0;
+  };
+  Progress OverlapProgress(const CaptureInput& input) const;
+
+ private:
+  bool RuleWants(const CaptureInput& input, CaptureReason* reason);
+
+  CaptureConfig config_;
+  bool has_saved_ = false;
+  int64_t last_saved_t_ns_ = 0;
+  Rigid3d last_saved_world_from_cam0_;
+  double last_saved_gsd_m_ = 0.0;
+  double last_saved_distance_m_ = 0.0;
+  std::vector<CaptureTarget> targets_;
+  CaptureCounters counters_;
+};
+
+// Reads a camera network: either a survey's images.csv (columns t_ns, left_tx..left_qw) or a
+// planned CSV with a header naming label (optional), tx, ty, tz, qx, qy, qz, qw (cam0 in the
+// world). False with one sentence in `error` naming the file, line and field on bad input.
+bool ReadCaptureTargets(const std::string& path, std::vector<CaptureTarget>* targets,
+                        std::string* error);
+
+}  // namespace fathom
