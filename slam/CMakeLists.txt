@@ -1,5 +1,6 @@
 # The estimator. Modules in dependency order; each folder is one target.
 add_subdirectory(base)
 add_subdirectory(camera)
+add_subdirectory(feature)
 add_subdirectory(optimize)
 add_subdirectory(map)

@@ -24,7 +24,8 @@ struct OrbOptions {
 };
 
 // One keypoint. Coordinates are level-0 pixels with (0, 0) at the centre of the top-left pixel;
-// the position at its own level is (x, y) / OrbExtractor's scale(level).
+// the position at its own level is (x + 0.5) / scale(level) − 0.5 (an integer: corners are
+// detected on the level's pixel grid), scale as in ImagePyramid::scale.
 struct Keypoint {
   float x = 0.0f;
   float y = 0.0f;
@@ -96,6 +97,7 @@ class OrbExtractor {
 
  private:
   struct Scratch;  // per-extractor buffers reused from image to image
+  void DetectLevel(const cv::Mat& image, int level, float scale, std::vector<Keypoint>* out);
 
   OrbOptions options_;
   std::vector<int> level_targets_;

@@ -65,6 +65,7 @@ class StereoMatcher {
   std::vector<int> row_start_;  // scratch: right keypoints binned by row (CSR)
   std::vector<int> row_items_;
   std::vector<float> sad_;  // scratch: SAD of accepted matches for the outlier test
+  std::vector<float> median_scratch_;
 };
 
 // The live rectification check: how far, in rows, matched features sit apart. A well
@@ -76,9 +77,8 @@ struct RowDisparityReport {
 };
 
 // Matches by descriptor alone within ±`row_search_px` rows (not the narrow band the matcher
-// uses), keeping mutual best matches with Hamming ≤ `max_hamming` and a right x left of the
-// left x (up to the cx offset), and reports the row disparity. Cheap enough to run
-// every few frames.
+// uses), keeping mutual best matches with Hamming ≤ `max_hamming`, and reports their row
+// disparity. Costs about a millisecond for 1500 features: run it every few seconds.
 RowDisparityReport MeasureRowDisparity(const OrbFeatures& left, const OrbFeatures& right,
                                        float row_search_px = 40.0f, int max_hamming = 50);
 

@@ -1,0 +1,498 @@
+#include "slam/feature/orb.h"
+
+#include <opencv2/core/hal/intrin.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <algorithm>
+#include <bit>
+#include <cassert>
+#include <cmath>
+#include <cstring>
+#include <numbers>
+
+namespace fathom {
+namespace {
+
+// Keypoints stay this far (level pixels) from a level's border, so that the orientation disc
+// (radius kPatchRadius) and every rotated BRIEF test point (radius ≤ kPatternRadius) are inside.
+constexpr int kPatchRadius = 15;
+constexpr int kPatternRadius = 13;
+constexpr int kBorder = kPatchRadius + 1;
+constexpr int kAngleBins = 30;  // BRIEF steering in 12° steps (as the ORB paper does)
+constexpr int kPerCell = 3;     // corners kept per grid cell
+
+// The 16-pixel Bresenham circle of radius 3, clockwise from the top.
+constexpr int kCircle[16][2] = {{0, -3}, {1, -3},  {2, -2},  {3, -1}, {3, 0},  {3, 1},
+                                {2, 2},  {1, 3},   {0, 3},   {-1, 3}, {-2, 2}, {-3, 1},
+                                {-3, 0}, {-3, -1}, {-2, -2}, {-1, -3}};
+
+struct TestPair {
+  int8_t ax, ay, bx, by;
+};
+
+// The 256 BRIEF test pairs: points drawn from an isotropic Gaussian (σ = patch/5, BRIEF's
+// G II sampling) inside a disc, with a fixed integer PRNG so that every platform gets the same
+// pattern.
+std::array<TestPair, 256> MakePattern() {
+  uint64_t state = 0x9E3779B97F4A7C15ull;
+  auto next_uniform = [&state]() {  // splitmix64 → (0, 1)
+    state += 0x9E3779B97F4A7C15ull;
+    uint64_t z = state;
+    z = (z ^ (z >> 30)) * 0xBF58476D1CE4E5B9ull;
+    z = (z ^ (z >> 27)) * 0x94D049BB133111EBull;
+    z ^= z >> 31;
+    return (static_cast<double>(z >> 11) + 0.5) / 9007199254740992.0;
+  };
+  const double sigma = (2 * kPatchRadius + 1) / 5.0;
+  auto next_point = [&](int8_t* x, int8_t* y) {
+    while (true) {
+      const double r = std::sqrt(-2.0 * std::log(next_uniform()));
+      const double phi = 2.0 * std::numbers::pi * next_uniform();
+      const int px = static_cast<int>(std::lround(sigma * r * std::cos(phi)));
+      const int py = static_cast<int>(std::lround(sigma * r * std::sin(phi)));
+      if (px * px + py * py <= kPatternRadius * kPatternRadius) {
+        *x = static_cast<int8_t>(px);
+        *y = static_cast<int8_t>(py);
+        return;
+      }
+    }
+  };
+  std::array<TestPair, 256> pattern;
+  for (TestPair& pair : pattern) {
+    do {
+      next_point(&pair.ax, &pair.ay);
+      next_point(&pair.bx, &pair.by);
+    } while (pair.ax == pair.bx && pair.ay == pair.by);
+  }
+  return pattern;
+}
+
+const std::array<TestPair, 256>& Pattern() {
+  static const std::array<TestPair, 256> pattern = MakePattern();
+  return pattern;
+}
+
+// Half-widths of the orientation disc per row offset.
+std::array<int, kPatchRadius + 1> MakeDiscHalfWidths() {
+  std::array<int, kPatchRadius + 1> umax{};
+  for (int v = 0; v <= kPatchRadius; ++v) {
+    umax[v] = static_cast<int>(std::floor(std::sqrt(kPatchRadius * kPatchRadius - v * v + 0.5)));
+  }
+  return umax;
+}
+
+struct Corner {
+  int16_t x, y;
+  uint16_t score;
+};
+
+// Orders corners by score, then raster position, so selections never depend on sort stability.
+bool StrongerCorner(const Corner& a, const Corner& b) {
+  if (a.score != b.score) return a.score > b.score;
+  if (a.y != b.y) return a.y < b.y;
+  return a.x < b.x;
+}
+
+}  // namespace
+
+int HammingDistance(const OrbDescriptor& a, const OrbDescriptor& b) {
+  uint64_t wa[4], wb[4];
+  std::memcpy(wa, a.data(), 32);
+  std::memcpy(wb, b.data(), 32);
+  return std::popcount(wa[0] ^ wb[0]) + std::popcount(wa[1] ^ wb[1]) +
+         std::popcount(wa[2] ^ wb[2]) + std::popcount(wa[3] ^ wb[3]);
+}
+
+void ImagePyramid::Build(const cv::Mat& image, int num_levels, float scale_factor) {
+  assert(image.type() == CV_8UC1 && num_levels >= 1 && scale_factor > 1.0f);
+  // Level sizes as cv::resize computes them from the previous level with fx = 1/scale, so that
+  // level l maps to level 0 by exactly scale_factor^l: x0 = (xl + 0.5)·s^l − 0.5.
+  const double inv_scale = 1.0 / scale_factor;
+  std::vector<cv::Size> sizes(num_levels);
+  sizes[0] = image.size();
+  int total_rows = sizes[0].height;
+  for (int l = 1; l < num_levels; ++l) {
+    sizes[l] =
+        cv::Size(cvRound(sizes[l - 1].width * inv_scale), cvRound(sizes[l - 1].height * inv_scale));
+    total_rows += sizes[l].height;
+  }
+  // All levels stacked in one buffer with a common stride (a BRIEF offset table then serves
+  // every level); allocated only when the image size changes.
+  if (buffer_.rows != total_rows || buffer_.cols != sizes[0].width) {
+    buffer_.create(total_rows, sizes[0].width, CV_8UC1);
+  }
+  levels_.resize(num_levels);
+  scales_.resize(num_levels);
+  int row = 0;
+  for (int l = 0; l < num_levels; ++l) {
+    levels_[l] = buffer_(cv::Rect(0, row, sizes[l].width, sizes[l].height));
+    scales_[l] = static_cast<float>(std::pow(static_cast<double>(scale_factor), l));
+    row += sizes[l].height;
+  }
+  image.copyTo(levels_[0]);
+  for (int l = 1; l < num_levels; ++l) {
+    cv::resize(levels_[l - 1], levels_[l], cv::Size(), inv_scale, inv_scale, cv::INTER_LINEAR);
+  }
+}
+
+struct OrbExtractor::Scratch {
+  std::vector<Corner> corners;  // FAST corners of one pass
+  std::vector<Corner> cells;    // kPerCell best corners per grid cell
+  std::vector<uint8_t> cell_count;
+  std::vector<Corner> selected;
+  std::vector<uint16_t> score_rows;     // 3 rows ring buffer of FAST scores
+  std::vector<int16_t> row_candidates;  // 3 rows of candidate x, kRowCap each
+  int row_cap = 0;
+  int row_count[3] = {0, 0, 0};
+  cv::Mat blurred;  // the pyramid buffer, smoothed level by level
+  std::vector<cv::Mat> blurred_levels;
+  std::vector<uint8_t> level_used;
+  int offsets_stride = -1;
+  std::vector<int32_t> offsets;  // [bin][512] rotated test point offsets for `offsets_stride`
+};
+
+OrbExtractor::OrbExtractor(const OrbOptions& options)
+    : options_(options), scratch_(std::make_unique<Scratch>()) {
+  const int levels = std::max(1, options_.num_levels);
+  level_targets_.assign(levels, 0);
+  const double factor = 1.0 / options_.scale_factor;
+  double per_level = options_.num_features * (1.0 - factor) / (1.0 - std::pow(factor, levels));
+  int assigned = 0;
+  for (int l = 0; l + 1 < levels; ++l) {
+    level_targets_[l] = static_cast<int>(std::lround(per_level));
+    assigned += level_targets_[l];
+    per_level *= factor;
+  }
+  level_targets_[levels - 1] = std::max(0, options_.num_features - assigned);
+}
+
+OrbExtractor::~OrbExtractor() = default;
+OrbExtractor::OrbExtractor(OrbExtractor&&) noexcept = default;
+OrbExtractor& OrbExtractor::operator=(OrbExtractor&&) noexcept = default;
+
+void OrbExtractor::Extract(const cv::Mat& gray, OrbFeatures* features) {
+  features->pyramid.Build(gray, options_.num_levels, options_.scale_factor);
+  Detect(features->pyramid, &features->keypoints);
+  Describe(features->pyramid, &features->keypoints, &features->descriptors);
+}
+
+namespace {
+
+// FAST-9 on `roi` of `image` (roi at least 3 pixels inside the image) with 3×3 non-maximum
+// suppression inside the roi; appends corners with Rosten's sum-of-differences score.
+// `score_rows` holds 3 × image.cols zeros on entry and on exit.
+void DetectFast(const cv::Mat& image, const cv::Rect& roi, int threshold,
+                std::vector<uint16_t>* score_rows_buffer, std::vector<int16_t>* candidates_buffer,
+                int row_cap, std::vector<Corner>* corners) {
+  using cv::v_uint16x8;
+  using cv::v_uint8x16;
+  const int stride = static_cast<int>(image.step[0]);
+  const int width = image.cols;
+  uint16_t* score_rows = score_rows_buffer->data();
+  int16_t* candidates = candidates_buffer->data();
+  int count[3] = {0, 0, 0};
+  int offsets[16];
+  for (int k = 0; k < 16; ++k) offsets[k] = kCircle[k][1] * stride + kCircle[k][0];
+  const v_uint8x16 t = cv::v_setall_u8(static_cast<uint8_t>(std::clamp(threshold, 1, 254)));
+  const v_uint8x16 nine = cv::v_setall_u8(9);
+  const int x_begin = roi.x;
+  const int x_end = roi.x + roi.width;
+  const int y_end = roi.y + roi.height;
+  // The last vector of a row starts here so that its 16 lanes (+3 for the circle) stay inside
+  // the image; lanes before `x` that an earlier vector already did are masked out.
+  const int x_last = std::min(x_end, width - 3) - 16;
+
+  auto retire_row = [&](int y) {  // non-maximum suppression of row y, whose neighbours are done
+    const int slot = y % 3;
+    const uint16_t* up = score_rows + ((y + 2) % 3) * width;
+    const uint16_t* mid = score_rows + slot * width;
+    const uint16_t* down = score_rows + ((y + 1) % 3) * width;
+    const int16_t* xs = candidates + slot * row_cap;
+    for (int i = 0; i < count[slot]; ++i) {
+      const int x = xs[i];
+      const uint16_t s = mid[x];
+      // Strict against neighbours earlier in raster order, non-strict against later ones:
+      // exactly one corner of a tied pair survives.
+      if (s > up[x - 1] && s > up[x] && s > up[x + 1] && s > mid[x - 1] && s >= mid[x + 1] &&
+          s >= down[x - 1] && s >= down[x] && s >= down[x + 1]) {
+        corners->push_back({static_cast<int16_t>(x), static_cast<int16_t>(y), s});
+      }
+    }
+  };
+  auto clear_row = [&](int y) {
+    const int slot = y % 3;
+    uint16_t* row = score_rows + slot * width;
+    const int16_t* xs = candidates + slot * row_cap;
+    for (int i = 0; i < count[slot]; ++i) row[xs[i]] = 0;
+    count[slot] = 0;
+  };
+
+  for (int y = roi.y; y < y_end; ++y) {
+    clear_row(y);  // the slot last held row y − 3
+    const int slot = y % 3;
+    uint16_t* score_row = score_rows + slot * width;
+    int16_t* xs = candidates + slot * row_cap;
+    const uint8_t* row = image.ptr<uint8_t>(y);
+    int done_until = x_begin;
+    for (int x0 = x_begin; done_until < x_end; x0 += 16) {
+      const int x = std::min(x0, x_last);
+      const uint8_t* p = row + x;
+      const v_uint8x16 c = cv::v_load(p);
+      const v_uint8x16 hi = c + t;  // saturating
+      const v_uint8x16 lo = c - t;
+      const v_uint8x16 p0 = cv::v_load(p + offsets[0]);
+      const v_uint8x16 p4 = cv::v_load(p + offsets[4]);
+      const v_uint8x16 p8 = cv::v_load(p + offsets[8]);
+      const v_uint8x16 p12 = cv::v_load(p + offsets[12]);
+      // A 9-arc contains one of pixels 0, 8 and one of 4, 12.
+      const v_uint8x16 bright = ((p0 > hi) | (p8 > hi)) & ((p4 > hi) | (p12 > hi));
+      const v_uint8x16 dark = ((p0 < lo) | (p8 < lo)) & ((p4 < lo) | (p12 < lo));
+      const int lane_from = done_until - x;
+      done_until = x + 16;
+      if (!cv::v_check_any(bright | dark)) continue;
+      v_uint8x16 run_b = cv::v_setzero_u8(), run_d = cv::v_setzero_u8();
+      v_uint8x16 max_b = run_b, max_d = run_d;
+      v_uint16x8 sum_b_lo = cv::v_setzero_u16(), sum_b_hi = sum_b_lo;
+      v_uint16x8 sum_d_lo = sum_b_lo, sum_d_hi = sum_b_lo;
+      v_uint8x16 circle[16];
+      for (int k = 0; k < 16; ++k) circle[k] = cv::v_load(p + offsets[k]);
+      for (int k = 0; k < 25; ++k) {
+        const v_uint8x16 q = circle[k & 15];
+        const v_uint8x16 is_b = q > hi;
+        const v_uint8x16 is_d = q < lo;
+        // run = (run + 1) where the pixel qualifies, else 0 (masks are 0xFF = −1).
+        run_b = cv::v_sub_wrap(run_b, is_b) & is_b;
+        run_d = cv::v_sub_wrap(run_d, is_d) & is_d;
+        max_b = cv::v_max(max_b, run_b);
+        max_d = cv::v_max(max_d, run_d);
+        if (k < 16) {
+          v_uint16x8 a, b;
+          cv::v_expand(q - hi, a, b);
+          sum_b_lo += a;
+          sum_b_hi += b;
+          cv::v_expand(lo - q, a, b);
+          sum_d_lo += a;
+          sum_d_hi += b;
+        }
+      }
+      const v_uint8x16 is_corner = (max_b >= nine) | (max_d >= nine);
+      int mask = cv::v_signmask(is_corner) & (0xFFFF << lane_from) & 0xFFFF;
+      if (x + 16 > x_end) mask &= (1 << (x_end - x)) - 1;
+      if (mask == 0) continue;
+      alignas(16) uint16_t scores[16];
+      cv::v_store_aligned(scores, cv::v_max(sum_b_lo, sum_d_lo));
+      cv::v_store_aligned(scores + 8, cv::v_max(sum_b_hi, sum_d_hi));
+      while (mask != 0) {
+        const int lane = std::countr_zero(static_cast<unsigned>(mask));
+        mask &= mask - 1;
+        if (count[slot] >= row_cap) break;
+        score_row[x + lane] = static_cast<uint16_t>(std::max<int>(scores[lane], 1));
+        xs[count[slot]++] = static_cast<int16_t>(x + lane);
+      }
+    }
+    if (y > roi.y) retire_row(y - 1);
+  }
+  // The last row: its lower neighbour row is outside the roi (and zero once cleared).
+  const int last = y_end - 1;
+  clear_row(last + 1);
+  retire_row(last);
+  clear_row(last);
+  clear_row(last - 1);
+}
+
+}  // namespace
+
+void OrbExtractor::DetectLevel(const cv::Mat& image, int level, float scale,
+                               std::vector<Keypoint>* out) {
+  Scratch& s = *scratch_;
+  const int target = level_targets_[level];
+  const cv::Rect inner(kBorder, kBorder, image.cols - 2 * kBorder, image.rows - 2 * kBorder);
+  if (target <= 0 || inner.width < 16 || inner.height < 3) return;
+
+  // About one cell per wanted feature, no smaller than cell_size_px.
+  const double area = static_cast<double>(inner.width) * inner.height;
+  const int cell = std::max(std::max(8, options_.cell_size_px / 2),
+                            static_cast<int>(std::lround(std::sqrt(area / target))));
+  const int cols = std::max(1, (inner.width + cell - 1) / cell);
+  const int rows = std::max(1, (inner.height + cell - 1) / cell);
+  s.cells.assign(static_cast<size_t>(cols) * rows * kPerCell, Corner{0, 0, 0});
+  s.cell_count.assign(static_cast<size_t>(cols) * rows, 0);
+
+  s.score_rows.assign(static_cast<size_t>(3) * image.cols, 0);
+  s.row_cap = image.cols;
+  s.row_candidates.resize(static_cast<size_t>(3) * s.row_cap);
+
+  auto add_to_cells = [&](const std::vector<Corner>& corners) {
+    for (const Corner& c : corners) {
+      const int ci = ((c.y - kBorder) / cell) * cols + (c.x - kBorder) / cell;
+      Corner* slots = &s.cells[static_cast<size_t>(ci) * kPerCell];
+      uint8_t& n = s.cell_count[ci];
+      // Insertion into the cell's short sorted list.
+      int pos = n < kPerCell ? n : kPerCell;
+      while (pos > 0 && StrongerCorner(c, slots[pos - 1])) --pos;
+      if (pos >= kPerCell) continue;
+      for (int k = std::min<int>(n, kPerCell - 1); k > pos; --k) slots[k] = slots[k - 1];
+      slots[pos] = c;
+      if (n < kPerCell) ++n;
+    }
+  };
+
+  s.corners.clear();
+  DetectFast(image, inner, options_.fast_threshold, &s.score_rows, &s.row_candidates, s.row_cap,
+             &s.corners);
+  add_to_cells(s.corners);
+  // Adaptive threshold: cells the first pass left empty (low contrast: shade, turbid water)
+  // are searched again with the low threshold.
+  if (options_.min_fast_threshold < options_.fast_threshold) {
+    for (int cy = 0; cy < rows; ++cy) {
+      for (int cx = 0; cx < cols; ++cx) {
+        if (s.cell_count[cy * cols + cx] != 0) continue;
+        const cv::Rect rect =
+            cv::Rect(kBorder + cx * cell, kBorder + cy * cell, cell, cell) & inner;
+        if (rect.width < 1 || rect.height < 1) continue;
+        s.corners.clear();
+        DetectFast(image, rect, options_.min_fast_threshold, &s.score_rows, &s.row_candidates,
+                   s.row_cap, &s.corners);
+        add_to_cells(s.corners);
+      }
+    }
+  }
+
+  // Even selection: every cell's best first, then the cells' second bests, ... each round by
+  // strength, until the level's target is met.
+  s.selected.clear();
+  int remaining = target;
+  for (int round = 0; round < kPerCell && remaining > 0; ++round) {
+    const size_t first = s.selected.size();
+    for (size_t ci = 0; ci < s.cell_count.size(); ++ci) {
+      if (s.cell_count[ci] > round) s.selected.push_back(s.cells[ci * kPerCell + round]);
+    }
+    const int added = static_cast<int>(s.selected.size() - first);
+    if (added > remaining) {
+      std::nth_element(s.selected.begin() + first, s.selected.begin() + first + remaining,
+                       s.selected.end(), StrongerCorner);
+      s.selected.resize(first + remaining);
+    }
+    remaining -= std::min(added, remaining);
+  }
+  std::sort(s.selected.begin(), s.selected.end(),
+            [](const Corner& a, const Corner& b) { return a.y != b.y ? a.y < b.y : a.x < b.x; });
+  for (const Corner& c : s.selected) {
+    Keypoint kp;
+    kp.x = (c.x + 0.5f) * scale - 0.5f;
+    kp.y = (c.y + 0.5f) * scale - 0.5f;
+    kp.response = c.score;
+    kp.level = level;
+    out->push_back(kp);
+  }
+}
+
+void OrbExtractor::Detect(const ImagePyramid& pyramid, std::vector<Keypoint>* keypoints) {
+  keypoints->clear();
+  keypoints->reserve(options_.num_features);
+  const int levels = std::min(pyramid.num_levels(), static_cast<int>(level_targets_.size()));
+  for (int l = 0; l < levels; ++l) {
+    DetectLevel(pyramid.level(l), l, pyramid.scale(l), keypoints);
+  }
+}
+
+void OrbExtractor::Describe(const ImagePyramid& pyramid, std::vector<Keypoint>* keypoints,
+                            std::vector<OrbDescriptor>* descriptors) {
+  Scratch& s = *scratch_;
+  const int levels = pyramid.num_levels();
+  descriptors->resize(keypoints->size());
+  if (levels == 0 || keypoints->empty()) return;
+
+  // Smoothed copies of the levels in one buffer with the pyramid's stride.
+  const cv::Mat& level0 = pyramid.level(0);
+  int total_rows = 0;
+  for (int l = 0; l < levels; ++l) total_rows += pyramid.level(l).rows;
+  if (s.blurred.rows != total_rows || s.blurred.cols != level0.cols) {
+    s.blurred.create(total_rows, level0.cols, CV_8UC1);
+  }
+  s.blurred_levels.resize(levels);
+  s.level_used.assign(levels, 0);
+  for (const Keypoint& kp : *keypoints) s.level_used[kp.level] = 1;
+  int row = 0;
+  for (int l = 0; l < levels; ++l) {
+    const cv::Mat& src = pyramid.level(l);
+    s.blurred_levels[l] = s.blurred(cv::Rect(0, row, src.cols, src.rows));
+    row += src.rows;
+    if (s.level_used[l] == 0) continue;
+    if (options_.blur_kernel >= 3) {
+      cv::GaussianBlur(src, s.blurred_levels[l],
+                       cv::Size(options_.blur_kernel, options_.blur_kernel), 0.0, 0.0,
+                       cv::BORDER_REFLECT_101 | cv::BORDER_ISOLATED);
+    } else {
+      src.copyTo(s.blurred_levels[l]);
+    }
+  }
+
+  // Rotated test offsets for this stride, per angle bin.
+  const int stride = static_cast<int>(s.blurred.step[0]);
+  const auto& pattern = Pattern();
+  if (s.offsets_stride != stride) {
+    s.offsets.resize(static_cast<size_t>(kAngleBins) * 512);
+    for (int bin = 0; bin < kAngleBins; ++bin) {
+      const double a = 2.0 * std::numbers::pi * bin / kAngleBins;
+      const double ca = std::cos(a), sa = std::sin(a);
+      int32_t* o = &s.offsets[static_cast<size_t>(bin) * 512];
+      for (int i = 0; i < 256; ++i) {
+        const TestPair& t = pattern[i];
+        const auto rotate = [&](int px, int py) {
+          const int rx = static_cast<int>(std::lround(ca * px - sa * py));
+          const int ry = static_cast<int>(std::lround(sa * px + ca * py));
+          return ry * stride + rx;
+        };
+        o[2 * i] = rotate(t.ax, t.ay);
+        o[2 * i + 1] = rotate(t.bx, t.by);
+      }
+    }
+    s.offsets_stride = stride;
+  }
+
+  static const std::array<int, kPatchRadius + 1> umax = MakeDiscHalfWidths();
+  const int level_stride = static_cast<int>(level0.step[0]);
+  for (size_t k = 0; k < keypoints->size(); ++k) {
+    Keypoint& kp = (*keypoints)[k];
+    const float scale = pyramid.scale(kp.level);
+    const int lx = static_cast<int>(std::lround((kp.x + 0.5f) / scale - 0.5f));
+    const int ly = static_cast<int>(std::lround((kp.y + 0.5f) / scale - 0.5f));
+
+    // Orientation: the intensity centroid of the disc on the unsmoothed level.
+    const uint8_t* center = pyramid.level(kp.level).ptr<uint8_t>(ly) + lx;
+    int m10 = 0, m01 = 0;
+    for (int u = -kPatchRadius; u <= kPatchRadius; ++u) m10 += u * center[u];
+    for (int v = 1; v <= kPatchRadius; ++v) {
+      const uint8_t* below = center + v * level_stride;
+      const uint8_t* above = center - v * level_stride;
+      const int d = umax[v];
+      int sum_diff = 0;
+      for (int u = -d; u <= d; ++u) {
+        m10 += u * (below[u] + above[u]);
+        sum_diff += below[u] - above[u];
+      }
+      m01 += v * sum_diff;
+    }
+    float angle = std::atan2(static_cast<float>(m01), static_cast<float>(m10));
+    if (angle < 0.0f) angle += 2.0f * std::numbers::pi_v<float>;
+    kp.angle_rad = angle;
+
+    // Steered BRIEF on the smoothed level.
+    int bin = static_cast<int>(std::lround(angle * (kAngleBins / (2.0 * std::numbers::pi))));
+    if (bin >= kAngleBins) bin -= kAngleBins;
+    const int32_t* o = &s.offsets[static_cast<size_t>(bin) * 512];
+    const uint8_t* b = s.blurred_levels[kp.level].ptr<uint8_t>(ly) + lx;
+    OrbDescriptor& d = (*descriptors)[k];
+    for (int j = 0; j < 32; ++j) {
+      const int32_t* oj = o + j * 16;
+      uint8_t byte = 0;
+      for (int i = 0; i < 8; ++i) {
+        byte |= static_cast<uint8_t>((b[oj[2 * i]] < b[oj[2 * i + 1]]) << i);
+      }
+      d[j] = byte;
+    }
+  }
+}
+
+}  // namespace fathom

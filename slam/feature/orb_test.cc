@@ -1,0 +1,178 @@
+#include "slam/feature/orb.h"
+
+#include "slam/feature/stereo_front_end.h"
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include <cmath>
+#include <numbers>
+#include <string>
+
+namespace fathom {
+namespace {
+
+const char kBrick[] = "/usr/lib/python3/dist-packages/skimage/data/brick.png";
+const char kAloe[] = "/usr/share/doc/opencv-doc/examples/data/aloeL.jpg";
+
+cv::Mat LoadGray(const std::string& path, cv::Size size = {}) {
+  cv::Mat image = cv::imread(path, cv::IMREAD_GRAYSCALE);
+  if (image.empty()) {
+    ADD_FAILURE() << path << ": cannot read (install opencv-doc and python3-skimage)";
+    return image;
+  }
+  if (size.area() > 0) cv::resize(image, image, size, 0, 0, cv::INTER_AREA);
+  return image;
+}
+
+TEST(HammingDistanceTest, CountsDifferingBits) {
+  OrbDescriptor a{}, b{};
+  EXPECT_EQ(HammingDistance(a, b), 0);
+  b[0] = 0x0F;
+  b[31] = 0x80;
+  EXPECT_EQ(HammingDistance(a, b), 5);
+  a.fill(0xFF);
+  EXPECT_EQ(HammingDistance(a, b), 251);
+}
+
+TEST(ImagePyramidTest, LevelSizesAndScales) {
+  cv::Mat image(1024, 1280, CV_8UC1, cv::Scalar(7));
+  ImagePyramid pyramid;
+  pyramid.Build(image, 8, 1.2f);
+  ASSERT_EQ(pyramid.num_levels(), 8);
+  EXPECT_EQ(pyramid.level(0).size(), image.size());
+  EXPECT_EQ(pyramid.level(1).size(), cv::Size(1067, 853));
+  EXPECT_NEAR(pyramid.scale(7), std::pow(1.2, 7), 1e-4);
+  EXPECT_EQ(pyramid.level(7).at<uint8_t>(10, 10), 7);
+  // All levels share one stride (one buffer), and a rebuild reuses it.
+  const uint8_t* data = pyramid.level(3).data;
+  EXPECT_EQ(pyramid.level(3).step[0], pyramid.level(0).step[0]);
+  pyramid.Build(image, 8, 1.2f);
+  EXPECT_EQ(pyramid.level(3).data, data);
+}
+
+TEST(OrbExtractorTest, LevelTargetsSumToTheCount) {
+  OrbOptions options;
+  options.num_features = 1000;
+  OrbExtractor extractor(options);
+  int sum = 0;
+  for (int t : extractor.LevelTargets()) sum += t;
+  EXPECT_EQ(sum, 1000);
+  EXPECT_GT(extractor.LevelTargets()[0], extractor.LevelTargets()[7]);
+}
+
+TEST(OrbExtractorTest, ReachesTheTargetEvenlyAndDeterministically) {
+  const cv::Mat image = LoadGray(kAloe, {1280, 1024});
+  ASSERT_FALSE(image.empty());
+  OrbOptions options;
+  options.num_features = 1500;
+  OrbExtractor extractor(options);
+  OrbFeatures a, b;
+  extractor.Extract(image, &a);
+  EXPECT_GE(a.size(), 1400);
+  EXPECT_LE(a.size(), 1500);
+  ASSERT_EQ(a.descriptors.size(), a.keypoints.size());
+  // Every level contributes, and keypoints sit on their level's pixel grid.
+  std::vector<int> per_level(8, 0);
+  for (const Keypoint& kp : a.keypoints) {
+    ++per_level[kp.level];
+    const float s = a.pyramid.scale(kp.level);
+    const float lx = (kp.x + 0.5f) / s - 0.5f;
+    EXPECT_NEAR(lx, std::round(lx), 1e-3);
+    EXPECT_GE(kp.angle_rad, 0.0f);
+    EXPECT_LT(kp.angle_rad, 2.0f * std::numbers::pi_v<float>);
+  }
+  for (int l = 0; l < 8; ++l) EXPECT_GT(per_level[l], 0) << "level " << l;
+  // Spatially even: most blocks of an 8×8 grid hold features.
+  int occupied = 0;
+  std::vector<int> blocks(64, 0);
+  for (const Keypoint& kp : a.keypoints) {
+    ++blocks[static_cast<int>(kp.y / 128) * 8 + static_cast<int>(kp.x / 160)];
+  }
+  for (int c : blocks) occupied += c > 0;
+  EXPECT_GE(occupied, 60);
+  for (int c : blocks) EXPECT_LT(c, 3 * 1500 / 64) << "a block holds too many features";
+  // The same input gives the same output, also from a fresh extractor.
+  OrbExtractor other(options);
+  other.Extract(image, &b);
+  ASSERT_EQ(a.size(), b.size());
+  for (int i = 0; i < a.size(); ++i) {
+    EXPECT_EQ(a.keypoints[i].x, b.keypoints[i].x);
+    EXPECT_EQ(a.keypoints[i].y, b.keypoints[i].y);
+    EXPECT_EQ(a.keypoints[i].angle_rad, b.keypoints[i].angle_rad);
+    EXPECT_EQ(a.descriptors[i], b.descriptors[i]);
+  }
+}
+
+TEST(OrbExtractorTest, AdaptiveThresholdFindsLowContrastCorners) {
+  cv::Mat image = LoadGray(kBrick);
+  ASSERT_FALSE(image.empty());
+  cv::Mat faint;
+  image.convertTo(faint, CV_8U, 0.2, 100);  // contrast / 5
+  OrbOptions options;
+  options.num_features = 500;
+  OrbOptions fixed = options;
+  fixed.min_fast_threshold = fixed.fast_threshold;  // no second pass
+  OrbFeatures adaptive_features, fixed_features;
+  OrbExtractor(options).Extract(faint, &adaptive_features);
+  OrbExtractor(fixed).Extract(faint, &fixed_features);
+  EXPECT_GT(adaptive_features.size(), fixed_features.size() + 100);
+  EXPECT_GE(adaptive_features.size(), 300);
+}
+
+// Rotating the image by 90° rotates keypoints and orientations; steered descriptors still match.
+TEST(OrbExtractorTest, DescriptorsAreRotationInvariant) {
+  const cv::Mat image = LoadGray(kBrick);
+  ASSERT_FALSE(image.empty());
+  cv::Mat rotated;
+  cv::rotate(image, rotated, cv::ROTATE_90_CLOCKWISE);  // (x, y) → (H − 1 − y, x)
+  OrbOptions options;
+  options.num_features = 500;
+  OrbExtractor extractor(options);
+  OrbFeatures a, b;
+  extractor.Extract(image, &a);
+  extractor.Extract(rotated, &b);
+  int same_place = 0, matched = 0, angle_ok = 0;
+  for (int i = 0; i < a.size(); ++i) {
+    const Keypoint& ka = a.keypoints[i];
+    if (ka.level != 0) continue;
+    const float ex = image.rows - 1 - ka.y, ey = ka.x;
+    for (int j = 0; j < b.size(); ++j) {
+      const Keypoint& kb = b.keypoints[j];
+      if (kb.level != 0 || std::abs(kb.x - ex) > 0.5f || std::abs(kb.y - ey) > 0.5f) continue;
+      ++same_place;
+      if (HammingDistance(a.descriptors[i], b.descriptors[j]) < 64) ++matched;
+      float d = kb.angle_rad - ka.angle_rad - std::numbers::pi_v<float> / 2;
+      d = std::remainder(d, 2.0f * std::numbers::pi_v<float>);
+      if (std::abs(d) < 0.05f) ++angle_ok;
+    }
+  }
+  ASSERT_GT(same_place, 30);
+  EXPECT_GT(matched, 0.8 * same_place);
+  EXPECT_GT(angle_ok, 0.95 * same_place);
+}
+
+TEST(StereoFrontEndTest, ParallelAndSerialAgree) {
+  const cv::Mat image = LoadGray(kAloe, {752, 480});
+  ASSERT_FALSE(image.empty());
+  cv::Mat right;
+  cv::Mat shift = (cv::Mat_<double>(2, 3) << 1, 0, -8.25, 0, 1, 0);
+  cv::warpAffine(image, right, shift, image.size(), cv::INTER_LINEAR, cv::BORDER_REFLECT);
+  OrbOptions options;
+  options.num_features = 800;
+  StereoGeometry geometry{500.0, 0.1, 0.0};
+  StereoFrontEnd parallel(options, geometry, {}, true);
+  StereoFrontEnd serial(options, geometry, {}, false);
+  StereoFeatures a, b;
+  for (int repeat = 0; repeat < 3; ++repeat) parallel.Process(image, right, &a);
+  serial.Process(image, right, &b);
+  ASSERT_EQ(a.left.size(), b.left.size());
+  ASSERT_EQ(a.right.size(), b.right.size());
+  EXPECT_EQ(a.num_matched, b.num_matched);
+  EXPECT_EQ(a.right_x, b.right_x);
+  EXPECT_GT(a.num_matched, a.left.size() / 2);
+}
+
+}  // namespace
+}  // namespace fathom

@@ -1,0 +1,60 @@
+#include "slam/feature/stereo_front_end.h"
+
+namespace fathom {
+
+StereoFrontEnd::StereoFrontEnd(const OrbOptions& orb_options, const StereoGeometry& geometry,
+                               const StereoMatcherOptions& matcher_options, bool parallel)
+    : left_extractor_(orb_options),
+      right_extractor_(orb_options),
+      matcher_(geometry, matcher_options),
+      parallel_(parallel) {
+  if (parallel_) worker_ = std::thread([this] { WorkerLoop(); });
+}
+
+StereoFrontEnd::~StereoFrontEnd() {
+  if (!worker_.joinable()) return;
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = true;
+  }
+  cv_.notify_all();
+  worker_.join();
+}
+
+void StereoFrontEnd::WorkerLoop() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  while (true) {
+    cv_.wait(lock, [this] { return stop_ || job_pending_; });
+    if (stop_) return;
+    job_pending_ = false;
+    const cv::Mat* image = job_image_;
+    OrbFeatures* features = job_features_;
+    lock.unlock();
+    right_extractor_.Extract(*image, features);
+    lock.lock();
+    job_done_ = true;
+    cv_.notify_all();
+  }
+}
+
+void StereoFrontEnd::Process(const cv::Mat& left, const cv::Mat& right, StereoFeatures* frame) {
+  if (parallel_) {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      job_image_ = &right;
+      job_features_ = &frame->right;
+      job_done_ = false;
+      job_pending_ = true;
+    }
+    cv_.notify_all();
+    left_extractor_.Extract(left, &frame->left);
+    std::unique_lock<std::mutex> lock(mutex_);
+    cv_.wait(lock, [this] { return job_done_; });
+  } else {
+    left_extractor_.Extract(left, &frame->left);
+    right_extractor_.Extract(right, &frame->right);
+  }
+  matcher_.Match(frame);
+}
+
+}  // namespace fathom

@@ -1,0 +1,219 @@
+#include "slam/feature/stereo_matcher.h"
+
+#include <algorithm>
+#include <climits>
+#include <cmath>
+#include <cstdlib>
+
+namespace fathom {
+namespace {
+
+// Sum of absolute differences between two (2w+1)² patches after removing each patch's mean, so
+// that a small brightness difference between the cameras does not bias the fit.
+int PatchSad(const uint8_t* a, const uint8_t* b, int stride, int w, int mean_a, int mean_b) {
+  int sad = 0;
+  const int offset = mean_b - mean_a;
+  for (int dy = -w; dy <= w; ++dy) {
+    const uint8_t* ra = a + dy * stride;
+    const uint8_t* rb = b + dy * stride;
+    for (int dx = -w; dx <= w; ++dx) sad += std::abs(ra[dx] - rb[dx] + offset);
+  }
+  return sad;
+}
+
+int PatchSum(const uint8_t* a, int stride, int w) {
+  int sum = 0;
+  for (int dy = -w; dy <= w; ++dy) {
+    const uint8_t* ra = a + dy * stride;
+    for (int dx = -w; dx <= w; ++dx) sum += ra[dx];
+  }
+  return sum;
+}
+
+float Median(std::vector<float>* values) {
+  if (values->empty()) return 0.0f;
+  const size_t mid = values->size() / 2;
+  std::nth_element(values->begin(), values->begin() + mid, values->end());
+  return (*values)[mid];
+}
+
+}  // namespace
+
+StereoMatcher::StereoMatcher(const StereoGeometry& geometry, const StereoMatcherOptions& options)
+    : geometry_(geometry), options_(options) {}
+
+void StereoMatcher::Match(StereoFeatures* frame) {
+  const OrbFeatures& left = frame->left;
+  const OrbFeatures& right = frame->right;
+  const int n = left.size();
+  frame->right_x.assign(n, -1.0f);
+  frame->depth.assign(n, -1.0f);
+  frame->right_index.assign(n, -1);
+  frame->num_matched = 0;
+  if (n == 0 || right.size() == 0 || right.pyramid.num_levels() == 0) return;
+
+  // Right keypoints binned by every row their level's band covers (CSR layout).
+  const int height = right.pyramid.level(0).rows;
+  row_start_.assign(height + 1, 0);
+  auto band_rows = [&](const Keypoint& kp, int* lo, int* hi) {
+    const float band = options_.row_band_px * right.pyramid.scale(kp.level);
+    *lo = std::max(0, static_cast<int>(std::floor(kp.y - band)));
+    *hi = std::min(height - 1, static_cast<int>(std::ceil(kp.y + band)));
+  };
+  for (const Keypoint& kp : right.keypoints) {
+    int lo, hi;
+    band_rows(kp, &lo, &hi);
+    for (int r = lo; r <= hi; ++r) ++row_start_[r + 1];
+  }
+  for (int r = 0; r < height; ++r) row_start_[r + 1] += row_start_[r];
+  row_items_.resize(row_start_[height]);
+  {
+    // Fill using a moving cursor per row (row_start_ shifted back afterwards).
+    for (int j = 0; j < right.size(); ++j) {
+      int lo, hi;
+      band_rows(right.keypoints[j], &lo, &hi);
+      for (int r = lo; r <= hi; ++r) row_items_[row_start_[r]++] = j;
+    }
+    for (int r = height; r > 0; --r) row_start_[r] = row_start_[r - 1];
+    row_start_[0] = 0;
+  }
+
+  const double fb = geometry_.fx * geometry_.baseline_m;
+  const double max_disparity = options_.min_depth_m > 0.0 ? fb / options_.min_depth_m : 1e9;
+  const double min_disparity = options_.max_depth_m > 0.0 ? fb / options_.max_depth_m : 0.0;
+  const int w = options_.sad_half_window;
+  const int search = options_.sad_search_px;
+  const int levels = std::min(left.pyramid.num_levels(), right.pyramid.num_levels());
+
+  sad_.assign(n, -1.0f);
+  std::vector<float>& sad_of = sad_;
+  int accepted = 0;
+  int sad_values[64];
+  for (int i = 0; i < n; ++i) {
+    const Keypoint& kl = left.keypoints[i];
+    const int row = static_cast<int>(std::lround(kl.y));
+    if (row < 0 || row >= height || kl.level >= levels) continue;
+    const double x_max = kl.x - geometry_.cx_offset_px - min_disparity;
+    const double x_min = kl.x - geometry_.cx_offset_px - max_disparity;
+    int best = INT_MAX, second = INT_MAX, best_j = -1;
+    for (int c = row_start_[row]; c < row_start_[row + 1]; ++c) {
+      const int j = row_items_[c];
+      const Keypoint& kr = right.keypoints[j];
+      if (std::abs(kr.level - kl.level) > 1) continue;
+      if (kr.x < x_min || kr.x > x_max) continue;
+      const int d = HammingDistance(left.descriptors[i], right.descriptors[j]);
+      if (d < best) {
+        second = best;
+        best = d;
+        best_j = j;
+      } else if (d < second) {
+        second = d;
+      }
+    }
+    if (best_j < 0 || best > options_.max_hamming) continue;
+    if (options_.ratio < 1.0f && second != INT_MAX &&
+        static_cast<float>(best) >= options_.ratio * static_cast<float>(second)) {
+      continue;
+    }
+
+    // SAD refinement on the left keypoint's level.
+    const float scale = left.pyramid.scale(kl.level);
+    const cv::Mat& image_l = left.pyramid.level(kl.level);
+    const cv::Mat& image_r = right.pyramid.level(kl.level);
+    const int xl = static_cast<int>(std::lround((kl.x + 0.5f) / scale - 0.5f));
+    const int yl = static_cast<int>(std::lround((kl.y + 0.5f) / scale - 0.5f));
+    const int xr0 =
+        static_cast<int>(std::lround((right.keypoints[best_j].x + 0.5f) / scale - 0.5f));
+    if (yl - w < 0 || yl + w >= image_l.rows || xl - w < 0 || xl + w >= image_l.cols) continue;
+    if (xr0 - search - w < 0 || xr0 + search + w >= image_r.cols || yl + w >= image_r.rows) {
+      continue;
+    }
+    const int stride_l = static_cast<int>(image_l.step[0]);
+    const int stride_r = static_cast<int>(image_r.step[0]);
+    if (stride_l != stride_r) continue;  // both pyramids come from the same-size images
+    const uint8_t* pl = image_l.ptr<uint8_t>(yl) + xl;
+    const uint8_t* pr_row = image_r.ptr<uint8_t>(yl);
+    const int area = (2 * w + 1) * (2 * w + 1);
+    const int mean_l = (PatchSum(pl, stride_l, w) + area / 2) / area;
+    int best_sad = INT_MAX, best_inc = 0;
+    for (int inc = -search; inc <= search; ++inc) {
+      const uint8_t* pr = pr_row + xr0 + inc;
+      const int mean_r = (PatchSum(pr, stride_r, w) + area / 2) / area;
+      const int sad = PatchSad(pl, pr, stride_l, w, mean_l, mean_r);
+      sad_values[inc + search] = sad;
+      if (sad < best_sad) {
+        best_sad = sad;
+        best_inc = inc;
+      }
+    }
+    // A minimum on the edge of the search is no minimum.
+    if (best_inc == -search || best_inc == search) continue;
+    const float d1 = static_cast<float>(sad_values[best_inc + search - 1]);
+    const float d2 = static_cast<float>(sad_values[best_inc + search]);
+    const float d3 = static_cast<float>(sad_values[best_inc + search + 1]);
+    const float denominator = 2.0f * (d1 + d3 - 2.0f * d2);
+    if (denominator <= 0.0f) continue;
+    const float delta = (d1 - d3) / denominator;
+    if (delta < -1.0f || delta > 1.0f) continue;
+    const float x_right = (static_cast<float>(xr0 + best_inc) + delta + 0.5f) * scale - 0.5f;
+    const double disparity = kl.x - x_right - geometry_.cx_offset_px;
+    if (disparity <= 0.0 || disparity < min_disparity || disparity > max_disparity) continue;
+    frame->right_x[i] = x_right;
+    frame->depth[i] = static_cast<float>(fb / disparity);
+    frame->right_index[i] = best_j;
+    sad_of[i] = static_cast<float>(best_sad);
+    ++accepted;
+  }
+  if (accepted == 0) return;
+
+  // Outlier rejection: SAD far above the frame's median marks a wrong or occluded match.
+  std::vector<float>& accepted_sad = median_scratch_;
+  accepted_sad.clear();
+  for (int i = 0; i < n; ++i) {
+    if (sad_of[i] >= 0.0f) accepted_sad.push_back(sad_of[i]);
+  }
+  const float limit = options_.outlier_factor * Median(&accepted_sad);
+  for (int i = 0; i < n; ++i) {
+    if (sad_of[i] < 0.0f) continue;
+    if (sad_of[i] > limit) {
+      frame->right_x[i] = -1.0f;
+      frame->depth[i] = -1.0f;
+      frame->right_index[i] = -1;
+    } else {
+      ++frame->num_matched;
+    }
+  }
+}
+
+RowDisparityReport MeasureRowDisparity(const OrbFeatures& left, const OrbFeatures& right,
+                                       float row_search_px, int max_hamming) {
+  RowDisparityReport report;
+  auto best_match = [&](const OrbFeatures& from, int i, const OrbFeatures& to) {
+    const Keypoint& k = from.keypoints[i];
+    int best = INT_MAX, best_j = -1;
+    for (int j = 0; j < to.size(); ++j) {
+      const Keypoint& c = to.keypoints[j];
+      if (std::abs(c.y - k.y) > row_search_px || std::abs(c.level - k.level) > 1) continue;
+      const int d = HammingDistance(from.descriptors[i], to.descriptors[j]);
+      if (d < best) {
+        best = d;
+        best_j = j;
+      }
+    }
+    return best <= max_hamming ? best_j : -1;
+  };
+  std::vector<float> dy;
+  for (int i = 0; i < left.size(); ++i) {
+    const int j = best_match(left, i, right);
+    if (j < 0 || best_match(right, j, left) != i) continue;
+    dy.push_back(left.keypoints[i].y - right.keypoints[j].y);
+  }
+  report.num_matches = static_cast<int>(dy.size());
+  if (dy.empty()) return report;
+  report.median_px = Median(&dy);
+  for (float& v : dy) v = std::abs(v - report.median_px);
+  report.mad_px = Median(&dy);
+  return report;
+}
+
+}  // namespace fathom
