@@ -1,0 +1,101 @@
+// LocalMapper: the local mapping thread (fusion, triangulation, local BA, culling).
+#pragma once
+
+#include "slam/map/map.h"
+#include "slam/optimize/local_ba.h"
+#include "slam/optimize/stereo_projection.h"
+#include "slam/track/publisher.h"
+
+#include <atomic>
+#include <condition_variable>
+#include <cstdint>
+#include <deque>
+#include <mutex>
+#include <thread>
+#include <vector>
+
+namespace fathom {
+
+struct LocalMapperOptions {
+  size_t queue_capacity = 8;   // keyframes waiting; the tracker holds back when full
+  int fusion_neighbours = 10;  // covisible keyframes searched for duplicates
+  int triangulation_neighbours = 8;
+  int ba_window = 10;             // keyframes optimised by local BA
+  int ba_max_fixed = 20;          // boundary keyframes held fixed
+  float fusion_radius_px = 3.0f;  // × level scale
+  int fusion_max_hamming = 50;
+  float min_found_ratio = 0.25f;    // points matched in fewer of the frames that should see them
+  float redundant_fraction = 0.9f;  // keyframe culling (ORB-SLAM)
+  int max_keyframes_culled_per_step = 2;
+  double close_depth_m = 10.0;  // stereo points beyond this are not "close" (redundancy)
+  bool run_ba = true;
+  LocalBaOptions ba;
+};
+
+struct LocalMapperStats {
+  int64_t keyframes_processed = 0;
+  int64_t points_triangulated = 0;
+  int64_t points_fused = 0;
+  int64_t points_culled = 0;
+  int64_t keyframes_culled = 0;
+  int64_t ba_runs = 0;
+  std::vector<float> ba_ms;       // bounded ring of recent BA times
+  std::vector<float> process_ms;  // bounded ring of recent per-keyframe times
+};
+
+// Owns the local mapping thread: started by Start (or run synchronously through
+// ProcessPending for deterministic tests), stopped and joined by Stop or the destructor.
+class LocalMapper {
+ public:
+  LocalMapper(const StereoIntrinsics& camera, Map* map, SlamPublisher* publisher,
+              const LocalMapperOptions& options = {});
+  ~LocalMapper();
+  LocalMapper(const LocalMapper&) = delete;
+  LocalMapper& operator=(const LocalMapper&) = delete;
+
+  void Start();
+  // Finishes the queued keyframes, then joins the thread.
+  void Stop();
+
+  // From the tracking thread: a keyframe already in the map, to be processed. False (and
+  // nothing queued) when the queue is full.
+  bool Enqueue(KeyframeId id);
+  size_t QueueSize() const;
+  bool Idle() const { return QueueSize() == 0 && !busy_.load(); }
+  // Processes everything queued on the calling thread (when not started). Returns the count.
+  int ProcessPending();
+  // Blocks until the queue is empty and nothing is being processed (for replays that want
+  // determinism at the end).
+  void WaitIdle();
+
+  LocalMapperStats Stats() const;
+
+ private:
+  void Run();
+  void ProcessKeyframe(KeyframeId id);
+  void CullRecentPoints(Keyframe* kf);
+  void Triangulate(Keyframe* kf);
+  void Fuse(Keyframe* kf);
+  void LocalBundleAdjustment(KeyframeId id);
+  void CullKeyframes(KeyframeId id);
+  void Publish();
+
+  StereoIntrinsics camera_;
+  Map* map_;
+  SlamPublisher* publisher_;
+  LocalMapperOptions options_;
+
+  mutable std::mutex queue_mutex_;
+  std::condition_variable queue_cv_;
+  std::condition_variable idle_cv_;
+  std::deque<KeyframeId> queue_;
+  bool stop_ = false;
+  std::atomic<bool> busy_{false};
+  std::thread thread_;
+
+  std::vector<PointId> recent_points_;  // created lately, on probation (mapping thread only)
+  mutable std::mutex stats_mutex_;
+  LocalMapperStats stats_;
+};
+
+}  // namespace fathom

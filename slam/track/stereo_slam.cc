@@ -1,0 +1,29 @@
+// StereoSlam: wiring of map, tracker and local mapper, and the mapping thread's lifetime.
+#include "slam/track/stereo_slam.h"
+
+namespace fathom {
+
+StereoSlam::StereoSlam(const StereoIntrinsics& camera, double cx_offset_px,
+                       const StereoSlamOptions& options, SlamPublisher* publisher)
+    : options_(options),
+      map_(options.map),
+      mapper_(camera, &map_, publisher != nullptr ? publisher : &null_publisher_, options.mapper),
+      tracker_(camera, cx_offset_px, &map_, &mapper_,
+               publisher != nullptr ? publisher : &null_publisher_, options.tracker) {
+  if (options_.threaded_mapping) mapper_.Start();
+}
+
+StereoSlam::~StereoSlam() { Finish(); }
+
+FrameReport StereoSlam::Process(const StereoFeatures& features, int64_t t_ns) {
+  FrameReport report = tracker_.Track(features, t_ns);
+  if (!options_.threaded_mapping) mapper_.ProcessPending();
+  return report;
+}
+
+void StereoSlam::Finish() {
+  mapper_.WaitIdle();
+  mapper_.Stop();
+}
+
+}  // namespace fathom

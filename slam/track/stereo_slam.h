@@ -1,0 +1,54 @@
+// StereoSlam: the estimator as one object: map, tracker, and the local mapping thread it owns.
+#pragma once
+
+#include "slam/map/map.h"
+#include "slam/track/local_mapper.h"
+#include "slam/track/publisher.h"
+#include "slam/track/tracker.h"
+
+#include <memory>
+
+namespace fathom {
+
+struct StereoSlamOptions {
+  MapOptions map;
+  TrackerOptions tracker;
+  LocalMapperOptions mapper;
+  // false: local mapping runs on the caller's thread right after each keyframe (deterministic,
+  // for tests); true: on the thread this object owns.
+  bool threaded_mapping = true;
+};
+
+// Feed it rectified stereo features, one pair at a time, from one thread. It does no I/O.
+// The local mapping thread starts in the constructor (when threaded) and is joined by Finish
+// or the destructor.
+class StereoSlam {
+ public:
+  // `camera`: the rectified left camera and baseline; `cx_offset_px`: cx_left − cx_right of
+  // the rectified pair (StereoGeometry::cx_offset_px). `publisher` may be null.
+  StereoSlam(const StereoIntrinsics& camera, double cx_offset_px,
+             const StereoSlamOptions& options = {}, SlamPublisher* publisher = nullptr);
+  ~StereoSlam();
+  StereoSlam(const StereoSlam&) = delete;
+  StereoSlam& operator=(const StereoSlam&) = delete;
+
+  // The first keyframe's pose (cam_from_world of the left rectified camera).
+  void SetInitialPose(const Rigid3d& cam_from_world) { tracker_.SetInitialPose(cam_from_world); }
+
+  FrameReport Process(const StereoFeatures& features, int64_t t_ns);
+  // Lets local mapping finish what is queued, then stops its thread.
+  void Finish();
+
+  Map& map() { return map_; }
+  const Tracker& tracker() const { return tracker_; }
+  LocalMapper& mapper() { return mapper_; }
+
+ private:
+  StereoSlamOptions options_;
+  NullPublisher null_publisher_;
+  Map map_;
+  LocalMapper mapper_;
+  Tracker tracker_;
+};
+
+}  // namespace fathom

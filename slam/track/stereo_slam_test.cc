@@ -1,0 +1,194 @@
+// End-to-end tests of the estimator on synthetic stereo features with exact ground truth:
+// a room of textured points, distinct descriptors per point, pixel noise, no images.
+#include "slam/track/stereo_slam.h"
+
+#include "tests/eval/trajectory_eval.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <random>
+
+namespace fathom {
+namespace {
+
+StereoIntrinsics Camera() {
+  StereoIntrinsics c;
+  c.fx = c.fy = 460.0;
+  c.cx = 376.0;
+  c.cy = 240.0;
+  c.baseline_m = 0.25;
+  c.width = 752;
+  c.height = 480;
+  return c;
+}
+
+struct World {
+  std::vector<Eigen::Vector3d> points;
+  std::vector<OrbDescriptor> descriptors;
+  std::vector<int> levels;
+};
+
+// Points on the walls of a 12 × 4 × 12 m room with the rig inside.
+World MakeWorld(int count, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::uniform_int_distribution<int> byte(0, 255), level(0, 2);
+  World w;
+  for (int i = 0; i < count; ++i) {
+    Eigen::Vector3d p(6.0 * u(rng), 2.0 * u(rng), 6.0 * u(rng));
+    switch (i % 4) {
+      case 0:
+        p.z() = 6.0;
+        break;
+      case 1:
+        p.z() = -6.0;
+        break;
+      case 2:
+        p.x() = 6.0;
+        break;
+      default:
+        p.x() = -6.0;
+        break;
+    }
+    w.points.push_back(p);
+    OrbDescriptor d;
+    for (auto& b : d) b = static_cast<uint8_t>(byte(rng));
+    w.descriptors.push_back(d);
+    w.levels.push_back(level(rng));
+  }
+  return w;
+}
+
+// world_from_cam (rectified left) at step k of a walk that turns slowly.
+Rigid3d PathPose(int k, bool still) {
+  if (still) return Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.5, 0.1, 0.0));
+  const double s = 0.02 * k;  // metres along the path (2 cm per frame)
+  const double yaw = 0.25 * std::sin(0.4 * s) + 0.08 * s;
+  return Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY())),
+                 Eigen::Vector3d(std::sin(0.5 * s) * 1.5, 0.1 * std::sin(s), 0.6 * s - 1.5));
+}
+
+void RenderFeatures(const World& w, const StereoIntrinsics& camera, const Rigid3d& world_from_cam,
+                    std::mt19937* rng, StereoFeatures* f) {
+  std::normal_distribution<float> noise(0.0f, 0.3f);
+  std::uniform_int_distribution<int> bit(0, 255);
+  f->left.keypoints.clear();
+  f->left.descriptors.clear();
+  f->right_x.clear();
+  f->depth.clear();
+  f->right_index.clear();
+  const Rigid3d cam_from_world = world_from_cam.Inverse();
+  for (size_t i = 0; i < w.points.size(); ++i) {
+    const Eigen::Vector3d p = cam_from_world * w.points[i];
+    Eigen::Vector3d uvr = Eigen::Vector3d::Zero();
+    if (!camera.Project(p, &uvr, 0.3) || !camera.InImage(uvr.x(), uvr.y(), 5.0)) continue;
+    const float scale = std::pow(1.2f, static_cast<float>(w.levels[i]));
+    Keypoint k;
+    k.x = static_cast<float>(uvr.x()) + scale * noise(*rng);
+    k.y = static_cast<float>(uvr.y()) + scale * noise(*rng);
+    k.level = w.levels[i];
+    f->left.keypoints.push_back(k);
+    OrbDescriptor d = w.descriptors[i];
+    for (int flips = 0; flips < 6; ++flips) {  // appearance changes a little between views
+      const int b = bit(*rng);
+      d[b / 8] ^= static_cast<uint8_t>(1u << (b % 8));
+    }
+    f->left.descriptors.push_back(d);
+    const bool stereo = uvr.z() > 0.0 && i % 7 != 0;  // some features miss their right match
+    f->right_x.push_back(stereo ? static_cast<float>(uvr.z()) + scale * noise(*rng) : -1.0f);
+    f->depth.push_back(stereo ? static_cast<float>(camera.Bf() / (k.x - f->right_x.back()))
+                              : -1.0f);
+    f->right_index.push_back(stereo ? 0 : -1);
+  }
+}
+
+struct RunResult {
+  AteResult ate;
+  int frames = 0;
+  int tracked = 0;
+  int64_t keyframes = 0;
+  size_t points = 0;
+  Rigid3d last_world_from_cam;
+};
+
+RunResult RunSequence(int frames, bool still, bool threaded, uint32_t seed) {
+  const StereoIntrinsics camera = Camera();
+  const World world = MakeWorld(6000, seed);
+  StereoSlamOptions options;
+  options.threaded_mapping = threaded;
+  StereoSlam slam(camera, 0.0, options);
+  slam.SetInitialPose(PathPose(0, still).Inverse());  // world frame = ground truth's
+  std::mt19937 rng(seed + 1);
+  StereoFeatures f;
+  std::vector<StampedPose> gt, est;
+  RunResult r;
+  for (int k = 0; k < frames; ++k) {
+    const Rigid3d truth = PathPose(k, still);
+    RenderFeatures(world, camera, truth, &rng, &f);
+    const FrameReport report = slam.Process(f, 50'000'000LL * k);
+    ++r.frames;
+    if (!report.Trusted()) continue;
+    ++r.tracked;
+    gt.push_back({0.05 * k, truth});
+    est.push_back({0.05 * k, report.cam_from_world.Inverse()});
+    r.last_world_from_cam = report.cam_from_world.Inverse();
+  }
+  slam.Finish();
+  r.ate = EvaluateTrajectory(gt, est);
+  r.keyframes = slam.tracker().stats().keyframes_created;
+  std::lock_guard lock(slam.map().mutex());
+  r.points = slam.map().NumPoints();
+  std::printf("frames %d tracked %d keyframes %ld points %zu ate %s\n", r.frames, r.tracked,
+              static_cast<long>(r.keyframes), r.points, AteResultJson(r.ate).c_str());
+  return r;
+}
+
+TEST(StereoSlamTest, TracksEveryFrameOfAWalkAccurately) {
+  const RunResult r = RunSequence(300, false, false, 1);
+  EXPECT_EQ(r.tracked, r.frames);
+  EXPECT_GT(r.ate.path_length_m, 4.0);
+  EXPECT_LT(r.ate.rmse_percent_of_path, 0.5) << AteResultJson(r.ate);
+  EXPECT_LT(r.ate.scale_error_percent, 0.5) << AteResultJson(r.ate);
+  EXPECT_GT(r.keyframes, 3);
+  EXPECT_LT(r.keyframes, 150);  // by need, not one per frame
+}
+
+TEST(StereoSlamTest, ThreadedMappingTracksToo) {
+  const RunResult r = RunSequence(200, false, true, 2);
+  EXPECT_EQ(r.tracked, r.frames);
+  EXPECT_LT(r.ate.rmse_percent_of_path, 1.0) << AteResultJson(r.ate);
+}
+
+TEST(StereoSlamTest, StandingStillAddsNoKeyframesAndDoesNotDrift) {
+  const RunResult r = RunSequence(200, true, false, 3);
+  EXPECT_EQ(r.tracked, r.frames);
+  EXPECT_EQ(r.keyframes, 1);
+  const Rigid3d truth = PathPose(0, true);
+  EXPECT_LT((r.last_world_from_cam.translation() - truth.translation()).norm(), 0.005);
+}
+
+TEST(StereoSlamTest, TooFewStereoMatchesDoesNotInitialise) {
+  const StereoIntrinsics camera = Camera();
+  StereoSlamOptions options;
+  options.threaded_mapping = false;
+  StereoSlam slam(camera, 0.0, options);
+  StereoFeatures f;
+  for (int i = 0; i < 20; ++i) {
+    Keypoint k;
+    k.x = 10.0f + 30.0f * i;
+    k.y = 100.0f;
+    f.left.keypoints.push_back(k);
+    f.left.descriptors.push_back(OrbDescriptor{});
+    f.right_x.push_back(k.x - 20.0f);
+    f.depth.push_back(static_cast<float>(camera.Bf() / 20.0));
+    f.right_index.push_back(i);
+  }
+  const FrameReport report = slam.Process(f, 0);
+  EXPECT_EQ(report.state, TrackingState::kNotInitialized);
+  EXPECT_FALSE(report.Trusted());
+  EXPECT_EQ(report.confidence, 0.0f);
+}
+
+}  // namespace
+}  // namespace fathom

@@ -1,0 +1,642 @@
+// Tracker: motion-model and local-map projection search, pose optimisation, keyframe policy,
+// reference-keyframe fallback and relocalisation.
+#include "slam/track/tracker.h"
+
+#include <opencv2/calib3d.hpp>
+
+#include <algorithm>
+#include <cmath>
+
+namespace fathom {
+
+const char* TrackingStateName(TrackingState state) {
+  switch (state) {
+    case TrackingState::kNotInitialized:
+      return "not_initialized";
+    case TrackingState::kTracking:
+      return "tracking";
+    case TrackingState::kRelocalized:
+      return "relocalized";
+    case TrackingState::kLost:
+      return "lost";
+  }
+  return "unknown";
+}
+
+void Tracker::Frame::Reset(size_t n) {
+  features.resize(n);
+  descriptors.resize(n);
+  match_id.assign(n, kNoId);
+  match_world.resize(n);
+  matched.assign(n, 0);
+  match_distance.assign(n, 256);
+}
+
+Tracker::Tracker(const StereoIntrinsics& camera, double cx_offset_px, Map* map, LocalMapper* mapper,
+                 SlamPublisher* publisher, const TrackerOptions& options)
+    : camera_(camera),
+      cx_offset_px_(cx_offset_px),
+      map_(map),
+      mapper_(mapper),
+      publisher_(publisher),
+      options_(options) {}
+
+void Tracker::BuildFrame(const StereoFeatures& f, int64_t t_ns) {
+  const int n = f.left.size();
+  frame_.index = frame_count_;
+  frame_.t_ns = t_ns;
+  frame_.Reset(n);
+  for (int i = 0; i < n; ++i) {
+    const Keypoint& k = f.left.keypoints[i];
+    MapFeature& m = frame_.features[i];
+    m.u = k.x;
+    m.v = k.y;
+    m.level = k.level;
+    const bool stereo = i < static_cast<int>(f.right_x.size()) && f.right_x[i] >= 0.0f &&
+                        i < static_cast<int>(f.depth.size()) && f.depth[i] > 0.0f;
+    m.right_u = stereo ? f.right_x[i] + static_cast<float>(cx_offset_px_) : -1.0f;
+    m.depth = stereo ? f.depth[i] : -1.0f;
+    if (stereo && m.u - m.right_u <= 0.0f) {
+      m.right_u = -1.0f;
+      m.depth = -1.0f;
+    }
+  }
+  std::copy(f.left.descriptors.begin(), f.left.descriptors.begin() + n, frame_.descriptors.begin());
+  frame_.grid.Build(n, camera_.width, camera_.height, [this](int i) {
+    return Eigen::Vector2f(frame_.features[i].u, frame_.features[i].v);
+  });
+}
+
+FrameReport Tracker::Track(const StereoFeatures& features, int64_t t_ns) {
+  BuildFrame(features, t_ns);
+  ++stats_.frames;
+  bool ok = false;
+  bool recovered = false;
+  bool keyframe = false;
+  inliers_ = 0;
+  if (state_ == TrackingState::kNotInitialized) {
+    ok = Initialize();
+    keyframe = ok;
+  } else {
+    if (state_ == TrackingState::kTracking || state_ == TrackingState::kRelocalized) {
+      ok = have_velocity_ && TrackMotionModel();
+      if (!ok) {
+        ++stats_.reference_fallbacks;
+        ok = TrackReference(last_pose_);
+      }
+      if (ok) ok = TrackLocalMap(frame_count_ - last_relocalization_frame_ < 3 ? 2.0f : 1.0f);
+    }
+    if (!ok) {
+      ok = Relocalize();
+      recovered = ok;
+      if (ok) {
+        ++stats_.relocalizations;
+        last_relocalization_frame_ = frame_count_;
+      }
+    }
+    if (ok) {
+      if (NeedKeyframe()) {
+        CreateKeyframe();
+        keyframe = true;
+      }
+    }
+  }
+
+  if (ok) {
+    if (state_ == TrackingState::kTracking || state_ == TrackingState::kRelocalized) {
+      velocity_ = frame_.cam_from_world * last_pose_.Inverse();
+      have_velocity_ = !recovered;
+    }
+    state_ = recovered ? TrackingState::kRelocalized : TrackingState::kTracking;
+    last_pose_ = frame_.cam_from_world;
+    ++stats_.frames_tracked;
+  } else if (state_ != TrackingState::kNotInitialized) {
+    if (state_ != TrackingState::kLost) ++stats_.times_lost;
+    state_ = TrackingState::kLost;
+    have_velocity_ = false;
+  }
+
+  FrameReport report;
+  report.frame_index = frame_count_;
+  report.t_ns = t_ns;
+  report.state = state_;
+  report.cam_from_world = frame_.cam_from_world;
+  report.num_features = static_cast<int>(frame_.features.size());
+  for (const MapFeature& m : frame_.features) report.num_stereo += m.right_u >= 0.0f;
+  report.num_inliers = inliers_;
+  report.is_keyframe = keyframe;
+  tracked_points_.clear();
+  if (ok) {
+    const float base = static_cast<float>(options_.min_inliers);
+    report.confidence = std::clamp((inliers_ - base) / (150.0f - base), 0.05f, 1.0f);
+    if (recovered) report.confidence *= 0.5f;
+    for (size_t i = 0; i < frame_.features.size(); ++i) {
+      if (!frame_.matched[i] || frame_.match_id[i] == kNoId) continue;
+      TrackedPoint t;
+      t.u = frame_.features[i].u;
+      t.v = frame_.features[i].v;
+      t.depth_m = static_cast<float>((frame_.cam_from_world * frame_.match_world[i]).z());
+      t.id = frame_.match_id[i];
+      tracked_points_.push_back(t);
+    }
+  }
+  report.points = &tracked_points_;
+  if (ok) PrepareLastFrame();
+  ++frame_count_;
+  if (publisher_ != nullptr) publisher_->OnFrame(report);
+  report.points = nullptr;
+  return report;
+}
+
+bool Tracker::Initialize() {
+  int stereo = 0;
+  for (const MapFeature& m : frame_.features) stereo += m.right_u >= 0.0f;
+  if (stereo < options_.min_init_stereo) return false;
+  frame_.cam_from_world = initial_pose_;
+  {
+    std::lock_guard lock(map_->mutex());
+    auto kf = std::make_unique<Keyframe>();
+    kf->t_ns = frame_.t_ns;
+    kf->frame_index = frame_.index;
+    kf->cam_from_world = frame_.cam_from_world;
+    kf->features = frame_.features;
+    kf->descriptors = frame_.descriptors;
+    Keyframe* k = map_->AddKeyframe(std::move(kf), camera_.width, camera_.height);
+    const Rigid3d world_from_cam = k->cam_from_world.Inverse();
+    for (size_t i = 0; i < frame_.features.size(); ++i) {
+      const MapFeature& m = frame_.features[i];
+      Eigen::Vector3d p;
+      if (m.right_u < 0.0f || !camera_.Triangulate(m.u, m.v, m.right_u, &p)) continue;
+      MapPoint* point = map_->AddPoint(world_from_cam * p, k, static_cast<int>(i));
+      frame_.match_id[i] = point->id;
+      frame_.match_world[i] = point->position_world;
+      frame_.matched[i] = 1;
+    }
+    reference_kf_ = last_kf_ = k->id;
+    reference_pose_ = k->cam_from_world;
+    reference_tracked_ = k->NumPoints();
+    velocity_ = Rigid3d();
+    have_velocity_ = true;
+    inliers_ = reference_tracked_;
+    if (mapper_ != nullptr) mapper_->Enqueue(k->id);
+  }
+  ++stats_.keyframes_created;
+  return true;
+}
+
+int Tracker::ProjectSearch(const Eigen::Vector3d& p_world, const OrbDescriptor& d, int level_lo,
+                           int level_hi, float radius, bool ratio_test, int* distance) {
+  const Eigen::Vector3d p = frame_.cam_from_world * p_world;
+  Eigen::Vector3d uvr = Eigen::Vector3d::Zero();
+  if (!camera_.Project(p, &uvr, 0.05) || !camera_.InImage(uvr.x(), uvr.y())) return -1;
+  candidates_.clear();
+  frame_.grid.Query(static_cast<float>(uvr.x()), static_cast<float>(uvr.y()), radius, &candidates_);
+  int best = -1, best_d = 256, second_d = 256, best_level = -1, second_level = -1;
+  for (int idx : candidates_) {
+    const MapFeature& m = frame_.features[idx];
+    if (m.level < level_lo || m.level > level_hi) continue;
+    if (frame_.matched[idx]) continue;
+    if (std::abs(m.u - uvr.x()) > radius || std::abs(m.v - uvr.y()) > radius) continue;
+    if (m.right_u >= 0.0f && std::abs(m.right_u - uvr.z()) > radius) continue;
+    const int dist = DescriptorDistance(d, frame_.descriptors[idx]);
+    if (dist < best_d) {
+      second_d = best_d;
+      second_level = best_level;
+      best_d = dist;
+      best = idx;
+      best_level = m.level;
+    } else if (dist < second_d) {
+      second_d = dist;
+      second_level = m.level;
+    }
+  }
+  if (best < 0 || best_d > options_.max_hamming) return -1;
+  if (ratio_test && best_level == second_level && best_d > options_.ratio * second_d) return -1;
+  *distance = best_d;
+  return best;
+}
+
+int Tracker::MatchLastFrame(float radius) {
+  int count = 0;
+  for (size_t i = 0; i < last_frame_.features.size(); ++i) {
+    if (!last_frame_.matched[i]) continue;
+    const int level = last_frame_.features[i].level;
+    const float r = radius * map_->LevelScale(level);
+    int dist = 256;
+    const int idx = ProjectSearch(last_frame_.match_world[i], last_frame_.descriptors[i], level - 1,
+                                  level + 1, r, false, &dist);
+    if (idx < 0) continue;
+    frame_.matched[idx] = 1;
+    frame_.match_id[idx] = last_frame_.match_id[i];
+    frame_.match_world[idx] = last_frame_.match_world[i];
+    frame_.match_distance[idx] = dist;
+    ++count;
+  }
+  return count;
+}
+
+int Tracker::Optimize(PoseOptimizerResult* result) {
+  observations_.clear();
+  observation_feature_.clear();
+  for (size_t i = 0; i < frame_.features.size(); ++i) {
+    if (!frame_.matched[i]) continue;
+    const MapFeature& m = frame_.features[i];
+    PoseObservation o;
+    o.point_world = frame_.match_world[i];
+    o.pixel = Eigen::Vector2d(m.u, m.v);
+    o.right_u = m.right_u;
+    o.information = map_->LevelInformation(m.level);
+    observations_.push_back(o);
+    observation_feature_.push_back(static_cast<int>(i));
+  }
+  Rigid3d pose = frame_.cam_from_world;
+  *result = OptimizePose(camera_, observations_, &pose, &is_outlier_, options_.pose);
+  if (!result->valid) return 0;
+  frame_.cam_from_world = pose;
+  int map_inliers = 0;
+  for (size_t k = 0; k < observations_.size(); ++k) {
+    const int i = observation_feature_[k];
+    if (is_outlier_[k]) {
+      frame_.matched[i] = 0;
+      frame_.match_id[i] = kNoId;
+    } else if (frame_.match_id[i] != kNoId) {
+      ++map_inliers;
+    }
+  }
+  return map_inliers;
+}
+
+bool Tracker::TrackMotionModel() {
+  frame_.cam_from_world = velocity_ * last_pose_;
+  int n = MatchLastFrame(options_.motion_radius_px);
+  if (n < options_.min_matches_motion) {
+    std::fill(frame_.matched.begin(), frame_.matched.end(), 0);
+    std::fill(frame_.match_id.begin(), frame_.match_id.end(), kNoId);
+    n = MatchLastFrame(2.0f * options_.motion_radius_px);
+  }
+  if (n < options_.min_matches_motion) return false;
+  PoseOptimizerResult result;
+  const int map_inliers = Optimize(&result);
+  return result.valid && map_inliers >= 10;
+}
+
+int Tracker::MatchBruteForce(const Keyframe& kf, std::vector<int>* kf_features) {
+  kf_features->clear();
+  for (size_t j = 0; j < kf.point_ids.size(); ++j) {
+    if (kf.point_ids[j] != kNoId) kf_features->push_back(static_cast<int>(j));
+  }
+  int count = 0;
+  for (size_t i = 0; i < frame_.features.size(); ++i) {
+    if (frame_.matched[i]) continue;
+    int best = -1, best_d = 256, second_d = 256;
+    const int level = frame_.features[i].level;
+    for (int j : *kf_features) {
+      if (std::abs(kf.features[j].level - level) > 2) continue;
+      const int dist = DescriptorDistance(frame_.descriptors[i], kf.descriptors[j]);
+      if (dist < best_d) {
+        second_d = best_d;
+        best_d = dist;
+        best = j;
+      } else if (dist < second_d) {
+        second_d = dist;
+      }
+    }
+    if (best < 0 || best_d > options_.max_hamming_strict || best_d > 0.75f * second_d) continue;
+    const MapPoint* p = map_->point(kf.point_ids[best]);
+    if (p == nullptr) continue;
+    frame_.matched[i] = 1;
+    frame_.match_id[i] = p->id;
+    frame_.match_world[i] = p->position_world;
+    frame_.match_distance[i] = best_d;
+    ++count;
+  }
+  return count;
+}
+
+bool Tracker::TrackReference(const Rigid3d& start) {
+  frame_.cam_from_world = start;
+  std::fill(frame_.matched.begin(), frame_.matched.end(), 0);
+  std::fill(frame_.match_id.begin(), frame_.match_id.end(), kNoId);
+  int n = 0;
+  {
+    std::lock_guard lock(map_->mutex());
+    Keyframe* kf = map_->keyframe(reference_kf_);
+    if (kf == nullptr) kf = map_->keyframe(last_kf_);
+    if (kf == nullptr) return false;
+    for (size_t j = 0; j < kf->point_ids.size(); ++j) {
+      const MapPoint* p = kf->point_ids[j] == kNoId ? nullptr : map_->point(kf->point_ids[j]);
+      if (p == nullptr) continue;
+      const int level = kf->features[j].level;
+      int dist = 256;
+      const int idx =
+          ProjectSearch(p->position_world, kf->descriptors[j], level - 2, level + 2,
+                        options_.reference_radius_px * map_->LevelScale(level), true, &dist);
+      if (idx < 0) continue;
+      frame_.matched[idx] = 1;
+      frame_.match_id[idx] = p->id;
+      frame_.match_world[idx] = p->position_world;
+      ++n;
+    }
+    if (n < 15) {
+      std::fill(frame_.matched.begin(), frame_.matched.end(), 0);
+      std::fill(frame_.match_id.begin(), frame_.match_id.end(), kNoId);
+      n = MatchBruteForce(*kf, &candidates_);
+    }
+  }
+  if (n < 15) return false;
+  PoseOptimizerResult result;
+  const int map_inliers = Optimize(&result);
+  return result.valid && map_inliers >= 10;
+}
+
+bool Tracker::Relocalize() {
+  // Candidates: the reference keyframe, its covisible neighbours, and the keyframes whose
+  // centres lie nearest the last trusted pose (a linear scan, only while lost).
+  std::vector<KeyframeId> candidates;
+  {
+    std::lock_guard lock(map_->mutex());
+    if (Keyframe* ref = map_->keyframe(reference_kf_)) {
+      candidates.push_back(ref->id);
+      map_->BestCovisible(*ref, options_.relocalization_candidates / 2, &scratch_keyframes_);
+      for (Keyframe* k : scratch_keyframes_) candidates.push_back(k->id);
+    }
+    const Eigen::Vector3d centre = last_pose_.Inverse().translation();
+    std::vector<std::pair<double, KeyframeId>> by_distance;
+    for (const auto& [id, kf] : map_->keyframes()) {
+      by_distance.emplace_back((kf->Centre() - centre).squaredNorm(), id);
+    }
+    const size_t n = std::min<size_t>(by_distance.size(), options_.relocalization_candidates);
+    std::partial_sort(by_distance.begin(), by_distance.begin() + n, by_distance.end());
+    for (size_t i = 0; i < n; ++i) {
+      if (std::find(candidates.begin(), candidates.end(), by_distance[i].second) ==
+          candidates.end()) {
+        candidates.push_back(by_distance[i].second);
+      }
+    }
+  }
+  const cv::Matx33d k(camera_.fx, 0, camera_.cx, 0, camera_.fy, camera_.cy, 0, 0, 1);
+  for (KeyframeId id : candidates) {
+    std::fill(frame_.matched.begin(), frame_.matched.end(), 0);
+    std::fill(frame_.match_id.begin(), frame_.match_id.end(), kNoId);
+    int n = 0;
+    {
+      std::lock_guard lock(map_->mutex());
+      Keyframe* kf = map_->keyframe(id);
+      if (kf == nullptr) continue;
+      n = MatchBruteForce(*kf, &candidates_);
+    }
+    if (n < 15) continue;
+    std::vector<cv::Point3d> object;
+    std::vector<cv::Point2d> image;
+    std::vector<int> index;
+    for (size_t i = 0; i < frame_.features.size(); ++i) {
+      if (!frame_.matched[i]) continue;
+      object.emplace_back(frame_.match_world[i].x(), frame_.match_world[i].y(),
+                          frame_.match_world[i].z());
+      image.emplace_back(frame_.features[i].u, frame_.features[i].v);
+      index.push_back(static_cast<int>(i));
+    }
+    cv::Mat rvec, tvec;
+    std::vector<int> inliers;
+    if (!cv::solvePnPRansac(object, image, k, cv::noArray(), rvec, tvec, false, 200, 4.0f, 0.99,
+                            inliers, cv::SOLVEPNP_EPNP) ||
+        inliers.size() < 12) {
+      continue;
+    }
+    cv::Mat r;
+    cv::Rodrigues(rvec, r);
+    Eigen::Matrix3d rotation;
+    for (int a = 0; a < 3; ++a) {
+      for (int b = 0; b < 3; ++b) rotation(a, b) = r.at<double>(a, b);
+    }
+    frame_.cam_from_world = Rigid3d(
+        rotation, Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2)));
+    PoseOptimizerResult result;
+    if (Optimize(&result) < 15 || !result.valid) continue;
+    const KeyframeId saved = reference_kf_;
+    reference_kf_ = id;
+    if (TrackLocalMap(2.0f) && inliers_ >= options_.min_inliers_relocalized) return true;
+    reference_kf_ = saved;
+  }
+  return false;
+}
+
+void Tracker::UpdateLocalMap() {
+  // Keyframes sharing the frame's matched points, by count; then their best neighbours.
+  std::vector<std::pair<int, KeyframeId>> counts;
+  for (size_t i = 0; i < frame_.features.size(); ++i) {
+    if (!frame_.matched[i] || frame_.match_id[i] == kNoId) continue;
+    MapPoint* p = map_->point(frame_.match_id[i]);
+    if (p == nullptr) {
+      frame_.matched[i] = 0;
+      frame_.match_id[i] = kNoId;
+      continue;
+    }
+    p->last_frame_seen = frame_.index;  // already matched: not searched again
+    frame_.match_world[i] = p->position_world;
+    for (const auto& o : p->observations) {
+      auto it = std::find_if(counts.begin(), counts.end(),
+                             [&](const auto& c) { return c.second == o.first; });
+      if (it == counts.end()) {
+        counts.emplace_back(1, o.first);
+      } else {
+        ++it->first;
+      }
+    }
+  }
+  std::sort(counts.begin(), counts.end(), std::greater<>());
+  local_keyframes_.clear();
+  const size_t direct = std::min<size_t>(counts.size(), options_.max_local_keyframes * 3 / 4);
+  for (size_t i = 0; i < direct; ++i) local_keyframes_.push_back(counts[i].second);
+  if (!counts.empty()) reference_kf_ = counts.front().second;
+  if (local_keyframes_.empty() && map_->keyframe(reference_kf_) != nullptr) {
+    local_keyframes_.push_back(reference_kf_);
+  }
+  for (size_t i = 0;
+       i < direct && local_keyframes_.size() < static_cast<size_t>(options_.max_local_keyframes);
+       ++i) {
+    Keyframe* kf = map_->keyframe(counts[i].second);
+    if (kf == nullptr) continue;
+    map_->BestCovisible(*kf, 5, &scratch_keyframes_);
+    for (Keyframe* n : scratch_keyframes_) {
+      if (std::find(local_keyframes_.begin(), local_keyframes_.end(), n->id) ==
+          local_keyframes_.end()) {
+        local_keyframes_.push_back(n->id);
+        if (local_keyframes_.size() >= static_cast<size_t>(options_.max_local_keyframes)) break;
+      }
+    }
+  }
+  local_points_.clear();
+  for (KeyframeId id : local_keyframes_) {
+    Keyframe* kf = map_->keyframe(id);
+    if (kf == nullptr) continue;
+    for (PointId pid : kf->point_ids) {
+      if (pid == kNoId) continue;
+      MapPoint* p = map_->point(pid);
+      if (p == nullptr || p->last_frame_seen == frame_.index) continue;
+      p->last_frame_seen = frame_.index;
+      local_points_.push_back(LocalPoint{p->id, p->position_world, p->normal, p->min_distance_m,
+                                         p->max_distance_m, p->descriptor});
+      if (local_points_.size() >= static_cast<size_t>(options_.max_local_points)) return;
+    }
+  }
+}
+
+int Tracker::SearchLocalPoints(float radius_scale) {
+  const Rigid3d world_from_cam = frame_.cam_from_world.Inverse();
+  const Eigen::Vector3d centre = world_from_cam.translation();
+  const float log_scale = std::log(map_->options().scale_factor);
+  const int max_level = map_->options().num_levels - 1;
+  int count = 0;
+  candidates_.reserve(64);
+  visible_.clear();
+  for (const LocalPoint& lp : local_points_) {
+    const Eigen::Vector3d ray = lp.position - centre;
+    const double dist = ray.norm();
+    if (dist < 0.8 * lp.min_distance || dist > 1.2 * lp.max_distance) continue;
+    const double view_cos = ray.dot(lp.normal) / dist;
+    if (view_cos < 0.5) continue;
+    const Eigen::Vector3d p = frame_.cam_from_world * lp.position;
+    if (p.z() <= 0.05) continue;
+    Eigen::Vector3d uvr = Eigen::Vector3d::Zero();
+    camera_.Project(p, &uvr);
+    if (!camera_.InImage(uvr.x(), uvr.y())) continue;
+    visible_.push_back(lp.id);
+    int level = static_cast<int>(std::ceil(std::log(lp.max_distance / dist) / log_scale));
+    level = std::clamp(level, 0, max_level);
+    const float r = options_.local_radius_px * (view_cos > 0.998 ? 1.0f : 1.6f) *
+                    map_->LevelScale(level) * radius_scale;
+    int d = 256;
+    const int idx = ProjectSearch(lp.position, lp.descriptor, level - 1, level, r, true, &d);
+    if (idx < 0) continue;
+    frame_.matched[idx] = 1;
+    frame_.match_id[idx] = lp.id;
+    frame_.match_world[idx] = lp.position;
+    frame_.match_distance[idx] = d;
+    ++count;
+  }
+  return count;
+}
+
+bool Tracker::TrackLocalMap(float radius_scale) {
+  {
+    std::lock_guard lock(map_->mutex());
+    UpdateLocalMap();
+  }
+  SearchLocalPoints(radius_scale);
+  PoseOptimizerResult result;
+  const int map_inliers = Optimize(&result);
+  inliers_ = map_inliers;
+  {
+    std::lock_guard lock(map_->mutex());
+    for (PointId id : visible_) {
+      if (MapPoint* p = map_->point(id)) ++p->visible;
+    }
+    for (size_t i = 0; i < frame_.features.size(); ++i) {
+      if (!frame_.matched[i] || frame_.match_id[i] == kNoId) continue;
+      if (MapPoint* p = map_->point(frame_.match_id[i])) {
+        ++p->found;
+        p->last_frame_matched = frame_.index;
+      }
+    }
+    if (Keyframe* ref = map_->keyframe(reference_kf_)) {
+      reference_pose_ = ref->cam_from_world;
+      const int min_obs = map_->NumKeyframes() > 2 ? 2 : 1;
+      reference_tracked_ = 0;
+      for (PointId id : ref->point_ids) {
+        const MapPoint* p = id == kNoId ? nullptr : map_->point(id);
+        reference_tracked_ += p != nullptr && static_cast<int>(p->observations.size()) >= min_obs;
+      }
+    }
+  }
+  const int needed = frame_count_ - last_relocalization_frame_ < 3
+                         ? options_.min_inliers_relocalized
+                         : options_.min_inliers;
+  return result.valid && map_inliers >= needed;
+}
+
+bool Tracker::NeedKeyframe() const {
+  if (mapper_ != nullptr && mapper_->QueueSize() + 1 >= 3) return false;
+  const Rigid3d motion = frame_.cam_from_world * reference_pose_.Inverse();
+  if (motion.translation().norm() < options_.keyframe_min_translation_m &&
+      motion.AngleRad() < options_.keyframe_min_rotation_rad) {
+    return false;
+  }
+  int tracked_close = 0, untracked_close = 0;
+  for (size_t i = 0; i < frame_.features.size(); ++i) {
+    const MapFeature& m = frame_.features[i];
+    if (m.depth <= 0.0f || m.depth > options_.close_depth_m) continue;
+    if (frame_.matched[i] && frame_.match_id[i] != kNoId) {
+      ++tracked_close;
+    } else {
+      ++untracked_close;
+    }
+  }
+  const bool need_close = tracked_close < options_.keyframe_min_tracked_close &&
+                          untracked_close > options_.keyframe_min_untracked_close;
+  const bool few_tracked = inliers_ < options_.keyframe_tracked_ratio * reference_tracked_;
+  return (few_tracked || need_close) && inliers_ > 15;
+}
+
+void Tracker::CreateKeyframe() {
+  std::lock_guard lock(map_->mutex());
+  auto owned = std::make_unique<Keyframe>();
+  owned->t_ns = frame_.t_ns;
+  owned->frame_index = frame_.index;
+  owned->cam_from_world = frame_.cam_from_world;
+  owned->features = frame_.features;
+  owned->descriptors = frame_.descriptors;
+  owned->point_ids.assign(frame_.features.size(), kNoId);
+  for (size_t i = 0; i < frame_.features.size(); ++i) {
+    if (frame_.matched[i] && frame_.match_id[i] != kNoId &&
+        map_->point(frame_.match_id[i]) != nullptr) {
+      owned->point_ids[i] = frame_.match_id[i];
+    }
+  }
+  Keyframe* kf = map_->AddKeyframe(std::move(owned), camera_.width, camera_.height);
+  // New stereo points, closest first: all close ones, and at least new_points_per_keyframe.
+  std::vector<std::pair<float, int>> by_depth;
+  for (size_t i = 0; i < kf->features.size(); ++i) {
+    if (kf->features[i].right_u >= 0.0f && kf->point_ids[i] == kNoId) {
+      by_depth.emplace_back(kf->features[i].depth, static_cast<int>(i));
+    }
+  }
+  std::sort(by_depth.begin(), by_depth.end());
+  const Rigid3d world_from_cam = kf->cam_from_world.Inverse();
+  int created = 0;
+  for (const auto& [depth, i] : by_depth) {
+    if (depth > options_.close_depth_m && created >= options_.new_points_per_keyframe) break;
+    const MapFeature& m = kf->features[i];
+    Eigen::Vector3d p;
+    if (!camera_.Triangulate(m.u, m.v, m.right_u, &p)) continue;
+    MapPoint* point = map_->AddPoint(world_from_cam * p, kf, i);
+    frame_.matched[i] = 1;
+    frame_.match_id[i] = point->id;
+    frame_.match_world[i] = point->position_world;
+    ++created;
+  }
+  reference_kf_ = last_kf_ = kf->id;
+  reference_pose_ = kf->cam_from_world;
+  reference_tracked_ = kf->NumPoints();
+  ++stats_.keyframes_created;
+  if (mapper_ != nullptr) mapper_->Enqueue(kf->id);
+}
+
+void Tracker::PrepareLastFrame() {
+  // Close stereo features without a map point become temporary points for the next frame's
+  // motion-model search (visual odometry through sparse map regions, as ORB-SLAM does).
+  const Rigid3d world_from_cam = frame_.cam_from_world.Inverse();
+  for (size_t i = 0; i < frame_.features.size(); ++i) {
+    if (frame_.matched[i]) continue;
+    const MapFeature& m = frame_.features[i];
+    if (m.right_u < 0.0f || m.depth > options_.close_depth_m) continue;
+    Eigen::Vector3d p;
+    if (!camera_.Triangulate(m.u, m.v, m.right_u, &p)) continue;
+    frame_.matched[i] = 1;
+    frame_.match_id[i] = kNoId;
+    frame_.match_world[i] = world_from_cam * p;
+  }
+  std::swap(frame_, last_frame_);
+}
+
+}  // namespace fathom

@@ -1,0 +1,148 @@
+// Tracker: per-frame stereo tracking against the local map, keyframe decisions, recovery.
+#pragma once
+
+#include "slam/base/rigid3.h"
+#include "slam/feature/stereo_matcher.h"
+#include "slam/map/feature_grid.h"
+#include "slam/map/map.h"
+#include "slam/optimize/pose_optimizer.h"
+#include "slam/optimize/stereo_projection.h"
+#include "slam/track/local_mapper.h"
+#include "slam/track/publisher.h"
+
+#include <cstdint>
+#include <vector>
+
+namespace fathom {
+
+struct TrackerOptions {
+  int min_init_stereo = 100;          // stereo matches needed to start the map
+  double close_depth_m = 10.0;        // "close" points (depth trusted): ORB-SLAM's 40·baseline
+  float motion_radius_px = 7.0f;      // search around the constant-velocity prediction, × scale
+  float local_radius_px = 2.5f;       // search for local-map points, × scale (×1.6 head-on)
+  float reference_radius_px = 20.0f;  // fallback: around the last pose, × scale
+  int max_hamming = 100;              // acceptance for projection matches
+  int max_hamming_strict = 60;        // for brute-force (fallback, relocalisation)
+  float ratio = 0.8f;                 // best/second best in local-map search
+  int min_matches_motion = 20;        // below this the motion-model search widens
+  int min_inliers = 30;               // below this the frame is not trusted
+  int min_inliers_relocalized = 50;
+  int max_local_keyframes = 20;  // bounds of the local map (cost independent of map size)
+  int max_local_points = 6000;
+  // Keyframe policy (ORB-SLAM's stereo criteria, without the elapsed-time rule).
+  float keyframe_tracked_ratio = 0.75f;  // of the reference keyframe's tracked points
+  int keyframe_min_tracked_close = 100;
+  int keyframe_min_untracked_close = 70;
+  // A keyframe also needs the rig to have moved from the reference: a rig standing still adds
+  // none, whatever the flicker of its features.
+  double keyframe_min_translation_m = 0.02;
+  double keyframe_min_rotation_rad = 0.02;
+  int new_points_per_keyframe = 100;  // stereo points created at least (closest first)
+  int relocalization_candidates = 8;
+  PoseOptimizerOptions pose;
+};
+
+// Timings of the last frame (milliseconds) and counters, for stats.json.
+struct TrackerStats {
+  float track_ms = 0.0f;
+  int64_t frames = 0;
+  int64_t frames_tracked = 0;
+  int64_t times_lost = 0;
+  int64_t relocalizations = 0;
+  int64_t keyframes_created = 0;
+  int64_t reference_fallbacks = 0;
+};
+
+// Tracks one stereo camera; call Track from one thread (the tracking thread). It reads and
+// writes the map under the map's mutex, briefly, and hands keyframes to `mapper`.
+class Tracker {
+ public:
+  Tracker(const StereoIntrinsics& camera, double cx_offset_px, Map* map, LocalMapper* mapper,
+          SlamPublisher* publisher, const TrackerOptions& options = {});
+
+  // Sets the pose the first keyframe gets (default identity): cam_from_world of the first
+  // rectified left camera.
+  void SetInitialPose(const Rigid3d& cam_from_world) { initial_pose_ = cam_from_world; }
+
+  // One rectified stereo frame's features. Returns the report (also published).
+  FrameReport Track(const StereoFeatures& features, int64_t t_ns);
+
+  TrackingState state() const { return state_; }
+  const TrackerStats& stats() const { return stats_; }
+  // The last trusted pose (left rectified camera).
+  const Rigid3d& last_pose() const { return last_pose_; }
+
+ private:
+  struct Frame {
+    int64_t index = 0;
+    int64_t t_ns = 0;
+    Rigid3d cam_from_world;
+    std::vector<MapFeature> features;
+    std::vector<OrbDescriptor> descriptors;
+    std::vector<PointId> match_id;  // kNoId: unmatched or a temporary stereo point
+    std::vector<Eigen::Vector3d> match_world;
+    std::vector<uint8_t> matched;  // 1 when match_world is valid
+    std::vector<int> match_distance;
+    FeatureGrid grid;
+    void Reset(size_t n);
+  };
+  // A local-map point as the tracker copies it from the map under the lock.
+  struct LocalPoint {
+    PointId id;
+    Eigen::Vector3d position;
+    Eigen::Vector3d normal;
+    float min_distance, max_distance;
+    OrbDescriptor descriptor;
+  };
+
+  void BuildFrame(const StereoFeatures& features, int64_t t_ns);
+  bool Initialize();
+  bool TrackMotionModel();
+  bool TrackReference(const Rigid3d& start);
+  bool Relocalize();
+  bool TrackLocalMap(float radius_scale);
+  int MatchLastFrame(float radius);
+  int MatchBruteForce(const Keyframe& kf, std::vector<int>* kf_features);
+  void UpdateLocalMap();
+  int SearchLocalPoints(float radius_scale);
+  int Optimize(PoseOptimizerResult* result);
+  bool NeedKeyframe() const;
+  void CreateKeyframe();
+  void PrepareLastFrame();
+  int ProjectSearch(const Eigen::Vector3d& p_world, const OrbDescriptor& d, int pred_level_lo,
+                    int pred_level_hi, float radius, bool ratio_test, int* distance);
+
+  StereoIntrinsics camera_;
+  double cx_offset_px_;
+  Map* map_;
+  LocalMapper* mapper_;
+  SlamPublisher* publisher_;
+  TrackerOptions options_;
+
+  TrackingState state_ = TrackingState::kNotInitialized;
+  Rigid3d initial_pose_;
+  Frame frame_, last_frame_;
+  Rigid3d last_pose_;
+  Rigid3d velocity_;  // cam_from_world(k) · world_from_cam(k−1)
+  bool have_velocity_ = false;
+  KeyframeId reference_kf_ = kNoId;
+  KeyframeId last_kf_ = kNoId;
+  Rigid3d reference_pose_;     // pose of the reference keyframe when last read
+  int reference_tracked_ = 0;  // tracked points of the reference keyframe when it was made
+  int64_t frame_count_ = 0;
+  int64_t last_relocalization_frame_ = -1000;
+  int inliers_ = 0;
+
+  std::vector<LocalPoint> local_points_;
+  std::vector<KeyframeId> local_keyframes_;
+  std::vector<PoseObservation> observations_;
+  std::vector<int> observation_feature_;
+  std::vector<uint8_t> is_outlier_;
+  std::vector<int> candidates_;
+  std::vector<PointId> visible_;  // local points predicted in view this frame
+  std::vector<TrackedPoint> tracked_points_;
+  std::vector<Keyframe*> scratch_keyframes_;
+  TrackerStats stats_;
+};
+
+}  // namespace fathom
