@@ -1,0 +1,218 @@
+// Tests of the survey writer: round trip, colour images, bounded queue, disk full (injected and
+// through RLIMIT_FSIZE), and the tolerant reader.
+#include "firmware/survey/survey_writer.h"
+
+#include "firmware/survey/synthetic_survey.h"
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+#include <signal.h>
+#include <sys/resource.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <filesystem>
+#include <fstream>
+
+namespace fathom {
+namespace {
+
+namespace fs = std::filesystem;
+
+std::string FreshDir(const std::string& name) {
+  const std::string dir = testing::TempDir() + "/fathom_survey_writer_" + name;
+  fs::remove_all(dir);
+  return dir;
+}
+
+RigCalibration TestRig(int w = 64, int h = 48) {
+  RigCalibration rig;
+  for (int i = 0; i < 2; ++i) rig.cameras[i] = CameraModel::Pinhole(w, h, 60, 60, w / 2.0, h / 2.0);
+  rig.cam1_from_cam0 = Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(-0.2, 0, 0));
+  return rig;
+}
+
+TEST(SurveyWriterTest, SyntheticSurveyRoundTrips) {
+  const std::string dir = FreshDir("roundtrip");
+  SyntheticSurveyOptions options;
+  options.format = PixelFormat::kBgr8;
+  SyntheticSurveyTruth truth;
+  std::string error;
+  ASSERT_TRUE(WriteSyntheticSurvey(dir, options, &truth, &error)) << error;
+
+  Survey survey;
+  SurveyReadReport report;
+  ASSERT_TRUE(ReadSurvey(dir, &survey, &report, &error)) << error;
+  EXPECT_EQ(report.torn_lines, 0);
+  EXPECT_EQ(report.bad_lines, 0);
+  ASSERT_EQ(survey.images.size(), truth.world_from_cam0.size());
+  EXPECT_EQ(survey.trajectory.size(), truth.world_from_cam0.size() * options.frames_per_pair);
+  EXPECT_EQ(survey.points.size(), truth.points.size());
+  EXPECT_FALSE(survey.observations.empty());
+  for (size_t i = 0; i < survey.images.size(); ++i) {
+    const ImageRow& row = survey.images[i];
+    EXPECT_LT((row.world_from_cam0.translation() - truth.world_from_cam0[i].translation()).norm(),
+              1e-8);
+    // The right camera's pose is the left's composed with the calibration.
+    const Rigid3d cam1_from_cam0 = row.world_from_cam1.Inverse() * row.world_from_cam0;
+    EXPECT_LT((cam1_from_cam0.translation() - Eigen::Vector3d(-0.25, 0, 0)).norm(), 1e-8);
+    const cv::Mat left = cv::imread(dir + "/" + row.left_image, cv::IMREAD_UNCHANGED);
+    ASSERT_FALSE(left.empty()) << row.left_image;
+    EXPECT_EQ(left.cols, options.width);
+    EXPECT_EQ(left.channels(), 3);  // colour stays colour
+    EXPECT_TRUE(fs::exists(dir + "/" + row.right_image));
+  }
+  EXPECT_LT(std::abs(survey.rig.BaselineM() - 0.25), 1e-12);
+  std::string json;
+  ASSERT_TRUE(ReadTextFile(dir + "/survey.json", &json));
+  EXPECT_NE(json.find("\"closed\": true"), std::string::npos);
+  EXPECT_NE(json.find("\"pairs_saved\": 6"), std::string::npos);
+  // No temporary files are left behind.
+  for (const auto& entry : fs::recursive_directory_iterator(dir)) {
+    EXPECT_NE(entry.path().extension(), ".tmp") << entry.path();
+  }
+}
+
+TEST(SurveyWriterTest, FullQueueDropsInsteadOfBlocking) {
+  const std::string dir = FreshDir("queue");
+  SurveyWriterOptions options;
+  options.pair_slots = 1;
+  options.png_compression = 9;  // slow on purpose
+  SurveyWriter writer(options);
+  SurveyInfo info;
+  info.rig = TestRig(1280, 1024);
+  std::string error;
+  ASSERT_TRUE(writer.Open(dir, info, &error)) << error;
+  cv::Mat noise(1024, 1280, CV_8UC1);
+  cv::randu(noise, 0, 255);
+  const Image image = Image::FromMat(noise, PixelFormat::kMono8);
+  int accepted = 0;
+  constexpr int kPairs = 40;
+  for (int i = 0; i < kPairs; ++i) {
+    ImageRow row;
+    row.t_ns = i;
+    accepted += writer.SavePair(image, image, row);
+  }
+  writer.Close();
+  const SurveyWriterStatus status = writer.status();
+  EXPECT_LT(accepted, kPairs);
+  EXPECT_EQ(status.pairs_written + status.pairs_dropped, static_cast<uint64_t>(kPairs));
+  EXPECT_EQ(status.pairs_written, static_cast<uint64_t>(accepted));
+}
+
+TEST(SurveyWriterTest, InjectedDiskFullStopsSavingWithAWarning) {
+  const std::string dir = FreshDir("diskfull");
+  SurveyWriterOptions options;
+  options.fail_after_bytes = 60'000;
+  SurveyWriter writer(options);
+  SurveyInfo info;
+  info.rig = TestRig(320, 240);
+  std::string error;
+  ASSERT_TRUE(writer.Open(dir, info, &error)) << error;
+  cv::Mat noise(240, 320, CV_8UC1);
+  cv::randu(noise, 0, 255);  // ≈ 77 kB a PNG: the first pair already overflows
+  const Image image = Image::FromMat(noise, PixelFormat::kMono8);
+  for (int i = 0; i < 200 && !writer.status().saving_stopped; ++i) {
+    TrajectoryRow frame;
+    frame.t_ns = i;
+    writer.AddFrame(frame);
+    ImageRow row;
+    row.t_ns = i;
+    writer.SavePair(image, image, row);
+    usleep(2000);
+  }
+  SurveyWriterStatus status = writer.status();
+  ASSERT_TRUE(status.saving_stopped);
+  EXPECT_NE(status.warning.find("No space left on device"), std::string::npos) << status.warning;
+  EXPECT_NE(status.warning.find("saving stopped, tracking continues"), std::string::npos);
+  // Calls still return at once.
+  TrajectoryRow frame;
+  EXPECT_FALSE(writer.AddFrame(frame));
+  EXPECT_FALSE(writer.SavePair(image, image, ImageRow{}));
+  writer.Close();
+  Survey survey;
+  ASSERT_TRUE(ReadSurvey(dir, &survey, nullptr, &error)) << error;
+  for (const ImageRow& row : survey.images) EXPECT_TRUE(fs::exists(dir + "/" + row.left_image));
+  // The disk stays full, so the final survey.json could not replace the first one; the first
+  // one is still whole.
+  std::string json;
+  ASSERT_TRUE(ReadTextFile(dir + "/survey.json", &json));
+  EXPECT_TRUE(nlohmann::json::accept(json));
+}
+
+// A real write failure: RLIMIT_FSIZE (with SIGXFSZ ignored) makes write() fail with EFBIG.
+TEST(SurveyWriterTest, FileSizeLimitStopsSaving) {
+  const std::string dir = FreshDir("rlimit");
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    signal(SIGXFSZ, SIG_IGN);
+    rlimit limit{30'000, 30'000};
+    setrlimit(RLIMIT_FSIZE, &limit);
+    SurveyWriter writer;
+    SurveyInfo info;
+    info.rig = TestRig(320, 240);
+    std::string error;
+    if (!writer.Open(dir, info, &error)) _exit(2);
+    cv::Mat noise(240, 320, CV_8UC1);
+    cv::randu(noise, 0, 255);
+    const Image image = Image::FromMat(noise, PixelFormat::kMono8);
+    for (int i = 0; i < 100 && !writer.status().saving_stopped; ++i) {
+      ImageRow row;
+      row.t_ns = i;
+      writer.SavePair(image, image, row);
+      usleep(5000);
+    }
+    const SurveyWriterStatus status = writer.status();
+    writer.Close();
+    _exit(status.saving_stopped && status.warning.find("File too large") != std::string::npos ? 0
+                                                                                              : 3);
+  }
+  int wstatus = 0;
+  ASSERT_EQ(waitpid(pid, &wstatus, 0), pid);
+  ASSERT_TRUE(WIFEXITED(wstatus));
+  EXPECT_EQ(WEXITSTATUS(wstatus), 0);
+  Survey survey;
+  std::string error;
+  EXPECT_TRUE(ReadSurvey(dir, &survey, nullptr, &error)) << error;
+}
+
+TEST(SurveyFormatTest, ReaderSkipsATornLastLineAndNamesBadFields) {
+  const std::string dir = FreshDir("torn");
+  SyntheticSurveyTruth truth;
+  std::string error;
+  SyntheticSurveyOptions options;
+  options.pairs = 3;
+  ASSERT_TRUE(WriteSyntheticSurvey(dir, options, &truth, &error)) << error;
+  {
+    std::ofstream out(dir + "/images.csv", std::ios::app);
+    out << "999,images/left/999.png,images/ri";  // torn
+  }
+  Survey survey;
+  SurveyReadReport report;
+  ASSERT_TRUE(ReadSurvey(dir, &survey, &report, &error)) << error;
+  EXPECT_EQ(survey.images.size(), 3u);
+  EXPECT_EQ(report.torn_lines, 1);
+
+  TrajectoryRow row;
+  EXPECT_FALSE(ParseTrajectoryRow("1,0,0,0,0,0,0,1,flying,1,1,1,1,1,1,1,0", &row, &error));
+  EXPECT_NE(error.find("state"), std::string::npos) << error;
+  EXPECT_FALSE(ParseTrajectoryRow("1,0,0,0,0,0,0,2,tracking,1,1,1,1,1,1,1,0", &row, &error));
+  EXPECT_NE(error.find("unit quaternion"), std::string::npos) << error;
+  std::string line;
+  TrajectoryRow in;
+  in.t_ns = 123456789012;
+  in.world_from_cam0 = Rigid3d(ExpSo3(Eigen::Vector3d(0.1, 0.2, 0.3)), Eigen::Vector3d(1, 2, 3));
+  in.saved = true;
+  in.median_gsd_m = 0.0015;
+  FormatTrajectoryRow(in, &line);
+  line.pop_back();
+  ASSERT_TRUE(ParseTrajectoryRow(line, &row, &error)) << error;
+  EXPECT_EQ(row.t_ns, in.t_ns);
+  EXPECT_TRUE(row.saved);
+  EXPECT_NEAR(row.median_gsd_m, 0.0015, 1e-12);
+  EXPECT_LT((row.world_from_cam0.translation() - in.world_from_cam0.translation()).norm(), 1e-8);
+}
+
+}  // namespace
+}  // namespace fathom
