@@ -1,0 +1,28 @@
+// Checks a survey folder and repairs what it can (torn lines, missing images, lost rows).
+#pragma once
+
+#include <string>
+#include <vector>
+
+namespace fathom {
+
+struct SurveyCheckReport {
+  std::vector<std::string> problems;  // found (and, with repair, not fixed)
+  std::vector<std::string> repairs;   // what was fixed
+  int pairs = 0;                      // rows in images.csv afterwards
+  int frames = 0;                     // rows in trajectory.csv afterwards
+  bool ok() const { return problems.empty(); }
+};
+
+// Verifies `dir`: survey.json parses and is closed, calibration.yaml reads, every CSV has its
+// header and whole lines, every images.csv row's two images exist, no temporary files, the
+// trajectory's saved flags agree with images.csv, sparse.ply parses. With `repair`: truncates
+// torn last lines, drops unparsable rows and rows whose images are missing, removes temporary
+// files, rebuilds images.csv rows for image pairs on disk that trajectory.csv has a pose for,
+// fixes saved flags, rebuilds trajectory.tum from trajectory.csv, calibration.yaml from
+// survey.json's snapshot, and marks an interrupted survey.json closed. Files are rewritten by
+// write-then-rename. False (with `error`) only when the folder cannot be read at all.
+bool CheckSurvey(const std::string& dir, bool repair, SurveyCheckReport* report,
+                 std::string* error);
+
+}  // namespace fathom
