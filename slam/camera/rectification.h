@@ -67,8 +67,9 @@ class StereoRectifier {
 
   // Remaps camera `i`'s raw image (8-bit, 1 or 3 channels, the calibrated size) into
   // `rectified`, bilinear; pixels that see nothing are 0. Reuses `rectified`'s buffer when it
-  // already has the right size and type.
-  void Rectify(int i, const cv::Mat& raw, cv::Mat* rectified,
+  // already has the right size and type. False (and `rectified` untouched) when `raw` is not
+  // 8-bit or not the calibrated size.
+  bool Rectify(int i, const cv::Mat& raw, cv::Mat* rectified,
                RectifiedResolution resolution = RectifiedResolution::kTracking) const;
   // A raw pixel of camera `i` in rectified coordinates; false when it cannot be undistorted.
   bool RectifyPoint(int i, const Eigen::Vector2d& raw_pixel, Eigen::Vector2d* rectified_pixel,

@@ -30,6 +30,45 @@ int PatchSum(const uint8_t* a, int stride, int w) {
   return sum;
 }
 
+struct SadFit {
+  bool ok = false;
+  float offset = 0.0f;  // sub-pixel position of the minimum relative to `right`
+  int sad = 0;
+};
+
+// Slides the (2w+1)² patch around `left` over `right` + [−search, search] (same stride) and fits
+// a parabola through the minimum and its neighbours. Fails for a minimum on the search edge or a
+// fit that leaves the ±1 pixel bracket.
+SadFit FitSad(const uint8_t* left, const uint8_t* right, int stride, int w, int search,
+              int* sad_values) {
+  SadFit fit;
+  const int area = (2 * w + 1) * (2 * w + 1);
+  const int mean_l = (PatchSum(left, stride, w) + area / 2) / area;
+  int best_sad = INT_MAX, best_inc = 0;
+  for (int inc = -search; inc <= search; ++inc) {
+    const uint8_t* pr = right + inc;
+    const int mean_r = (PatchSum(pr, stride, w) + area / 2) / area;
+    const int sad = PatchSad(left, pr, stride, w, mean_l, mean_r);
+    sad_values[inc + search] = sad;
+    if (sad < best_sad) {
+      best_sad = sad;
+      best_inc = inc;
+    }
+  }
+  if (best_inc == -search || best_inc == search) return fit;
+  const float d1 = static_cast<float>(sad_values[best_inc + search - 1]);
+  const float d2 = static_cast<float>(sad_values[best_inc + search]);
+  const float d3 = static_cast<float>(sad_values[best_inc + search + 1]);
+  const float denominator = 2.0f * (d1 + d3 - 2.0f * d2);
+  if (denominator <= 0.0f) return fit;
+  const float delta = (d1 - d3) / denominator;
+  if (delta < -1.0f || delta > 1.0f) return fit;
+  fit.ok = true;
+  fit.offset = static_cast<float>(best_inc) + delta;
+  fit.sad = best_sad;
+  return fit;
+}
+
 float Median(std::vector<float>* values) {
   if (values->empty()) return 0.0f;
   const size_t mid = values->size() / 2;
@@ -88,7 +127,7 @@ void StereoMatcher::Match(StereoFeatures* frame) {
   sad_.assign(n, -1.0f);
   std::vector<float>& sad_of = sad_;
   int accepted = 0;
-  int sad_values[64];
+  int sad_values[128];
   for (int i = 0; i < n; ++i) {
     const Keypoint& kl = left.keypoints[i];
     const int row = static_cast<int>(std::lround(kl.y));
@@ -129,33 +168,29 @@ void StereoMatcher::Match(StereoFeatures* frame) {
       continue;
     }
     const int stride_l = static_cast<int>(image_l.step[0]);
-    const int stride_r = static_cast<int>(image_r.step[0]);
-    if (stride_l != stride_r) continue;  // both pyramids come from the same-size images
-    const uint8_t* pl = image_l.ptr<uint8_t>(yl) + xl;
-    const uint8_t* pr_row = image_r.ptr<uint8_t>(yl);
-    const int area = (2 * w + 1) * (2 * w + 1);
-    const int mean_l = (PatchSum(pl, stride_l, w) + area / 2) / area;
-    int best_sad = INT_MAX, best_inc = 0;
-    for (int inc = -search; inc <= search; ++inc) {
-      const uint8_t* pr = pr_row + xr0 + inc;
-      const int mean_r = (PatchSum(pr, stride_r, w) + area / 2) / area;
-      const int sad = PatchSad(pl, pr, stride_l, w, mean_l, mean_r);
-      sad_values[inc + search] = sad;
-      if (sad < best_sad) {
-        best_sad = sad;
-        best_inc = inc;
+    if (stride_l != static_cast<int>(image_r.step[0])) continue;  // same-size pyramids only
+    const SadFit fit = FitSad(image_l.ptr<uint8_t>(yl) + xl, image_r.ptr<uint8_t>(yl) + xr0,
+                              stride_l, w, search, sad_values);
+    if (!fit.ok) continue;
+    float x_right = (static_cast<float>(xr0) + fit.offset + 0.5f) * scale - 0.5f;
+    // Keypoints of coarse levels: refine once more on level 0, where a level pixel's error
+    // would be scale_factor^level times smaller.
+    if (kl.level > 0 && options_.refine_on_level0) {
+      const cv::Mat& full_l = left.pyramid.level(0);
+      const cv::Mat& full_r = right.pyramid.level(0);
+      const int x0 = static_cast<int>(std::lround(kl.x));
+      const int y0 = static_cast<int>(std::lround(kl.y));
+      const float predicted = static_cast<float>(x0) - (kl.x - x_right);
+      const int center = static_cast<int>(std::lround(predicted));
+      const int search0 = static_cast<int>(std::ceil(scale)) + 1;
+      if (y0 - w >= 0 && y0 + w < full_l.rows && x0 - w >= 0 && x0 + w < full_l.cols &&
+          center - search0 - w >= 0 && center + search0 + w < full_r.cols) {
+        const SadFit fine = FitSad(full_l.ptr<uint8_t>(y0) + x0, full_r.ptr<uint8_t>(y0) + center,
+                                   static_cast<int>(full_l.step[0]), w, search0, sad_values);
+        if (fine.ok) x_right = kl.x - (static_cast<float>(x0) - (center + fine.offset));
       }
     }
-    // A minimum on the edge of the search is no minimum.
-    if (best_inc == -search || best_inc == search) continue;
-    const float d1 = static_cast<float>(sad_values[best_inc + search - 1]);
-    const float d2 = static_cast<float>(sad_values[best_inc + search]);
-    const float d3 = static_cast<float>(sad_values[best_inc + search + 1]);
-    const float denominator = 2.0f * (d1 + d3 - 2.0f * d2);
-    if (denominator <= 0.0f) continue;
-    const float delta = (d1 - d3) / denominator;
-    if (delta < -1.0f || delta > 1.0f) continue;
-    const float x_right = (static_cast<float>(xr0 + best_inc) + delta + 0.5f) * scale - 0.5f;
+    const int best_sad = fit.sad;
     const double disparity = kl.x - x_right - geometry_.cx_offset_px;
     if (disparity <= 0.0 || disparity < min_disparity || disparity > max_disparity) continue;
     frame->right_x[i] = x_right;

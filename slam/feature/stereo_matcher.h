@@ -24,14 +24,15 @@ struct StereoGeometry {
 };
 
 struct StereoMatcherOptions {
-  double min_depth_m = 0.2;     // nearest depth searched (largest disparity)
-  double max_depth_m = 0.0;     // farthest depth searched; 0 = infinity (disparity ≥ 0)
-  int max_hamming = 75;         // accept a descriptor match only at or below this distance
-  float ratio = 1.0f;           // best/second-best Hamming ratio test; 1 = off
-  float row_band_px = 2.0f;     // row tolerance at level 0, scaled by the keypoint's level scale
-  int sad_half_window = 5;      // SAD patch is (2w+1)², at the keypoint's level
-  int sad_search_px = 5;        // SAD search ± this many level pixels around the descriptor match
-  float outlier_factor = 2.1f;  // reject matches whose SAD exceeds factor × median SAD
+  double min_depth_m = 0.2;      // nearest depth searched (largest disparity)
+  double max_depth_m = 0.0;      // farthest depth searched; 0 = infinity (disparity ≥ 0)
+  int max_hamming = 75;          // accept a descriptor match only at or below this distance
+  float ratio = 1.0f;            // best/second-best Hamming ratio test; 1 = off
+  float row_band_px = 2.0f;      // row tolerance at level 0, scaled by the keypoint's level scale
+  int sad_half_window = 5;       // SAD patch is (2w+1)², at the keypoint's level
+  int sad_search_px = 5;         // SAD search ± this many level pixels around the descriptor match
+  bool refine_on_level0 = true;  // refine coarse-level matches again on the full-size images
+  float outlier_factor = 2.1f;   // reject matches whose SAD exceeds factor × median SAD
 };
 
 // The stereo features of one rectified pair. Per-left-keypoint vectors have left.size() entries.
