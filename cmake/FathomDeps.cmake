@@ -6,6 +6,7 @@ find_package(spdlog REQUIRED)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
+find_package(ZLIB REQUIRED)  # tests/frontend reads .npz fixtures
 # Boost.Beast/Asio (header-only in 1.74) for the web server.
 find_package(Boost 1.74 REQUIRED)
 find_package(PkgConfig REQUIRED)
