@@ -1,0 +1,243 @@
+// The Aravis StereoSource against two Aravis GigE Vision fake cameras over loopback: lossless
+// pairs with settings changes, packet loss, a camera killed and restarted, bad configuration.
+#include "drivers/camera/aravis/aravis_source.h"
+#include "drivers/camera/aravis/fake_gige_rig.h"
+#include "drivers/camera/stereo_source.h"
+
+#include <gtest/gtest.h>
+
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <memory>
+
+namespace fathom {
+namespace {
+
+using std::chrono::milliseconds;
+
+class AravisCaptureTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    std::string why;
+    for (const char* address : {"127.0.0.1", "127.0.0.2"}) {
+      if (!FakeGigeRig::EnsureLoopbackAddress(address, &why)) {
+        std::fprintf(stderr, "skipped: %s\n", why.c_str());
+        std::exit(77);
+      }
+    }
+  }
+
+  void SetUp() override {
+    std::string why;
+    ASSERT_TRUE(rig_.Start(&why)) << why;
+  }
+
+  StereoSourceOptions Options() const {
+    StereoSourceOptions o;
+    o.left_id = rig_.serial(0);    // by serial
+    o.right_id = rig_.address(1);  // by address
+    o.pixel_format = PixelFormat::kBayerRG8;
+    o.width = 320;
+    o.height = 240;
+    o.rate_hz = 0.0;  // as fast as the fakes go
+    o.exposure_us = 2000.0;
+    o.gain_db = 0.0;
+    o.timeout_ms = 2000;
+    return o;
+  }
+
+  FakeGigeRig rig_;
+};
+
+TEST_F(AravisCaptureTest, FiveHundredPairsCompleteCorrectlyPairedWithSettingsFromTheNextPair) {
+  auto source = NewAravisStereoSource();
+  CaptureStatus status = source->Open(Options());
+  ASSERT_TRUE(status.ok()) << status.message;
+  const auto cameras = source->cameras();
+  EXPECT_EQ(cameras[0].serial, "FTM-L0");
+  EXPECT_EQ(cameras[1].serial, "FTM-R1");
+  EXPECT_EQ(cameras[1].address, "127.0.0.2");
+  EXPECT_EQ(cameras[0].transport, "GigE Vision");
+  EXPECT_EQ(cameras[0].width, 320);
+  EXPECT_EQ(cameras[0].pixel_format, PixelFormat::kBayerRG8);
+  EXPECT_GT(cameras[0].packet_size, 0);
+  ASSERT_TRUE(source->Start().ok());
+
+  constexpr int kPairs = 500;
+  // Pairs between a request and the first pair with the new setting: the queue (3) and the
+  // trigger already in flight were taken before it.
+  constexpr int kMaxLag = 5;
+  int exposure_requested_at = -1, exposure_seen_at = -1;
+  int gain_requested_at = -1, gain_seen_at = -1;
+  uint64_t last_sequence = 0;
+  uint64_t last_count = 0;
+  int got = 0;
+  while (got < kPairs) {
+    StereoFrame frame;
+    status = source->NextPair(milliseconds(2000), &frame);
+    ASSERT_TRUE(status.ok()) << CaptureErrorName(status.code) << " " << status.message << " after "
+                             << got << " pairs";
+    FakeFrameStamp left, right;
+    ASSERT_TRUE(ReadFakeFrameStamp(frame.left, &left));
+    ASSERT_TRUE(ReadFakeFrameStamp(frame.right, &right));
+    EXPECT_EQ(left.camera, 0u);
+    EXPECT_EQ(right.camera, 1u);
+    // Correct pairing: both fakes fill once per trigger, so the nth frames belong together.
+    ASSERT_EQ(left.count, right.count) << "mis-paired at pair " << got;
+    if (got > 0) {
+      EXPECT_EQ(left.count, last_count + 1) << "a frame went missing at pair " << got;
+      EXPECT_GT(frame.sequence, last_sequence);
+    }
+    last_count = left.count;
+    last_sequence = frame.sequence;
+    // A pair never mixes settings, and records what it was taken with.
+    EXPECT_EQ(left.exposure_us, right.exposure_us);
+    EXPECT_EQ(left.gain_raw, right.gain_raw);
+    EXPECT_EQ(left.exposure_us, static_cast<uint32_t>(std::lround(frame.exposure_us)))
+        << "pair " << got;
+    EXPECT_EQ(frame.left.width(), 320);
+    EXPECT_EQ(frame.format(), PixelFormat::kBayerRG8);
+
+    if (got == 100) {
+      source->SetExposure(4000.0);
+      exposure_requested_at = got;
+    }
+    if (exposure_seen_at < 0 && left.exposure_us == 4000) exposure_seen_at = got;
+    if (got == 300) {
+      source->SetGain(5.0);
+      gain_requested_at = got;
+    }
+    if (gain_seen_at < 0 && frame.gain_db == 5.0) {
+      gain_seen_at = got;
+      EXPECT_NE(left.gain_raw, 0u) << "GainRaw should follow the gain";
+    }
+    if (gain_seen_at >= 0) {
+      EXPECT_DOUBLE_EQ(frame.gain_db, 5.0);
+    }
+    ++got;
+  }
+  source->Stop();
+  EXPECT_GT(exposure_seen_at, exposure_requested_at);
+  EXPECT_LE(exposure_seen_at, exposure_requested_at + kMaxLag);
+  EXPECT_GT(gain_seen_at, gain_requested_at);
+  EXPECT_LE(gain_seen_at, gain_requested_at + kMaxLag);
+  const CaptureCounters c = source->Counters();
+  EXPECT_EQ(c.pairs, static_cast<uint64_t>(kPairs));
+  EXPECT_EQ(c.incomplete, 0u);
+  EXPECT_EQ(c.missing, 0u);
+  EXPECT_GT(c.skew_p50_us, 0.0);
+  EXPECT_GE(c.skew_p99_us, c.skew_p50_us);
+  std::printf("pairs/s %.1f, skew p50 %.1f us p99 %.1f us, dropped %llu\n", c.pairs_per_s,
+              c.skew_p50_us, c.skew_p99_us, static_cast<unsigned long long>(c.dropped));
+}
+
+TEST_F(AravisCaptureTest, PacketLossDropsIncompletePairsAndNeverMisPairs) {
+  rig_.SetLostPacketRatio(0.02);
+  auto source = NewAravisStereoSource();
+  StereoSourceOptions options = Options();
+  options.width = 256;  // 26 packets a frame, so some frames survive 2% loss intact
+  options.height = 128;
+  ASSERT_TRUE(source->Open(options).ok());
+  ASSERT_TRUE(source->Start().ok());
+  int pairs = 0;
+  for (int attempts = 0; attempts < 2000 && pairs < 60; ++attempts) {
+    StereoFrame frame;
+    CaptureStatus status = source->NextPair(milliseconds(2000), &frame);
+    ASSERT_TRUE(status.ok() || status.code == CaptureErrorCode::kTimeout)
+        << CaptureErrorName(status.code) << " " << status.message;
+    if (!status.ok()) continue;
+    FakeFrameStamp left, right;
+    ASSERT_TRUE(ReadFakeFrameStamp(frame.left, &left));
+    ASSERT_TRUE(ReadFakeFrameStamp(frame.right, &right));
+    ASSERT_EQ(left.count, right.count) << "mis-paired under packet loss";
+    ++pairs;
+  }
+  source->Stop();
+  const CaptureCounters c = source->Counters();
+  EXPECT_EQ(pairs, 60);
+  EXPECT_GT(c.incomplete, 0u);
+  EXPECT_GE(c.dropped, c.incomplete);
+  EXPECT_EQ(c.pairs + c.dropped, c.triggers) << "every trigger is a pair or a counted drop";
+  std::printf("triggers %llu pairs %llu incomplete %llu missing %llu\n",
+              static_cast<unsigned long long>(c.triggers), static_cast<unsigned long long>(c.pairs),
+              static_cast<unsigned long long>(c.incomplete),
+              static_cast<unsigned long long>(c.missing));
+}
+
+TEST_F(AravisCaptureTest, KilledCameraIsReportedReopenedAndPairsFlowAgain) {
+  auto source = NewAravisStereoSource();
+  StereoSourceOptions options = Options();
+  options.rate_hz = 50.0;
+  ASSERT_TRUE(source->Open(options).ok());
+  ASSERT_TRUE(source->Start().ok());
+  StereoFrame frame;
+  for (int i = 0; i < 20; ++i) {
+    CaptureStatus status = source->NextPair(milliseconds(2000), &frame);
+    ASSERT_TRUE(status.ok()) << status.message;
+  }
+  frame = StereoFrame();
+  rig_.Kill(1);
+  const auto killed_at = std::chrono::steady_clock::now();
+  bool reported = false;
+  for (int i = 0; i < 100 && !reported; ++i) {
+    CaptureStatus status = source->NextPair(milliseconds(100), &frame);
+    reported = status.code == CaptureErrorCode::kDisconnected;
+    if (reported) {
+      EXPECT_NE(status.message.find("right camera"), std::string::npos) << status.message;
+    }
+  }
+  ASSERT_TRUE(reported) << "the loss of the right camera was never reported";
+  const double report_s =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - killed_at).count();
+  std::printf("loss reported after %.3f s\n", report_s);
+
+  std::string why;
+  ASSERT_TRUE(rig_.Restart(1, &why)) << why;
+  int pairs_after = 0;
+  int64_t count_offset = 0;
+  for (int i = 0; i < 600 && pairs_after < 20; ++i) {
+    CaptureStatus status = source->NextPair(milliseconds(100), &frame);
+    if (!status.ok()) continue;
+    FakeFrameStamp left, right;
+    ASSERT_TRUE(ReadFakeFrameStamp(frame.left, &left));
+    ASSERT_TRUE(ReadFakeFrameStamp(frame.right, &right));
+    // The restarted fake counts from 1 again: pairing shows as a constant count offset.
+    const int64_t offset = static_cast<int64_t>(left.count) - static_cast<int64_t>(right.count);
+    if (pairs_after == 0) count_offset = offset;
+    EXPECT_EQ(offset, count_offset) << "mis-paired after the reconnect";
+    ++pairs_after;
+  }
+  EXPECT_EQ(pairs_after, 20) << "pairs did not flow again after the camera came back";
+  source->Stop();
+  const CaptureCounters c = source->Counters();
+  EXPECT_GE(c.disconnects, 1u);
+  EXPECT_GE(c.reconnects, 1u);
+}
+
+TEST_F(AravisCaptureTest, BadConfigurationNamesTheCameraAndTheSetting) {
+  auto source = NewAravisStereoSource();
+  StereoSourceOptions options = Options();
+  options.left_id = "NO-SUCH-SERIAL";
+  CaptureStatus status = source->Open(options);
+  EXPECT_EQ(status.code, CaptureErrorCode::kError);
+  EXPECT_NE(status.message.find("left camera 'NO-SUCH-SERIAL'"), std::string::npos)
+      << status.message;
+  EXPECT_NE(status.message.find("serial number"), std::string::npos) << status.message;
+
+  options = Options();
+  options.pixel_format = PixelFormat::kBgr8;  // the fakes offer RGB8, not BGR8
+  status = source->Open(options);
+  EXPECT_EQ(status.code, CaptureErrorCode::kError);
+  EXPECT_NE(status.message.find("left camera 'FTM-L0'"), std::string::npos) << status.message;
+  EXPECT_NE(status.message.find("PixelFormat BGR8"), std::string::npos) << status.message;
+  EXPECT_NE(status.message.find("BayerRG8"), std::string::npos) << "lists what is offered";
+
+  options = Options();
+  options.width = 4096;
+  status = source->Open(options);
+  EXPECT_NE(status.message.find("ROI 4096x240"), std::string::npos) << status.message;
+}
+
+}  // namespace
+}  // namespace fathom
