@@ -2,5 +2,3 @@
 add_subdirectory(browser)
 add_subdirectory(eval)
 add_subdirectory(capture)
-add_subdirectory(survey)
-add_subdirectory(frontend)
