@@ -9,11 +9,11 @@ endif()
 fathom_module(NAME fathom_drivers_gpio
   SOURCES button_debouncer.cc led_pattern.cc gpio_lines.cc gpio_panel.cc ${fathom_gpiod_source}
   DEPS Threads::Threads
-  PRIVATE_DEPS yaml-cpp ${fathom_gpiod_lib})
+  PRIVATE_DEPS ${fathom_gpiod_lib})
 
 fathom_test(NAME button_debouncer_test SOURCES button_debouncer_test.cc DEPS fathom_drivers_gpio)
 fathom_test(NAME led_pattern_test SOURCES led_pattern_test.cc DEPS fathom_drivers_gpio)
-fathom_test(NAME gpio_panel_test SOURCES gpio_panel_test.cc DEPS fathom_drivers_gpio yaml-cpp)
+fathom_test(NAME gpio_panel_test SOURCES gpio_panel_test.cc DEPS fathom_drivers_gpio)
 if(TARGET PkgConfig::GPIOD AND FATHOM_BUILD_TESTS)
   # Its own main: exits 77 when the machine has no gpiochip.
   add_executable(drivers_gpio_gpiod_device_test gpiod_device_test.cc)

@@ -1,134 +1,54 @@
-// GpioLines: GpioConfig parsing and the fake lines used by tests.
+// GpioLines: GpioPanelConfig checks and the fake lines used by tests.
 #include "drivers/gpio/gpio_lines.h"
-
-#include <yaml-cpp/yaml.h>
 
 #include <algorithm>
 
 namespace fathom {
-namespace {
 
-// Reads an optional scalar `key` of `node` as T; false with *error on a bad value.
-template <typename T>
-bool ReadScalar(const YAML::Node& node, const char* key, const std::string& field,
-                const char* expected, T* value, std::string* error) {
-  const YAML::Node child = node[key];
-  if (!child) return true;
-  try {
-    if (!child.IsScalar()) throw YAML::Exception(YAML::Mark(), "not a scalar");
-    *value = child.as<T>();
-    return true;
-  } catch (const YAML::Exception&) {
-    *error = field + ": expected " + expected + ", got '" +
-             (child.IsScalar() ? child.Scalar() : std::string("a non-scalar")) + "'";
+bool ValidateGpioPanelConfig(const GpioPanelConfig& config, std::string* error) {
+  if (config.debounce_ms < 0 || config.debounce_ms > 1000) {
+    *error = "gpio.debounce_ms: expected 0..1000 ms, got " + std::to_string(config.debounce_ms);
     return false;
   }
-}
-
-bool ReadLine(const YAML::Node& node, const std::string& field, int* line, std::string* error) {
-  if (!ReadScalar(node, "line", field + ".line", "a line offset >= 0", line, error)) return false;
-  if (node["line"] && *line < 0) {
-    *error = field + ".line: expected a line offset >= 0, got " + std::to_string(*line);
+  if (config.long_press_ms <= config.debounce_ms || config.long_press_ms > 60000) {
+    *error = "gpio.long_press_ms: expected more than debounce_ms and at most 60000 ms, got " +
+             std::to_string(config.long_press_ms);
     return false;
   }
-  return true;
-}
-
-}  // namespace
-
-bool ParseGpioConfig(const YAML::Node& node, const std::string& where, GpioConfig* config,
-                     std::string* error) {
-  *config = GpioConfig{};
-  if (!node || node.IsNull()) return true;
-  const std::string base = where + ": gpio";
-  if (!node.IsMap()) {
-    *error = base + ": expected a mapping (chip, buttons, led, ...)";
-    return false;
-  }
-  config->enabled = true;
-  if (!ReadScalar(node, "enabled", base + ".enabled", "true or false", &config->enabled, error) ||
-      !ReadScalar(node, "chip", base + ".chip", "a gpiod chip name, path, label or number",
-                  &config->chip, error) ||
-      !ReadScalar(node, "consumer", base + ".consumer", "a name", &config->consumer, error) ||
-      !ReadScalar(node, "debounce_ms", base + ".debounce_ms", "milliseconds", &config->debounce_ms,
-                  error) ||
-      !ReadScalar(node, "long_press_ms", base + ".long_press_ms", "milliseconds",
-                  &config->long_press_ms, error) ||
-      !ReadScalar(node, "acknowledge", base + ".acknowledge", "true or false", &config->acknowledge,
-                  error)) {
-    return false;
-  }
-  if (config->debounce_ms < 0 || config->debounce_ms > 1000) {
-    *error = base + ".debounce_ms: expected 0..1000 ms, got " + std::to_string(config->debounce_ms);
-    return false;
-  }
-  if (config->long_press_ms <= config->debounce_ms || config->long_press_ms > 60000) {
-    *error = base + ".long_press_ms: expected more than debounce_ms and at most 60000 ms, got " +
-             std::to_string(config->long_press_ms);
-    return false;
-  }
-  if (const YAML::Node buttons = node["buttons"]) {
-    if (!buttons.IsSequence()) {
-      *error = base + ".buttons: expected a list of {name, line, active_low, bias}";
+  for (size_t i = 0; i < config.buttons.size(); ++i) {
+    const GpioButtonConfig& button = config.buttons[i];
+    const std::string field = "gpio.buttons[" + std::to_string(i) + "] '" + button.name + "'";
+    if (button.name.empty()) {
+      *error = "gpio.buttons[" + std::to_string(i) + "]: expected a non-empty name (the action)";
       return false;
     }
-    for (size_t i = 0; i < buttons.size(); ++i) {
-      const std::string field = base + ".buttons[" + std::to_string(i) + "]";
-      const YAML::Node b = buttons[i];
-      if (!b.IsMap()) {
-        *error = field + ": expected a mapping {name, line, active_low, bias}";
-        return false;
-      }
-      GpioButtonConfig button;
-      if (!ReadScalar(b, "name", field + ".name", "a name", &button.name, error) ||
-          !ReadLine(b, field, &button.line, error) ||
-          !ReadScalar(b, "active_low", field + ".active_low", "true or false", &button.active_low,
-                      error) ||
-          !ReadScalar(b, "bias", field + ".bias", "pull-up, pull-down, disable or as-is",
-                      &button.bias, error)) {
-        return false;
-      }
-      if (button.name.empty()) {
-        *error = field + ".name: expected a non-empty name (the action, e.g. record)";
-        return false;
-      }
-      if (button.line < 0) {
-        *error = field + ".line: missing; expected the line offset (BCM GPIO number)";
-        return false;
-      }
-      if (button.bias != "pull-up" && button.bias != "pull-down" && button.bias != "disable" &&
-          button.bias != "as-is") {
-        *error = field + ".bias: expected pull-up, pull-down, disable or as-is, got '" +
-                 button.bias + "'";
-        return false;
-      }
-      for (const GpioButtonConfig& other : config->buttons) {
-        if (other.line == button.line || other.name == button.name) {
-          *error = field + ": line " + std::to_string(button.line) + " / name '" + button.name +
-                   "' is already used by button '" + other.name + "'";
-          return false;
-        }
-      }
-      config->buttons.push_back(button);
-    }
-  }
-  if (const YAML::Node led = node["led"]) {
-    const std::string field = base + ".led";
-    if (!led.IsMap()) {
-      *error = field + ": expected a mapping {line, active_low}";
+    if (button.line < 0) {
+      *error = field + ": expected a line offset >= 0, got " + std::to_string(button.line);
       return false;
     }
-    if (!ReadLine(led, field, &config->led.line, error) ||
-        !ReadScalar(led, "active_low", field + ".active_low", "true or false",
-                    &config->led.active_low, error)) {
+    if (button.bias != "pull-up" && button.bias != "pull-down" && button.bias != "disable" &&
+        button.bias != "as-is") {
+      *error = field + ": bias: expected pull-up, pull-down, disable or as-is, got '" +
+               button.bias + "'";
       return false;
     }
-    for (const GpioButtonConfig& button : config->buttons) {
-      if (button.line == config->led.line) {
-        *error = field + ".line: line " + std::to_string(button.line) +
-                 " is already used by button '" + button.name + "'";
+    for (size_t j = 0; j < i; ++j) {
+      const GpioButtonConfig& other = config.buttons[j];
+      if (other.line == button.line) {
+        *error = field + ": line " + std::to_string(button.line) + " is already used by button '" +
+                 other.name + "'";
         return false;
       }
+      if (other.name == button.name) {
+        *error = field + ": the name is already used by the button on line " +
+                 std::to_string(other.line);
+        return false;
+      }
+    }
+    if (button.line == config.led.line) {
+      *error = "gpio.led: line " + std::to_string(button.line) + " is already used by button '" +
+               button.name + "'";
+      return false;
     }
   }
   return true;

@@ -1,5 +1,5 @@
 // GpioLines: the hardware seam of the GPIO panel (input edges, output levels, the clock), with
-// GpioConfig, the gpio section of fathom.yaml, and a fake for tests.
+// GpioPanelConfig (which lines the panel uses) and a fake for tests.
 #pragma once
 
 #include <cstdint>
@@ -10,10 +10,6 @@
 #include <string>
 #include <utility>
 #include <vector>
-
-namespace YAML {
-class Node;
-}
 
 namespace fathom {
 
@@ -31,9 +27,10 @@ struct GpioOutputConfig {
   bool active_low = false;
 };
 
-// The gpio: section of fathom.yaml.
-struct GpioConfig {
-  bool enabled = false;
+// Which chip and lines a panel drives. fathom.yaml's gpio section (firmware/app/config.h,
+// GpioConfig) is turned into this by the daemon: one button per configured line, named by its
+// action ("start_stop", "pause", "mark"), and the LED.
+struct GpioPanelConfig {
   // gpiod chip: a name ("gpiochip0"), a path ("/dev/gpiochip4"), a label ("pinctrl-rp1") or
   // a number. Raspberry Pi 4: gpiochip0. Raspberry Pi 5: the header is on the RP1, whose chip
   // is gpiochip4 on kernels before 6.6.45 and gpiochip0 after: the label "pinctrl-rp1" works
@@ -47,11 +44,9 @@ struct GpioConfig {
   GpioOutputConfig led;
 };
 
-// Reads `node` (the gpio: mapping; a null node gives the defaults with enabled = false). On a
-// bad value returns false with one sentence in *error naming `where` and the field, e.g.
-// "fathom.yaml: gpio.buttons[1].line: expected a line offset ≥ 0, got 'x'".
-bool ParseGpioConfig(const YAML::Node& node, const std::string& where, GpioConfig* config,
-                     std::string* error);
+// Checks names, lines, bias and times; false with one sentence in *error naming the field,
+// e.g. "gpio.buttons[1] 'mark': line 17 is already used by button 'start_stop'".
+bool ValidateGpioPanelConfig(const GpioPanelConfig& config, std::string* error);
 
 // A level change of an input, as the active (pressed) state, stamped on the monotonic clock.
 struct GpioEdge {
@@ -82,7 +77,7 @@ class GpioLines {
 // for both-edge events with the configured bias, the LED as an output (initially off).
 // Returns nullptr and one sentence in *error when the chip or a line is missing or busy, or
 // when this build has no libgpiod.
-std::unique_ptr<GpioLines> OpenGpiodLines(const GpioConfig& config, std::string* error);
+std::unique_ptr<GpioLines> OpenGpiodLines(const GpioPanelConfig& config, std::string* error);
 
 // In-memory lines on a simulated clock, for tests: edges are scheduled ahead of time and
 // delivered by WaitEdges, which moves the clock to the edge (or to the deadline when there is

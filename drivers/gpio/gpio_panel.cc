@@ -7,7 +7,7 @@
 
 namespace fathom {
 
-GpioPanel::GpioPanel(const GpioConfig& config, std::unique_ptr<GpioLines> lines)
+GpioPanel::GpioPanel(const GpioPanelConfig& config, std::unique_ptr<GpioLines> lines)
     : config_(config), lines_(std::move(lines)) {
   assert(lines_ != nullptr);
   assert(lines_->num_inputs() == static_cast<int>(config_.buttons.size()));
@@ -25,7 +25,8 @@ GpioPanel::~GpioPanel() {
   if (lines_->num_outputs() > 0) lines_->SetOutput(0, false);
 }
 
-std::unique_ptr<GpioPanel> GpioPanel::Open(const GpioConfig& config, std::string* error) {
+std::unique_ptr<GpioPanel> GpioPanel::Open(const GpioPanelConfig& config, std::string* error) {
+  if (!ValidateGpioPanelConfig(config, error)) return nullptr;
   std::unique_ptr<GpioLines> lines = OpenGpiodLines(config, error);
   if (lines == nullptr) return nullptr;
   return std::make_unique<GpioPanel>(config, std::move(lines));

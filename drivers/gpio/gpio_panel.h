@@ -39,13 +39,13 @@ class GpioPanel {
   static constexpr int64_t kMaxWaitNs = 20'000'000;  // LED/pattern changes take effect within
 
   // `lines` must have config.buttons.size() inputs and, if config.led.line >= 0, one output.
-  GpioPanel(const GpioConfig& config, std::unique_ptr<GpioLines> lines);
+  GpioPanel(const GpioPanelConfig& config, std::unique_ptr<GpioLines> lines);
   ~GpioPanel();
   GpioPanel(const GpioPanel&) = delete;
   GpioPanel& operator=(const GpioPanel&) = delete;
 
   // Opens the configured chip through libgpiod; nullptr and *error when it cannot.
-  static std::unique_ptr<GpioPanel> Open(const GpioConfig& config, std::string* error);
+  static std::unique_ptr<GpioPanel> Open(const GpioPanelConfig& config, std::string* error);
 
   void Start();
   void Stop();
@@ -77,7 +77,7 @@ class GpioPanel {
   void Queue(const ButtonEvent& event);
   void DriveLed(int64_t now_ns);
 
-  GpioConfig config_;
+  GpioPanelConfig config_;
   std::unique_ptr<GpioLines> lines_;
   std::vector<ButtonDebouncer> debouncers_;
   std::array<GpioEdge, 32> edges_{};

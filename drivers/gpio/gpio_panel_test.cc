@@ -1,8 +1,7 @@
-// Tests of GpioConfig parsing and of GpioPanel over FakeGpioLines on a simulated clock.
+// Tests of GpioPanelConfig checks and of GpioPanel over FakeGpioLines on a simulated clock.
 #include "drivers/gpio/gpio_panel.h"
 
 #include <gtest/gtest.h>
-#include <yaml-cpp/yaml.h>
 
 #include <vector>
 
@@ -11,9 +10,8 @@ namespace {
 
 constexpr int64_t kMs = 1'000'000;
 
-GpioConfig TwoButtonsAndLed() {
-  GpioConfig config;
-  config.enabled = true;
+GpioPanelConfig TwoButtonsAndLed() {
+  GpioPanelConfig config;
   config.buttons = {{"record", 17, true, "pull-up"}, {"mark", 27, true, "pull-up"}};
   config.led.line = 22;
   return config;
@@ -24,7 +22,7 @@ struct Rig {
   std::unique_ptr<GpioPanel> panel;
 };
 
-Rig MakeRig(const GpioConfig& config) {
+Rig MakeRig(const GpioPanelConfig& config) {
   auto lines = std::make_unique<FakeGpioLines>(static_cast<int>(config.buttons.size()),
                                                config.led.line >= 0 ? 1 : 0);
   FakeGpioLines* raw = lines.get();
@@ -42,75 +40,49 @@ std::vector<ButtonEvent> Drain(GpioPanel& panel) {
   return events;
 }
 
-TEST(GpioConfigTest, ParsesAFullSection) {
-  const YAML::Node node = YAML::Load(R"(
-chip: pinctrl-rp1
-debounce_ms: 20
-long_press_ms: 2000
-acknowledge: false
-buttons:
-  - {name: record, line: 17}
-  - {name: mark, line: 27, active_low: false, bias: pull-down}
-led: {line: 22, active_low: true}
-)");
-  GpioConfig config;
+TEST(GpioPanelConfigTest, AcceptsTheDefaultPanel) {
   std::string error;
-  ASSERT_TRUE(ParseGpioConfig(node, "fathom.yaml", &config, &error)) << error;
-  EXPECT_TRUE(config.enabled);
-  EXPECT_EQ(config.chip, "pinctrl-rp1");
-  EXPECT_EQ(config.debounce_ms, 20);
-  EXPECT_EQ(config.long_press_ms, 2000);
-  EXPECT_FALSE(config.acknowledge);
-  ASSERT_EQ(config.buttons.size(), 2u);
-  EXPECT_EQ(config.buttons[0].name, "record");
-  EXPECT_EQ(config.buttons[0].line, 17);
-  EXPECT_TRUE(config.buttons[0].active_low);
-  EXPECT_EQ(config.buttons[0].bias, "pull-up");
-  EXPECT_FALSE(config.buttons[1].active_low);
-  EXPECT_EQ(config.buttons[1].bias, "pull-down");
-  EXPECT_EQ(config.led.line, 22);
-  EXPECT_TRUE(config.led.active_low);
+  EXPECT_TRUE(ValidateGpioPanelConfig(TwoButtonsAndLed(), &error)) << error;
+  EXPECT_TRUE(ValidateGpioPanelConfig(GpioPanelConfig(), &error)) << error;
 }
 
-TEST(GpioConfigTest, AbsentSectionIsDisabled) {
-  GpioConfig config;
-  config.chip = "junk";
-  std::string error;
-  ASSERT_TRUE(ParseGpioConfig(YAML::Node(), "fathom.yaml", &config, &error));
-  EXPECT_FALSE(config.enabled);
-  EXPECT_EQ(config.chip, "gpiochip0");
-  EXPECT_EQ(config.led.line, -1);
-}
-
-TEST(GpioConfigTest, BadValuesNameTheField) {
+TEST(GpioPanelConfigTest, BadValuesNameTheField) {
   struct Case {
-    const char* yaml;
+    void (*edit)(GpioPanelConfig*);
     const char* expected;
   };
   const std::vector<Case> cases = {
-      {"[1, 2]", "fathom.yaml: gpio: expected a mapping"},
-      {"buttons: [{name: a, line: x}]",
-       "fathom.yaml: gpio.buttons[0].line: expected a line "
-       "offset >= 0, got 'x'"},
-      {"buttons: [{name: a, line: -3}]", "gpio.buttons[0].line: expected a line offset >= 0"},
-      {"buttons: [{name: a}]", "gpio.buttons[0].line: missing"},
-      {"buttons: [{line: 4}]", "gpio.buttons[0].name: expected a non-empty name"},
-      {"buttons: [{name: a, line: 4, bias: up}]", "gpio.buttons[0].bias: expected pull-up"},
-      {"buttons: [{name: a, line: 4}, {name: b, line: 4}]", "gpio.buttons[1]: line 4"},
-      {"buttons: [{name: a, line: 4}, {name: a, line: 5}]", "name 'a' is already used"},
-      {"buttons: {name: a}", "gpio.buttons: expected a list"},
-      {"buttons: [{name: a, line: 4}]\nled: {line: 4}", "gpio.led.line: line 4 is already used"},
-      {"debounce_ms: -1", "gpio.debounce_ms: expected 0..1000 ms, got -1"},
-      {"long_press_ms: 10", "gpio.long_press_ms: expected more than debounce_ms"},
-      {"acknowledge: maybe", "gpio.acknowledge: expected true or false, got 'maybe'"},
-      {"led: 5", "gpio.led: expected a mapping"},
+      {[](GpioPanelConfig* c) { c->buttons[1].line = 17; },
+       "gpio.buttons[1] 'mark': line 17 is already used by button 'record'"},
+      {[](GpioPanelConfig* c) { c->buttons[1].name = "record"; },
+       "gpio.buttons[1] 'record': the name is already used by the button on line 17"},
+      {[](GpioPanelConfig* c) { c->buttons[0].line = -2; },
+       "gpio.buttons[0] 'record': expected a line offset >= 0, got -2"},
+      {[](GpioPanelConfig* c) { c->buttons[0].name = ""; },
+       "gpio.buttons[0]: expected a non-empty name"},
+      {[](GpioPanelConfig* c) { c->buttons[0].bias = "up"; },
+       "gpio.buttons[0] 'record': bias: expected pull-up, pull-down, disable or as-is, got 'up'"},
+      {[](GpioPanelConfig* c) { c->led.line = 27; },
+       "gpio.led: line 27 is already used by button 'mark'"},
+      {[](GpioPanelConfig* c) { c->debounce_ms = -1; },
+       "gpio.debounce_ms: expected 0..1000 ms, got -1"},
+      {[](GpioPanelConfig* c) { c->long_press_ms = 10; },
+       "gpio.long_press_ms: expected more than debounce_ms"},
   };
-  for (const Case& c : cases) {
-    GpioConfig config;
+  for (size_t i = 0; i < cases.size(); ++i) {
+    GpioPanelConfig config = TwoButtonsAndLed();
+    cases[i].edit(&config);
     std::string error;
-    EXPECT_FALSE(ParseGpioConfig(YAML::Load(c.yaml), "fathom.yaml", &config, &error)) << c.yaml;
-    EXPECT_NE(error.find(c.expected), std::string::npos) << "for '" << c.yaml << "' got: " << error;
+    EXPECT_FALSE(ValidateGpioPanelConfig(config, &error)) << "case " << i;
+    EXPECT_NE(error.find(cases[i].expected), std::string::npos)
+        << "case " << i << " got: " << error;
   }
+  // Open refuses a bad config before touching any chip.
+  GpioPanelConfig config = TwoButtonsAndLed();
+  config.led.line = 17;
+  std::string error;
+  EXPECT_EQ(GpioPanel::Open(config, &error), nullptr);
+  EXPECT_NE(error.find("gpio.led: line 17"), std::string::npos) << error;
 }
 
 TEST(GpioPanelTest, BouncyClickBecomesOneClickAndAcknowledgeFlash) {
@@ -148,7 +120,7 @@ TEST(GpioPanelTest, BouncyClickBecomesOneClickAndAcknowledgeFlash) {
 }
 
 TEST(GpioPanelTest, LongPressWhileHeldAndLedPatternTiming) {
-  GpioConfig config = TwoButtonsAndLed();
+  GpioPanelConfig config = TwoButtonsAndLed();
   config.acknowledge = false;
   Rig rig = MakeRig(config);
   rig.panel->SetLedPattern(LedPattern::kDoubleFlash);
@@ -175,7 +147,7 @@ TEST(GpioPanelTest, LongPressWhileHeldAndLedPatternTiming) {
 }
 
 TEST(GpioPanelTest, QueueIsBoundedAndCountsDrops) {
-  GpioConfig config = TwoButtonsAndLed();
+  GpioPanelConfig config = TwoButtonsAndLed();
   config.led.line = -1;
   Rig rig = MakeRig(config);
   for (int i = 0; i < 20; ++i) rig.lines->SchedulePress(0, (1000 + i * 200) * kMs, 100 * kMs);
@@ -211,7 +183,7 @@ TEST(GpioPanelTest, ThreadDeliversEventsToWaitEvent) {
 }
 
 TEST(GpioPanelTest, OpeningAMissingChipGivesOneClearError) {
-  GpioConfig config = TwoButtonsAndLed();
+  GpioPanelConfig config = TwoButtonsAndLed();
   config.chip = "/dev/no-such-gpiochip";
   std::string error;
   EXPECT_EQ(GpioPanel::Open(config, &error), nullptr);

@@ -22,8 +22,7 @@ std::string FirstChip() {
 }
 
 TEST(GpiodDeviceTest, OpensTheChipAndDrivesTheLed) {
-  GpioConfig config;
-  config.enabled = true;
+  GpioPanelConfig config;
   config.chip = FirstChip();
   if (const char* led = std::getenv("FATHOM_GPIO_TEST_LED")) config.led.line = std::atoi(led);
   std::string error;
@@ -42,7 +41,7 @@ TEST(GpiodDeviceTest, OpensTheChipAndDrivesTheLed) {
     }
   }
   // A line far out of range is refused with a message naming it.
-  GpioConfig bad = config;
+  GpioPanelConfig bad = config;
   bad.buttons = {{"record", 4000, true, "pull-up"}};
   EXPECT_EQ(OpenGpiodLines(bad, &error), nullptr);
   EXPECT_NE(error.find("line 4000"), std::string::npos) << error;

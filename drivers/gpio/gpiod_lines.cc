@@ -38,7 +38,7 @@ class GpiodLines : public GpioLines {
     if (chip_ != nullptr) gpiod_chip_close(chip_);
   }
 
-  bool Open(const GpioConfig& config, std::string* error) {
+  bool Open(const GpioPanelConfig& config, std::string* error) {
     chip_ = gpiod_chip_open_lookup(config.chip.c_str());
     if (chip_ == nullptr) {
       *error = "gpio.chip: cannot open gpiochip '" + config.chip + "' (" + std::strerror(errno) +
@@ -139,7 +139,7 @@ class GpiodLines : public GpioLines {
 
 }  // namespace
 
-std::unique_ptr<GpioLines> OpenGpiodLines(const GpioConfig& config, std::string* error) {
+std::unique_ptr<GpioLines> OpenGpiodLines(const GpioPanelConfig& config, std::string* error) {
   auto lines = std::make_unique<GpiodLines>();
   if (!lines->Open(config, error)) return nullptr;
   return lines;

@@ -3,7 +3,7 @@
 
 namespace fathom {
 
-std::unique_ptr<GpioLines> OpenGpiodLines(const GpioConfig& config, std::string* error) {
+std::unique_ptr<GpioLines> OpenGpiodLines(const GpioPanelConfig& config, std::string* error) {
   *error = "gpio: this build has no libgpiod (install libgpiod-dev and rebuild) so chip '" +
            config.chip + "' cannot be opened";
   return nullptr;
