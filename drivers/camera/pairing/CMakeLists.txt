@@ -9,3 +9,5 @@ fathom_test(NAME timestamp_pairer_test SOURCES timestamp_pairer_test.cc
             DEPS fathom_drivers_pairing)
 fathom_test(NAME free_running_assembler_test SOURCES free_running_assembler_test.cc
             DEPS fathom_drivers_pairing)
+
+fathom_benchmark(NAME pairing_bench SOURCES pairing_bench.cc DEPS fathom_drivers_pairing)
