@@ -1,0 +1,26 @@
+// The device's control token: generated at first start, kept beside the config, compared in
+// constant time.
+#pragma once
+
+#include <filesystem>
+#include <string>
+#include <string_view>
+
+namespace fathom {
+
+// A fresh token: 128 random bits from the OS (std::random_device), as 32 hex digits.
+std::string GenerateControlToken();
+
+// Reads the token from `path`, or creates the file (mode 0600) with a fresh token if it does
+// not exist. On failure returns false and `error` names the file and the problem.
+bool LoadOrCreateControlToken(const std::filesystem::path& path, std::string* token,
+                              std::string* error);
+
+// The token file that belongs to a config file: "<config dir>/control_token".
+std::filesystem::path ControlTokenPathForConfig(const std::filesystem::path& config_path);
+
+// Compares a presented token with the secret in time that depends only on the secret's length,
+// so a guesser learns nothing from timing about how many characters were right.
+bool ConstantTimeEquals(std::string_view candidate, std::string_view secret);
+
+}  // namespace fathom

@@ -1,0 +1,320 @@
+// Static-file resolution, MIME types, the survey list and the ustar stream of a survey folder.
+#include "firmware/web/http_files.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cstring>
+
+namespace fathom {
+namespace fs = std::filesystem;
+
+namespace {
+
+int HexValue(char c) {
+  if (c >= '0' && c <= '9') return c - '0';
+  if (c >= 'a' && c <= 'f') return c - 'a' + 10;
+  if (c >= 'A' && c <= 'F') return c - 'A' + 10;
+  return -1;
+}
+
+// True if `path` is `root` or inside it (both canonical).
+bool IsInside(const fs::path& root, const fs::path& path) {
+  auto r = root.begin();
+  auto p = path.begin();
+  for (; r != root.end(); ++r, ++p) {
+    if (p == path.end() || *r != *p) return false;
+  }
+  return true;
+}
+
+int64_t UnixSeconds(fs::file_time_type t) {
+  using namespace std::chrono;
+  const auto sys = time_point_cast<seconds>(file_clock::to_sys(t));
+  return sys.time_since_epoch().count();
+}
+
+void WriteOctal(uint64_t value, std::size_t width, char* out) {
+  // width-1 octal digits, then NUL.
+  out[width - 1] = '\0';
+  for (std::size_t i = width - 1; i-- > 0;) {
+    out[i] = static_cast<char>('0' + (value & 7));
+    value >>= 3;
+  }
+}
+
+uint64_t RecordBytes(uint64_t size) { return 512 + (size + 511) / 512 * 512; }
+
+// Splits an archive name into ustar's prefix (≤ 155) and name (≤ 100) fields.
+bool SplitUstarName(const std::string& full, std::string* prefix, std::string* name) {
+  if (full.size() <= 100) {
+    prefix->clear();
+    *name = full;
+    return true;
+  }
+  for (std::size_t slash = full.find('/'); slash != std::string::npos;
+       slash = full.find('/', slash + 1)) {
+    if (slash <= 155 && full.size() - slash - 1 <= 100) {
+      *prefix = full.substr(0, slash);
+      *name = full.substr(slash + 1);
+      return true;
+    }
+  }
+  return false;
+}
+
+}  // namespace
+
+bool PercentDecode(std::string_view in, std::string* out) {
+  out->clear();
+  out->reserve(in.size());
+  for (std::size_t i = 0; i < in.size(); ++i) {
+    if (in[i] != '%') {
+      out->push_back(in[i]);
+      continue;
+    }
+    if (i + 2 >= in.size()) return false;
+    const int hi = HexValue(in[i + 1]);
+    const int lo = HexValue(in[i + 2]);
+    if (hi < 0 || lo < 0) return false;
+    out->push_back(static_cast<char>(hi * 16 + lo));
+    i += 2;
+  }
+  return true;
+}
+
+bool ResolveStaticPath(const fs::path& root, std::string_view target, fs::path* path,
+                       std::string* error) {
+  if (target.empty() || target[0] != '/') {
+    *error = "request target must start with '/'";
+    return false;
+  }
+  target = target.substr(0, target.find_first_of("?#"));
+  std::string decoded;
+  if (!PercentDecode(target, &decoded)) {
+    *error = "request target has a malformed %-escape";
+    return false;
+  }
+  if (decoded.find('\0') != std::string::npos || decoded.find('\\') != std::string::npos) {
+    *error = "request target contains NUL or a backslash";
+    return false;
+  }
+  // Every segment must be an ordinary name: no "..", ".", or hidden files.
+  fs::path rel;
+  std::size_t start = 1;
+  while (start <= decoded.size()) {
+    std::size_t end = decoded.find('/', start);
+    if (end == std::string::npos) end = decoded.size();
+    const std::string_view seg(decoded.data() + start, end - start);
+    if (!seg.empty()) {
+      if (seg[0] == '.') {
+        *error = "request target has a segment starting with '.'";
+        return false;
+      }
+      rel /= std::string(seg);
+    }
+    start = end + 1;
+  }
+  std::error_code ec;
+  const fs::path canonical_root = fs::canonical(root, ec);
+  if (ec) {
+    *error = "static directory " + root.string() + " does not exist";
+    return false;
+  }
+  fs::path candidate = fs::weakly_canonical(canonical_root / rel, ec);
+  if (ec || !IsInside(canonical_root, candidate)) {
+    *error = "request target resolves outside the served directory";
+    return false;
+  }
+  if (fs::is_directory(candidate, ec)) candidate /= "index.html";
+  *path = candidate;
+  return true;
+}
+
+const char* MimeType(const fs::path& path) {
+  std::string ext = path.extension().string();
+  std::transform(ext.begin(), ext.end(), ext.begin(),
+                 [](unsigned char c) { return std::tolower(c); });
+  struct Pair {
+    const char* ext;
+    const char* mime;
+  };
+  static constexpr Pair kTypes[] = {
+      {".html", "text/html; charset=utf-8"},
+      {".htm", "text/html; charset=utf-8"},
+      {".js", "text/javascript; charset=utf-8"},
+      {".mjs", "text/javascript; charset=utf-8"},
+      {".css", "text/css; charset=utf-8"},
+      {".json", "application/json"},
+      {".webmanifest", "application/manifest+json"},
+      {".map", "application/json"},
+      {".svg", "image/svg+xml"},
+      {".png", "image/png"},
+      {".jpg", "image/jpeg"},
+      {".jpeg", "image/jpeg"},
+      {".ico", "image/x-icon"},
+      {".txt", "text/plain; charset=utf-8"},
+      {".wasm", "application/wasm"},
+      {".woff2", "font/woff2"},
+      {".tar", "application/x-tar"},
+  };
+  for (const auto& t : kTypes) {
+    if (ext == t.ext) return t.mime;
+  }
+  return "application/octet-stream";
+}
+
+bool ValidSurveyName(std::string_view name) {
+  if (name.empty() || name.size() > 128 || name[0] == '.') return false;
+  return std::all_of(name.begin(), name.end(), [](char c) {
+    return (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '.' ||
+           c == '_' || c == '-';
+  });
+}
+
+nlohmann::json ListSurveys(const fs::path& surveys_dir) {
+  nlohmann::json list = nlohmann::json::array();
+  std::error_code ec;
+  struct Item {
+    std::string name;
+    uint64_t bytes = 0;
+    uint64_t files = 0;
+    int64_t modified = 0;
+  };
+  std::vector<Item> items;
+  for (fs::directory_iterator it(surveys_dir, ec), end; !ec && it != end; it.increment(ec)) {
+    const std::string name = it->path().filename().string();
+    if (!ValidSurveyName(name) || !it->is_directory(ec) || it->is_symlink(ec)) continue;
+    Item item{name};
+    item.modified = UnixSeconds(it->last_write_time(ec));
+    std::error_code ec2;
+    for (fs::recursive_directory_iterator f(it->path(), ec2), fend; !ec2 && f != fend;
+         f.increment(ec2)) {
+      if (f->is_regular_file(ec2) && !f->is_symlink(ec2)) {
+        item.bytes += f->file_size(ec2);
+        ++item.files;
+      }
+    }
+    items.push_back(std::move(item));
+  }
+  std::sort(items.begin(), items.end(), [](const Item& a, const Item& b) {
+    return a.modified != b.modified ? a.modified > b.modified : a.name < b.name;
+  });
+  for (const auto& i : items) {
+    list.push_back({{"name", i.name},
+                    {"bytes", i.bytes},
+                    {"files", i.files},
+                    {"modified_unix_s", i.modified},
+                    {"download", "/api/surveys/" + i.name + ".tar"}});
+  }
+  return {{"surveys", list}};
+}
+
+TarStream::~TarStream() {
+  if (file_ != nullptr) std::fclose(file_);
+}
+
+bool TarStream::Open(const fs::path& dir, const std::string& prefix, std::string* error) {
+  entries_.clear();
+  std::error_code ec;
+  if (!fs::is_directory(dir, ec)) {
+    *error = "survey folder " + dir.string() + " does not exist";
+    return false;
+  }
+  for (fs::recursive_directory_iterator it(dir, ec), end; !ec && it != end; it.increment(ec)) {
+    std::error_code ec2;
+    if (it->is_symlink(ec2) || !it->is_regular_file(ec2)) continue;
+    Entry e;
+    e.path = it->path();
+    e.name = prefix + "/" + fs::relative(it->path(), dir, ec2).generic_string();
+    e.size = it->file_size(ec2);
+    e.mtime = UnixSeconds(it->last_write_time(ec2));
+    std::string p, n;
+    if (ec2 || e.size >= (uint64_t{1} << 33) || !SplitUstarName(e.name, &p, &n)) continue;
+    entries_.push_back(std::move(e));
+  }
+  if (ec) {
+    *error = "survey folder " + dir.string() + " cannot be listed (" + ec.message() + ")";
+    return false;
+  }
+  std::sort(entries_.begin(), entries_.end(),
+            [](const Entry& a, const Entry& b) { return a.name < b.name; });
+  total_bytes_ = 1024;  // two zero blocks end the archive
+  for (const auto& e : entries_) total_bytes_ += RecordBytes(e.size);
+  emitted_ = 0;
+  index_ = 0;
+  offset_ = 0;
+  return true;
+}
+
+void TarStream::FillHeader(const Entry& e, uint8_t* block) const {
+  std::memset(block, 0, 512);
+  char* h = reinterpret_cast<char*>(block);
+  std::string prefix, name;
+  SplitUstarName(e.name, &prefix, &name);
+  std::memcpy(h, name.data(), name.size());
+  WriteOctal(0644, 8, h + 100);
+  WriteOctal(0, 8, h + 108);
+  WriteOctal(0, 8, h + 116);
+  WriteOctal(e.size, 12, h + 124);
+  WriteOctal(static_cast<uint64_t>(std::max<int64_t>(0, e.mtime)), 12, h + 136);
+  h[156] = '0';
+  std::memcpy(h + 257, "ustar", 6);
+  std::memcpy(h + 263, "00", 2);
+  std::memcpy(h + 265, "fathom", 6);
+  std::memcpy(h + 297, "fathom", 6);
+  std::memcpy(h + 345, prefix.data(), prefix.size());
+  std::memset(h + 148, ' ', 8);
+  unsigned sum = 0;
+  for (int i = 0; i < 512; ++i) sum += block[i];
+  WriteOctal(sum, 7, h + 148);
+  h[155] = ' ';
+}
+
+std::size_t TarStream::Read(std::span<uint8_t> buffer) {
+  std::size_t n = 0;
+  while (n < buffer.size() && emitted_ < total_bytes_) {
+    uint8_t* out = buffer.data() + n;
+    const std::size_t space = buffer.size() - n;
+    std::size_t step = 0;
+    if (index_ >= entries_.size()) {
+      step = static_cast<std::size_t>(std::min<uint64_t>(space, total_bytes_ - emitted_));
+      std::memset(out, 0, step);
+    } else {
+      const Entry& e = entries_[index_];
+      const uint64_t record = RecordBytes(e.size);
+      if (offset_ < 512) {
+        uint8_t header[512];
+        FillHeader(e, header);
+        step = static_cast<std::size_t>(std::min<uint64_t>(space, 512 - offset_));
+        std::memcpy(out, header + offset_, step);
+      } else if (offset_ < 512 + e.size) {
+        if (file_ == nullptr) {
+          file_ = std::fopen(e.path.c_str(), "rb");
+          if (file_ == nullptr) ++read_errors_;
+        }
+        step = static_cast<std::size_t>(std::min<uint64_t>(space, 512 + e.size - offset_));
+        std::size_t got = 0;
+        if (file_ != nullptr) {
+          std::fseek(file_, static_cast<long>(offset_ - 512), SEEK_SET);
+          got = std::fread(out, 1, step, file_);
+        }
+        if (got < step) std::memset(out + got, 0, step - got);  // shrunk or unreadable
+      } else {
+        step = static_cast<std::size_t>(std::min<uint64_t>(space, record - offset_));
+        std::memset(out, 0, step);
+      }
+      offset_ += step;
+      if (offset_ >= record) {
+        if (file_ != nullptr) std::fclose(file_);
+        file_ = nullptr;
+        ++index_;
+        offset_ = 0;
+      }
+    }
+    n += step;
+    emitted_ += step;
+  }
+  return n;
+}
+
+}  // namespace fathom

@@ -1,0 +1,758 @@
+// WebServer on Boost.Beast: static viewer, survey list and tar downloads, WebSocket feed.
+#include "firmware/web/web_server.h"
+
+#include "firmware/web/control_token.h"
+#include "firmware/web/http_files.h"
+
+#include <boost/asio/bind_executor.hpp>
+#include <boost/asio/dispatch.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/asio/post.hpp>
+#include <boost/asio/steady_timer.hpp>
+#include <boost/asio/strand.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/http.hpp>
+#include <boost/beast/version.hpp>
+#include <boost/beast/websocket.hpp>
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstring>
+#include <map>
+#include <mutex>
+#include <thread>
+
+namespace fathom {
+
+namespace asio = boost::asio;
+namespace beast = boost::beast;
+namespace http = beast::http;
+namespace websocket = beast::websocket;
+using tcp = asio::ip::tcp;
+namespace fs = std::filesystem;
+
+namespace {
+
+int64_t SteadyNs() {
+  return std::chrono::duration_cast<std::chrono::nanoseconds>(
+             std::chrono::steady_clock::now().time_since_epoch())
+      .count();
+}
+
+std::string Lower(std::string_view s) {
+  std::string out(s);
+  std::transform(out.begin(), out.end(), out.begin(),
+                 [](unsigned char c) { return static_cast<char>(std::tolower(c)); });
+  return out;
+}
+
+// Browsers send Origin on every WebSocket handshake; the page's own origin has the same
+// host:port as the Host header. Clients without Origin are not browsers (no CSRF risk).
+bool OriginAllowed(std::string_view origin, std::string_view host,
+                   const std::vector<std::string>& allowed) {
+  if (origin.empty()) return true;
+  for (const auto& a : allowed) {
+    if (a == "*" || Lower(a) == Lower(origin)) return true;
+  }
+  std::string o = Lower(origin);
+  for (const char* scheme : {"http://", "https://"}) {
+    if (o.rfind(scheme, 0) == 0) {
+      o = o.substr(std::strlen(scheme));
+      return !host.empty() && o == Lower(host);
+    }
+  }
+  return false;
+}
+
+}  // namespace
+
+class WsSession;
+
+struct WebServerImpl {
+  explicit WebServerImpl(WebServerOptions o) : options(std::move(o)) {}
+
+  WebServerOptions options;
+
+  // Everything below mutex is shared between the publisher and the I/O threads.
+  mutable std::mutex mutex;
+  Feed feed{options.feed};
+  std::map<int, std::weak_ptr<WsSession>> sessions;
+  WebServerStats stats;
+  std::optional<ClientClock> client_clock;
+  std::atomic<uint64_t> status_seq{0};  // publisher side
+  std::atomic<std::size_t> client_count{0};
+
+  std::mutex handler_mutex;
+  CommandHandler handler;
+
+  // Declared after the shared state: sessions that die with the io_context still find it.
+  asio::io_context ioc{1};
+  std::optional<tcp::acceptor> acceptor;
+  std::optional<asio::steady_timer> watchdog;
+  std::vector<std::thread> threads;
+  uint16_t bound_port = 0;
+  std::atomic<bool> running{false};
+
+  void Accept();
+  void Watchdog();
+  // Wakes every idle session, then releases `lock`. Sessions are only let go after the unlock:
+  // a session's destructor takes the mutex.
+  void WakeAll(std::unique_lock<std::mutex>& lock);
+  CommandReply Handle(const Command& cmd) {
+    std::lock_guard lock(handler_mutex);
+    if (!handler) return {false, "the device does not accept commands yet", {}};
+    return handler(cmd);
+  }
+};
+
+// One viewer's WebSocket: a read loop for commands, and a write chain that always sends the
+// highest-priority pending message (Feed::Next). At most one write is in flight.
+class WsSession : public std::enable_shared_from_this<WsSession> {
+ public:
+  WsSession(WebServerImpl* server, tcp::socket&& socket)
+      : server_(server), ws_(std::move(socket)) {}
+
+  ~WsSession() {
+    std::lock_guard lock(server_->mutex);
+    server_->feed.RemoveClient(id_);
+    server_->sessions.erase(id_);
+    server_->stats.clients = server_->feed.clients();
+    server_->client_count = server_->stats.clients;
+  }
+
+  void Run(http::request<http::string_body> req, std::string peer) {
+    {
+      std::lock_guard lock(server_->mutex);
+      id_ = server_->feed.AddClient(std::move(peer));
+      server_->sessions[id_] = weak_from_this();
+      server_->stats.clients = server_->feed.clients();
+      server_->client_count = server_->stats.clients;
+    }
+    beast::get_lowest_layer(ws_).expires_never();
+    auto timeouts = websocket::stream_base::timeout::suggested(beast::role_type::server);
+    timeouts.idle_timeout = std::chrono::seconds(20);
+    ws_.set_option(timeouts);
+    ws_.set_option(websocket::stream_base::decorator(
+        [](websocket::response_type& res) { res.set(http::field::server, "fathomd"); }));
+    ws_.read_message_max(server_->options.max_message_bytes);
+    ws_.auto_fragment(false);
+    beast::error_code ec;
+    beast::get_lowest_layer(ws_).socket().set_option(tcp::no_delay(true), ec);
+    tokens_ = server_->options.message_burst;
+    last_refill_ns_ = SteadyNs();
+    ws_.async_accept(req, beast::bind_front_handler(&WsSession::OnAccept, shared_from_this()));
+  }
+
+  // From any thread: schedule Pump() unless a write or a wake is already pending.
+  void WakeLocked() {
+    if (idle_) {
+      idle_ = false;
+      asio::post(ws_.get_executor(),
+                 beast::bind_front_handler(&WsSession::Pump, shared_from_this()));
+    }
+  }
+
+  // From the watchdog: how long the current write has waited, in seconds.
+  double WriteWaitS(int64_t now_ns) const {
+    const int64_t started = write_started_ns_.load();
+    return started == 0 ? 0.0 : (now_ns - started) * 1e-9;
+  }
+
+  void Kill() {
+    asio::post(ws_.get_executor(), [self = shared_from_this()] {
+      beast::error_code ec;
+      beast::get_lowest_layer(self->ws_).socket().shutdown(tcp::socket::shutdown_both, ec);
+      beast::get_lowest_layer(self->ws_).socket().close(ec);
+    });
+  }
+
+ private:
+  void OnAccept(beast::error_code ec) {
+    if (ec) return;
+    accepted_ = true;
+    Read();
+    Pump();
+  }
+
+  void Read() {
+    ws_.async_read(read_buffer_, beast::bind_front_handler(&WsSession::OnRead, shared_from_this()));
+  }
+
+  bool TakeToken() {
+    const int64_t now = SteadyNs();
+    tokens_ = std::min(server_->options.message_burst,
+                       tokens_ + (now - last_refill_ns_) * 1e-9 * server_->options.message_rate_hz);
+    last_refill_ns_ = now;
+    if (tokens_ < 1) return false;
+    tokens_ -= 1;
+    return true;
+  }
+
+  void Reply(std::string text) {
+    std::lock_guard lock(server_->mutex);
+    server_->feed.QueueReply(id_, std::move(text));
+  }
+
+  void OnRead(beast::error_code ec, std::size_t) {
+    if (ec) return;  // closed, too big (Beast answers 1009), or timed out
+    const bool text = ws_.got_text();
+    const std::string message = beast::buffers_to_string(read_buffer_.data());
+    read_buffer_.consume(read_buffer_.size());
+    if (!TakeToken()) {
+      std::lock_guard lock(server_->mutex);
+      ++server_->stats.rate_limited;
+      if (++rate_violations_ <= 3) {
+        server_->feed.QueueReply(
+            id_, ErrorJson(0, "rate_limited",
+                           "too many messages; at most " +
+                               std::to_string(static_cast<int>(server_->options.message_rate_hz)) +
+                               " per second"));
+      }
+    } else if (!text) {
+      std::lock_guard lock(server_->mutex);
+      ++server_->stats.messages_rejected;
+      server_->feed.QueueReply(id_,
+                               ErrorJson(0, "bad_request", "binary messages are not accepted"));
+    } else {
+      rate_violations_ = 0;
+      HandleText(message);
+    }
+    Pump();
+    Read();
+  }
+
+  void HandleText(const std::string& message) {
+    ClientMessage msg;
+    std::string error;
+    if (!ParseClientMessage(message, &msg, &error)) {
+      {
+        std::lock_guard lock(server_->mutex);
+        ++server_->stats.messages_rejected;
+      }
+      Reply(ErrorJson(msg.id, "bad_request", error));
+      return;
+    }
+    switch (msg.type) {
+      case ClientMessage::Type::kHello: {
+        const std::string& secret = server_->options.control_token;
+        const bool control =
+            !msg.token.empty() && !secret.empty() && ConstantTimeEquals(msg.token, secret);
+        control_ = control;
+        nlohmann::json hello = {{"type", "hello"},           {"id", msg.id},
+                                {"v", kProtocolVersion},     {"role", control ? "control" : "view"},
+                                {"token_accepted", control}, {"server_t_ms", UnixMs()}};
+        if (!msg.token.empty() && !control) hello["message"] = "the control token is not valid";
+        std::lock_guard lock(server_->mutex);
+        server_->feed.SetControl(id_, control);
+        if (msg.client_time_ms) server_->client_clock = ClientClock{*msg.client_time_ms, UnixMs()};
+        if (!msg.token.empty() && !control) ++server_->stats.unauthorized;
+        server_->feed.QueueReply(id_, hello.dump());
+        return;
+      }
+      case ClientMessage::Type::kPing: {
+        nlohmann::json pong = {
+            {"type", "pong"}, {"id", msg.id}, {"t_ms", msg.t_ms}, {"server_t_ms", UnixMs()}};
+        Reply(pong.dump());
+        return;
+      }
+      case ClientMessage::Type::kCommand: {
+        if (!control_) {
+          {
+            std::lock_guard lock(server_->mutex);
+            ++server_->stats.unauthorized;
+          }
+          Reply(ErrorJson(msg.id, "unauthorized",
+                          std::string("command \"") + CommandName(msg.command.kind) +
+                              "\" needs the control token (send it in a hello message)"));
+          return;
+        }
+        // The handler runs without the feed lock: it may publish.
+        const CommandReply reply = server_->Handle(msg.command);
+        Reply(ReplyJson(msg.id, msg.command.kind, reply));
+        return;
+      }
+    }
+  }
+
+  // On the strand: start the next write if none is in flight.
+  void Pump() {
+    if (writing_ || !accepted_) return;
+    {
+      std::lock_guard lock(server_->mutex);
+      if (!server_->feed.Next(id_, &out_, &chunk_)) {
+        idle_ = true;  // under the lock, so a publisher that follows sees it and wakes us
+        return;
+      }
+      idle_ = false;
+    }
+    writing_ = true;
+    write_started_ns_.store(SteadyNs());
+    ws_.binary(out_.binary);
+    asio::const_buffer buffer = out_.chunk != nullptr
+                                    ? asio::const_buffer(out_.chunk->data(), out_.chunk->size())
+                                    : asio::const_buffer(out_.shared->data(), out_.shared->size());
+    ws_.async_write(buffer, beast::bind_front_handler(&WsSession::OnWrite, shared_from_this()));
+  }
+
+  void OnWrite(beast::error_code ec, std::size_t) {
+    writing_ = false;
+    write_started_ns_.store(0);
+    if (ec) {
+      std::lock_guard lock(server_->mutex);
+      idle_ = false;  // never wake a dead session
+      return;
+    }
+    {
+      std::lock_guard lock(server_->mutex);
+      server_->feed.Sent(id_, out_);
+    }
+    out_ = Outgoing{};
+    Pump();
+  }
+
+  WebServerImpl* server_;
+  websocket::stream<beast::tcp_stream> ws_;
+  beast::flat_buffer read_buffer_;
+  int id_ = 0;
+  // Strand-only state.
+  bool accepted_ = false;
+  bool writing_ = false;
+  bool control_ = false;
+  Outgoing out_;
+  std::vector<uint8_t> chunk_;
+  double tokens_ = 0;
+  int64_t last_refill_ns_ = 0;
+  int rate_violations_ = 0;
+  // Guarded by server_->mutex.
+  bool idle_ = false;
+  std::atomic<int64_t> write_started_ns_{0};
+};
+
+// One HTTP connection: static files, the survey API and downloads; hands WebSocket upgrades
+// to a WsSession.
+class HttpSession : public std::enable_shared_from_this<HttpSession> {
+ public:
+  HttpSession(WebServerImpl* server, tcp::socket&& socket)
+      : server_(server), stream_(std::move(socket)) {}
+
+  void Run() {
+    asio::dispatch(stream_.get_executor(),
+                   beast::bind_front_handler(&HttpSession::Read, shared_from_this()));
+  }
+
+ private:
+  void Read() {
+    parser_.emplace();
+    parser_->header_limit(8 * 1024);
+    parser_->body_limit(4 * 1024);
+    stream_.expires_after(std::chrono::seconds(30));
+    http::async_read(stream_, buffer_, *parser_,
+                     beast::bind_front_handler(&HttpSession::OnRead, shared_from_this()));
+  }
+
+  void OnRead(beast::error_code ec, std::size_t) {
+    if (ec) return;
+    http::request<http::string_body> req = parser_->release();
+    {
+      std::lock_guard lock(server_->mutex);
+      ++server_->stats.http_requests;
+    }
+    if (websocket::is_upgrade(req)) {
+      Upgrade(std::move(req));
+      return;
+    }
+    Handle(std::move(req));
+  }
+
+  void Upgrade(http::request<http::string_body> req) {
+    if (req.target() != "/ws") {
+      return SendText(req, http::status::not_found, "WebSocket is at /ws\n");
+    }
+    const bool origin_ok = OriginAllowed(
+        std::string_view(req[http::field::origin].data(), req[http::field::origin].size()),
+        std::string_view(req[http::field::host].data(), req[http::field::host].size()),
+        server_->options.allowed_origins);
+    std::size_t clients;
+    {
+      std::lock_guard lock(server_->mutex);
+      clients = server_->feed.clients();
+      if (!origin_ok) ++server_->stats.ws_rejected_origin;
+      if (origin_ok && clients >= server_->options.max_clients) ++server_->stats.ws_rejected_full;
+    }
+    if (!origin_ok) {
+      spdlog::warn("web: WebSocket from origin {} refused", std::string(req[http::field::origin]));
+      return SendText(req, http::status::forbidden, "WebSocket origin not allowed\n");
+    }
+    if (clients >= server_->options.max_clients) {
+      return SendText(req, http::status::service_unavailable, "too many viewers connected\n");
+    }
+    beast::error_code ec;
+    const auto remote = stream_.socket().remote_endpoint(ec);
+    const std::string peer =
+        ec ? "?" : remote.address().to_string() + ":" + std::to_string(remote.port());
+    std::make_shared<WsSession>(server_, stream_.release_socket())->Run(std::move(req), peer);
+  }
+
+  void Reject(const http::request<http::string_body>& req, http::status status,
+              const std::string& why) {
+    {
+      std::lock_guard lock(server_->mutex);
+      ++server_->stats.http_rejected;
+    }
+    SendText(req, status, why + "\n");
+  }
+
+  void Handle(http::request<http::string_body> req) {
+    if (req.method() != http::verb::get && req.method() != http::verb::head) {
+      return Reject(req, http::status::method_not_allowed, "only GET and HEAD are served");
+    }
+    const std::string target(req.target());
+    const std::string path = target.substr(0, target.find('?'));
+    if (path == "/api/info") {
+      nlohmann::json info;
+      {
+        std::lock_guard lock(server_->mutex);
+        info = {{"protocol", kProtocolVersion},
+                {"clients", server_->feed.clients()},
+                {"points", server_->feed.points()},
+                {"keyframes", server_->feed.keyframes()},
+                {"saved_poses", server_->feed.saved_poses()}};
+      }
+      return SendJson(req, info);
+    }
+    if (path == "/api/surveys" || path == "/api/surveys/") {
+      if (server_->options.surveys_dir.empty())
+        return SendJson(req, {{"surveys", nlohmann::json::array()}});
+      return SendJson(req, ListSurveys(server_->options.surveys_dir));
+    }
+    if (path.rfind("/api/surveys/", 0) == 0) {
+      std::string name = path.substr(std::strlen("/api/surveys/"));
+      if (name.size() < 5 || name.substr(name.size() - 4) != ".tar") {
+        return Reject(req, http::status::not_found, "downloads are /api/surveys/<name>.tar");
+      }
+      name.resize(name.size() - 4);
+      if (!ValidSurveyName(name) || server_->options.surveys_dir.empty()) {
+        return Reject(req, http::status::bad_request, "survey name must be [A-Za-z0-9._-]");
+      }
+      return SendTar(req, name);
+    }
+    if (path.rfind("/api/", 0) == 0) return Reject(req, http::status::not_found, "no such API");
+    fs::path file;
+    std::string error;
+    if (!ResolveStaticPath(server_->options.static_dir, target, &file, &error)) {
+      spdlog::warn("web: refused {}: {}", target.substr(0, 200), error);
+      return Reject(req, http::status::forbidden, error);
+    }
+    http::file_body::value_type body;
+    beast::error_code ec;
+    body.open(file.c_str(), beast::file_mode::scan, ec);
+    if (ec) return SendText(req, http::status::not_found, "not found\n");
+    const auto size = body.size();
+    http::response<http::file_body> res{std::piecewise_construct, std::make_tuple(std::move(body)),
+                                        std::make_tuple(http::status::ok, req.version())};
+    res.set(http::field::server, "fathomd");
+    res.set(http::field::content_type, MimeType(file));
+    res.set(http::field::cache_control, "no-cache");
+    res.set("X-Content-Type-Options", "nosniff");
+    res.content_length(size);
+    res.keep_alive(req.keep_alive());
+    if (req.method() == http::verb::head) {
+      http::response<http::empty_body> head{http::status::ok, req.version()};
+      head.set(http::field::content_type, MimeType(file));
+      head.content_length(size);
+      head.keep_alive(req.keep_alive());
+      return Send(std::move(head));
+    }
+    Send(std::move(res));
+  }
+
+  void SendJson(const http::request<http::string_body>& req, const nlohmann::json& j) {
+    http::response<http::string_body> res{http::status::ok, req.version()};
+    res.set(http::field::server, "fathomd");
+    res.set(http::field::content_type, "application/json");
+    res.set(http::field::cache_control, "no-store");
+    res.body() = j.dump();
+    res.prepare_payload();
+    res.keep_alive(req.keep_alive());
+    Send(std::move(res));
+  }
+
+  void SendText(const http::request<http::string_body>& req, http::status status,
+                std::string text) {
+    http::response<http::string_body> res{status, req.version()};
+    res.set(http::field::server, "fathomd");
+    res.set(http::field::content_type, "text/plain; charset=utf-8");
+    res.body() = std::move(text);
+    res.prepare_payload();
+    res.keep_alive(req.keep_alive());
+    Send(std::move(res));
+  }
+
+  template <typename Body>
+  void Send(http::response<Body>&& res) {
+    auto sp = std::make_shared<http::response<Body>>(std::move(res));
+    response_ = sp;
+    stream_.expires_after(std::chrono::seconds(30));
+    http::async_write(
+        stream_, *sp,
+        beast::bind_front_handler(&HttpSession::OnWrite, shared_from_this(), sp->need_eof()));
+  }
+
+  void OnWrite(bool close, beast::error_code ec, std::size_t) {
+    response_.reset();
+    if (ec) return;
+    if (close) {
+      stream_.socket().shutdown(tcp::socket::shutdown_send, ec);
+      return;
+    }
+    Read();
+  }
+
+  // A survey folder as a tar stream: header first, then 64 KiB pieces read as they are sent.
+  void SendTar(const http::request<http::string_body>& req, const std::string& name) {
+    const fs::path dir = server_->options.surveys_dir / name;
+    tar_ = std::make_unique<TarStream>();
+    std::string error;
+    std::error_code ec;
+    if (fs::is_symlink(dir, ec) || !tar_->Open(dir, name, &error)) {
+      tar_.reset();
+      return Reject(req, http::status::not_found, "no survey named " + name);
+    }
+    tar_res_ = std::make_unique<http::response<http::buffer_body>>(http::status::ok, req.version());
+    tar_res_->set(http::field::server, "fathomd");
+    tar_res_->set(http::field::content_type, "application/x-tar");
+    tar_res_->set(http::field::content_disposition, "attachment; filename=\"" + name + ".tar\"");
+    tar_res_->content_length(tar_->TotalBytes());
+    tar_res_->keep_alive(false);
+    tar_res_->body().data = nullptr;
+    tar_res_->body().more = true;
+    tar_sr_ = std::make_unique<http::response_serializer<http::buffer_body>>(*tar_res_);
+    tar_buffer_.resize(64 * 1024);
+    head_only_ = req.method() == http::verb::head;
+    stream_.expires_after(std::chrono::seconds(60));
+    http::async_write_header(
+        stream_, *tar_sr_, beast::bind_front_handler(&HttpSession::OnTarWrite, shared_from_this()));
+  }
+
+  void OnTarWrite(beast::error_code ec, std::size_t) {
+    if (ec == http::error::need_buffer) ec = {};
+    if (ec || head_only_ || tar_sr_->is_done()) {
+      if (tar_ != nullptr && tar_->read_errors() > 0) {
+        spdlog::warn("web: {} file(s) of a survey download could not be read", tar_->read_errors());
+      }
+      tar_sr_.reset();
+      tar_res_.reset();
+      tar_.reset();
+      beast::error_code ignored;
+      stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+      return;
+    }
+    const std::size_t n = tar_->Read(tar_buffer_);
+    tar_res_->body().data = n > 0 ? tar_buffer_.data() : nullptr;
+    tar_res_->body().size = n;
+    tar_res_->body().more = !tar_->Done();
+    stream_.expires_after(std::chrono::seconds(60));
+    http::async_write(stream_, *tar_sr_,
+                      beast::bind_front_handler(&HttpSession::OnTarWrite, shared_from_this()));
+  }
+
+  WebServerImpl* server_;
+  beast::tcp_stream stream_;
+  beast::flat_buffer buffer_;
+  std::optional<http::request_parser<http::string_body>> parser_;
+  std::shared_ptr<void> response_;
+  std::unique_ptr<TarStream> tar_;
+  std::unique_ptr<http::response<http::buffer_body>> tar_res_;
+  std::unique_ptr<http::response_serializer<http::buffer_body>> tar_sr_;
+  std::vector<uint8_t> tar_buffer_;
+  bool head_only_ = false;
+};
+
+void WebServerImpl::Accept() {
+  acceptor->async_accept(asio::make_strand(ioc), [this](beast::error_code ec, tcp::socket socket) {
+    if (!running.load()) return;
+    if (!ec) std::make_shared<HttpSession>(this, std::move(socket))->Run();
+    Accept();
+  });
+}
+
+void WebServerImpl::Watchdog() {
+  watchdog->expires_after(std::chrono::seconds(1));
+  watchdog->async_wait([this](beast::error_code ec) {
+    if (ec || !running.load()) return;
+    const int64_t now = SteadyNs();
+    std::vector<std::shared_ptr<WsSession>> live;  // released after the unlock
+    std::vector<WsSession*> stalled;
+    {
+      std::lock_guard lock(mutex);
+      for (auto& [id, weak] : sessions) {
+        auto s = weak.lock();
+        if (s == nullptr) continue;
+        const double wait_s = s->WriteWaitS(now);
+        if (ClientLinkStats* st = feed.MutableStats(id)) st->write_in_flight_s = wait_s;
+        if (wait_s > options.write_stall_timeout_s) {
+          stalled.push_back(s.get());
+          ++stats.stalled_dropped;
+        }
+        live.push_back(std::move(s));
+      }
+    }
+    for (WsSession* s : stalled) {
+      spdlog::warn("web: dropping a viewer that stopped reading");
+      s->Kill();
+    }
+    Watchdog();
+  });
+}
+
+void WebServerImpl::WakeAll(std::unique_lock<std::mutex>& lock) {
+  thread_local std::vector<std::shared_ptr<WsSession>> keep;  // reused: no per-call allocation
+  for (auto& [id, weak] : sessions) {
+    if (auto s = weak.lock()) {
+      s->WakeLocked();
+      keep.push_back(std::move(s));
+    }
+  }
+  lock.unlock();
+  keep.clear();
+}
+
+WebServer::WebServer(WebServerOptions options)
+    : impl_(std::make_unique<WebServerImpl>(std::move(options))) {}
+
+WebServer::~WebServer() { Stop(); }
+
+bool WebServer::Start(std::string* error) {
+  WebServerImpl& s = *impl_;
+  if (s.running.load()) return true;
+  beast::error_code ec;
+  const auto address = asio::ip::make_address(s.options.bind_address, ec);
+  if (ec) {
+    *error = "web server bind address \"" + s.options.bind_address + "\" is not an IP address";
+    return false;
+  }
+  s.acceptor.emplace(s.ioc);
+  const tcp::endpoint endpoint(address, s.options.port);
+  s.acceptor->open(endpoint.protocol(), ec);
+  if (!ec) s.acceptor->set_option(asio::socket_base::reuse_address(true), ec);
+  if (!ec) s.acceptor->bind(endpoint, ec);
+  if (!ec) s.acceptor->listen(asio::socket_base::max_listen_connections, ec);
+  if (ec) {
+    *error = "web server cannot listen on " + s.options.bind_address + ":" +
+             std::to_string(s.options.port) + " (" + ec.message() + ")";
+    s.acceptor.reset();
+    return false;
+  }
+  s.bound_port = s.acceptor->local_endpoint(ec).port();
+  s.running = true;
+  s.watchdog.emplace(s.ioc);
+  s.Accept();
+  s.Watchdog();
+  const int n = std::max(1, s.options.io_threads);
+  for (int i = 0; i < n; ++i) s.threads.emplace_back([&s] { s.ioc.run(); });
+  spdlog::info("web: serving {} on {}:{}", s.options.static_dir.string(), s.options.bind_address,
+               s.bound_port);
+  return true;
+}
+
+void WebServer::Stop() {
+  WebServerImpl& s = *impl_;
+  if (!s.running.exchange(false)) return;
+  asio::post(s.ioc, [&s] {
+    beast::error_code ec;
+    if (s.acceptor) s.acceptor->close(ec);
+    if (s.watchdog) s.watchdog->cancel();
+  });
+  std::vector<std::shared_ptr<WsSession>> live;  // released after the unlock
+  {
+    std::lock_guard lock(s.mutex);
+    for (auto& [id, weak] : s.sessions) {
+      if (auto session = weak.lock()) live.push_back(std::move(session));
+    }
+  }
+  for (auto& session : live) session->Kill();
+  live.clear();
+  // Give the closes a moment to go out, then stop.
+  std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  s.ioc.stop();
+  for (auto& t : s.threads) t.join();
+  s.threads.clear();
+}
+
+uint16_t WebServer::port() const { return impl_->bound_port; }
+
+void WebServer::PublishStatus(const nlohmann::json& status) {
+  nlohmann::json j = status.is_object() ? status : nlohmann::json::object();
+  WebServerImpl& s = *impl_;
+  j["type"] = "status";
+  j["v"] = kProtocolVersion;
+  j["seq"] = ++s.status_seq;
+  j["clients"] = s.client_count.load();
+  j["t_pub_ms"] = UnixMs();
+  std::string text = j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+  std::unique_lock lock(s.mutex);
+  s.feed.SetStatus(std::move(text));
+  ++s.stats.statuses_published;
+  s.WakeAll(lock);
+}
+
+void WebServer::PublishThumbnail(std::span<const uint8_t> jpeg, double t_s) {
+  std::unique_lock lock(impl_->mutex);
+  impl_->feed.SetThumbnail(jpeg, t_s);
+  impl_->WakeAll(lock);
+}
+
+void WebServer::PublishMapDiff(const MapDiff& diff) {
+  std::unique_lock lock(impl_->mutex);
+  impl_->feed.ApplyMapDiff(diff);
+  impl_->WakeAll(lock);
+}
+
+void WebServer::PublishSavedPose(const SavedPose& pose) {
+  std::unique_lock lock(impl_->mutex);
+  impl_->feed.AddSavedPose(pose);
+  impl_->WakeAll(lock);
+}
+
+void WebServer::ClearMap() {
+  std::unique_lock lock(impl_->mutex);
+  impl_->feed.ClearMap();
+  impl_->WakeAll(lock);
+}
+
+void WebServer::ClearSavedPoses() {
+  std::unique_lock lock(impl_->mutex);
+  impl_->feed.ClearSavedPoses();
+  impl_->WakeAll(lock);
+}
+
+void WebServer::SetCommandHandler(CommandHandler handler) {
+  std::lock_guard lock(impl_->handler_mutex);
+  impl_->handler = std::move(handler);
+}
+
+std::size_t WebServer::ClientCount() const {
+  std::lock_guard lock(impl_->mutex);
+  return impl_->feed.clients();
+}
+
+std::vector<ClientLinkStats> WebServer::LinkStats() const {
+  std::lock_guard lock(impl_->mutex);
+  return impl_->feed.Stats();
+}
+
+WebServerStats WebServer::Stats() const {
+  std::lock_guard lock(impl_->mutex);
+  WebServerStats s = impl_->stats;
+  s.clients = impl_->feed.clients();
+  return s;
+}
+
+std::optional<ClientClock> WebServer::LastClientClock() const {
+  std::lock_guard lock(impl_->mutex);
+  return impl_->client_clock;
+}
+
+}  // namespace fathom
