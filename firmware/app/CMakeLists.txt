@@ -1,10 +1,26 @@
 # fathom (the command-line tool) and fathomd (the daemon).
 configure_file(version.h.in ${PROJECT_BINARY_DIR}/generated/firmware/app/version.h @ONLY)
 
-add_executable(fathom fathom_main.cc)
-target_link_libraries(fathom PRIVATE fathom_slam_base CLI11::CLI11 spdlog::spdlog)
+# App code that is not a main (config, subcommands' logic), shared by fathom, fathomd and tests.
+fathom_module(NAME fathom_firmware_app
+  SOURCES config.cc
+  DEPS fathom_slam_base fathom_drivers_camera
+  PRIVATE_DEPS yaml-cpp)
+fathom_test(NAME config_test SOURCES config_test.cc DEPS fathom_firmware_app yaml-cpp)
+
+add_executable(fathom fathom_main.cc calib_command.cc)
+target_link_libraries(fathom PRIVATE fathom_firmware_app fathom_slam_base fathom_slam_camera
+  CLI11::CLI11 spdlog::spdlog)
 target_include_directories(fathom PRIVATE ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}/generated)
 fathom_apply_warnings(fathom)
+
+# Runs the built `fathom calib ...` on tests/fixtures/calib.
+fathom_test(NAME calib_command_test SOURCES calib_command_test.cc DEPS fathom_slam_camera)
+if(TARGET firmware_app_calib_command_test)
+  target_compile_definitions(firmware_app_calib_command_test PRIVATE
+    FATHOM_BIN="$<TARGET_FILE:fathom>")
+  add_dependencies(firmware_app_calib_command_test fathom)
+endif()
 
 if(FATHOM_BUILD_TESTS)
   add_test(NAME firmware/app/fathom_version COMMAND fathom --version)

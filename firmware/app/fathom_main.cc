@@ -1,5 +1,6 @@
 // fathom: the command-line tool (calibration, rendering, capture checks, replay, exports).
 // Each group of subcommands registers itself from its own file; this main only dispatches.
+#include "firmware/app/commands.h"
 #include "firmware/app/version.h"
 
 #include <CLI/CLI.hpp>
@@ -11,6 +12,7 @@ int main(int argc, char** argv) {
   app.require_subcommand(0, 1);
   bool version = false;
   app.add_flag("--version", version, "Print the version and exit");
+  fathom::RegisterCalibCommands(app);
   CLI11_PARSE(app, argc, argv);
   if (version) {
     std::cout << "fathom " << fathom::kVersion << "\n";

@@ -1,0 +1,7 @@
+# The replay capture backend: EuRoC/ASL and KITTI odometry folders played as a StereoSource.
+fathom_module(NAME fathom_drivers_replay
+  SOURCES dataset_reader.cc replay_source.cc
+  DEPS fathom_drivers_camera fathom_slam_camera opencv_core
+  PRIVATE_DEPS opencv_imgcodecs spdlog::spdlog)
+fathom_test(NAME replay_source_test SOURCES replay_source_test.cc
+  DEPS fathom_drivers_replay opencv_imgcodecs)

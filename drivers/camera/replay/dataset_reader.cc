@@ -1,0 +1,361 @@
+// DatasetReader: the frame list, timestamps and calibration of a recorded stereo dataset folder.
+#include "drivers/camera/replay/dataset_reader.h"
+
+#include "slam/camera/rig_io.h"
+
+#include <opencv2/imgcodecs.hpp>
+#include <spdlog/spdlog.h>
+
+#include <algorithm>
+#include <charconv>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+
+namespace fathom {
+namespace {
+
+namespace fs = std::filesystem;
+
+// How many missing files are named one by one before the rest are only counted.
+constexpr int kMissingWarningsNamed = 10;
+
+bool SetError(std::string* error, std::string message) {
+  if (error != nullptr) *error = std::move(message);
+  return false;
+}
+
+std::string_view Trim(std::string_view text) {
+  while (!text.empty() && (text.front() == ' ' || text.front() == '\t')) text.remove_prefix(1);
+  while (!text.empty() && (text.back() == ' ' || text.back() == '\t' || text.back() == '\r')) {
+    text.remove_suffix(1);
+  }
+  return text;
+}
+
+struct CsvRow {
+  int64_t time_ns;
+  std::string file;
+};
+
+// EuRoC's camN/data.csv: "#timestamp [ns],filename" then one "t,name.png" row per image.
+bool ReadEurocCsv(const std::string& csv, std::vector<CsvRow>* rows, std::string* error) {
+  std::ifstream in(csv);
+  if (!in) return SetError(error, csv + ": cannot open the file for reading.");
+  std::string line;
+  int number = 0;
+  while (std::getline(in, line)) {
+    ++number;
+    const std::string_view text = Trim(line);
+    if (text.empty() || text.front() == '#') continue;
+    const size_t comma = text.find(',');
+    int64_t t = 0;
+    const std::string_view stamp =
+        comma == std::string_view::npos ? text : Trim(text.substr(0, comma));
+    const auto parsed = std::from_chars(stamp.data(), stamp.data() + stamp.size(), t);
+    const std::string_view file =
+        comma == std::string_view::npos ? std::string_view() : Trim(text.substr(comma + 1));
+    if (parsed.ec != std::errc() || parsed.ptr != stamp.data() + stamp.size() || file.empty()) {
+      return SetError(error, csv + ": line " + std::to_string(number) +
+                                 ": expected \"timestamp [ns],filename\", got \"" +
+                                 std::string(text) + "\".");
+    }
+    rows->push_back({t, std::string(file)});
+  }
+  return true;
+}
+
+// KITTI's calib.txt: "P0: 12 numbers" ... The 3×4 projection matrices of the rectified cameras.
+bool ReadKittiCalib(const std::string& path, int width, int height, RigCalibration* rig,
+                    std::string* error) {
+  std::ifstream in(path);
+  if (!in) return SetError(error, path + ": cannot open the file for reading.");
+  double p[2][12] = {};
+  bool found[2] = {false, false};
+  std::string line;
+  int number = 0;
+  while (std::getline(in, line)) {
+    ++number;
+    for (int k = 0; k < 2; ++k) {
+      const std::string key = "P" + std::to_string(k) + ":";
+      if (line.rfind(key, 0) != 0) continue;
+      std::istringstream values(line.substr(key.size()));
+      int n = 0;
+      while (n < 12 && values >> p[k][n]) ++n;
+      std::string extra;
+      if (n != 12 || (values >> extra)) {
+        return SetError(error, path + ": line " + std::to_string(number) + ": " + key.substr(0, 2) +
+                                   ": expected 12 numbers (a 3x4 matrix).");
+      }
+      found[k] = true;
+    }
+  }
+  for (int k = 0; k < 2; ++k) {
+    if (!found[k]) {
+      return SetError(error, path + ": P" + std::to_string(k) + ": missing, expected \"P" +
+                                 std::to_string(k) + ": <12 numbers>\".");
+    }
+    if (!(p[k][0] > 0.0) || !(p[k][5] > 0.0)) {
+      return SetError(error, path + ": P" + std::to_string(k) +
+                                 ": expected positive focal lengths in entries 0 and 5.");
+    }
+  }
+  for (int k = 0; k < 2; ++k) {
+    rig->cameras[k] = CameraModel::Pinhole(width, height, p[k][0], p[k][5], p[k][2], p[k][6]);
+  }
+  // P_k = K_k [I | t_k] for rectified cameras; relative to cam0, cam1 sits at t1 − t0.
+  auto translation = [&](int k) {
+    const double tz = p[k][11];
+    return Eigen::Vector3d((p[k][3] - p[k][2] * tz) / p[k][0], (p[k][7] - p[k][6] * tz) / p[k][5],
+                           tz);
+  };
+  rig->cam1_from_cam0 = Rigid3d(Eigen::Quaterniond::Identity(), translation(1) - translation(0));
+  return true;
+}
+
+// The size a PNG's IHDR chunk declares; false when `bytes` does not start like a PNG file.
+bool PngSize(const std::vector<uint8_t>& bytes, int* width, int* height) {
+  static constexpr uint8_t kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (bytes.size() < 24 || std::memcmp(bytes.data(), kSignature, 8) != 0 ||
+      std::memcmp(bytes.data() + 12, "IHDR", 4) != 0) {
+    return false;
+  }
+  auto be32 = [&](size_t at) {
+    return (uint32_t{bytes[at]} << 24) | (uint32_t{bytes[at + 1]} << 16) |
+           (uint32_t{bytes[at + 2]} << 8) | uint32_t{bytes[at + 3]};
+  };
+  *width = static_cast<int>(be32(16));
+  *height = static_cast<int>(be32(20));
+  return true;
+}
+
+}  // namespace
+
+std::string_view DatasetFormatName(DatasetFormat format) {
+  switch (format) {
+    case DatasetFormat::kEuroc:
+      return "EuRoC/ASL";
+    case DatasetFormat::kKitti:
+      return "KITTI odometry";
+  }
+  return "?";
+}
+
+bool DatasetReader::Open(const std::string& path, std::string* error) {
+  *this = DatasetReader();
+  path_ = path;
+  std::error_code ec;
+  if (!fs::is_directory(path, ec)) {
+    return SetError(error, path + ": no such dataset folder.");
+  }
+  const fs::path root(path);
+  bool ok = false;
+  if (fs::is_regular_file(root / "mav0" / "cam0" / "data.csv", ec)) {
+    ok = OpenEuroc((root / "mav0").string(), error);
+  } else if (fs::is_regular_file(root / "cam0" / "data.csv", ec)) {
+    ok = OpenEuroc(root.string(), error);
+  } else if (fs::is_directory(root / "image_0", ec) && fs::is_directory(root / "image_1", ec) &&
+             fs::is_regular_file(root / "times.txt", ec)) {
+    ok = OpenKitti(root.string(), error);
+  } else {
+    return SetError(error, path +
+                               ": not a dataset folder, expected an EuRoC/ASL folder "
+                               "(mav0/cam0/data.csv, mav0/cam1/data.csv) or a KITTI odometry "
+                               "sequence (image_0/, image_1/, times.txt).");
+  }
+  if (!ok) return false;
+  if (skipped_missing_ > kMissingWarningsNamed) {
+    spdlog::warn("{}: {} listed pairs in all are missing on disk and skipped", path,
+                 skipped_missing_);
+  }
+  if (skipped_unpaired_ > 0) {
+    spdlog::warn("{}: {} images have no partner at the same time in the other camera; skipped",
+                 path, skipped_unpaired_);
+  }
+  if (frames_.empty()) {
+    return SetError(error, path + ": no stereo pairs to replay (" +
+                               std::to_string(skipped_missing_) + " missing on disk, " +
+                               std::to_string(skipped_unpaired_) + " unpaired).");
+  }
+  // The first pair sets the image size and layout every other pair must have.
+  const cv::Mat first = cv::imread(frames_[0].left_path, cv::IMREAD_UNCHANGED);
+  if (first.empty()) {
+    return SetError(error, frames_[0].left_path + ": cannot decode the image.");
+  }
+  if (first.depth() != CV_8U || (first.channels() != 1 && first.channels() != 3)) {
+    return SetError(error, frames_[0].left_path + ": expected an 8-bit grey or colour image, got " +
+                               std::to_string(first.channels()) + " channels of " +
+                               std::to_string(first.elemSize1() * 8) + " bits.");
+  }
+  width_ = first.cols;
+  height_ = first.rows;
+  pixel_format_ = first.channels() == 1 ? PixelFormat::kMono8 : PixelFormat::kBgr8;
+  if (format_ == DatasetFormat::kKitti && has_calibration_) {
+    for (CameraModel& c : calibration_.cameras) {
+      c.width = width_;
+      c.height = height_;
+    }
+  }
+  return true;
+}
+
+bool DatasetReader::OpenEuroc(const std::string& mav0, std::string* error) {
+  format_ = DatasetFormat::kEuroc;
+  const fs::path root(mav0);
+  std::vector<CsvRow> rows[2];
+  for (int k = 0; k < 2; ++k) {
+    const fs::path csv = root / ("cam" + std::to_string(k)) / "data.csv";
+    if (!fs::is_regular_file(csv)) {
+      return SetError(error, path_ + ": " + csv.string() +
+                                 " is missing, expected the cam1 image list beside cam0's.");
+    }
+    if (!ReadEurocCsv(csv.string(), &rows[k], error)) return false;
+    std::stable_sort(rows[k].begin(), rows[k].end(),
+                     [](const CsvRow& a, const CsvRow& b) { return a.time_ns < b.time_ns; });
+  }
+  size_t j = 0;
+  for (const CsvRow& left : rows[0]) {
+    while (j < rows[1].size() && rows[1][j].time_ns < left.time_ns - kPairToleranceNs) {
+      ++skipped_unpaired_;
+      ++j;
+    }
+    if (j == rows[1].size() || std::llabs(rows[1][j].time_ns - left.time_ns) > kPairToleranceNs) {
+      ++skipped_unpaired_;
+      continue;
+    }
+    DatasetFrame frame;
+    frame.time_ns = left.time_ns;
+    frame.left_path = (root / "cam0" / "data" / left.file).string();
+    frame.right_path = (root / "cam1" / "data" / rows[1][j].file).string();
+    ++j;
+    std::error_code ec;
+    for (const std::string* file : {&frame.left_path, &frame.right_path}) {
+      if (!fs::is_regular_file(*file, ec)) {
+        if (++skipped_missing_ <= kMissingWarningsNamed) {
+          spdlog::warn("{}: listed but missing on disk; pair at t = {} ns skipped", *file,
+                       frame.time_ns);
+        }
+        frame.time_ns = -1;
+        break;
+      }
+    }
+    if (frame.time_ns != -1) frames_.push_back(std::move(frame));
+  }
+  skipped_unpaired_ += static_cast<int>(rows[1].size() - std::min(j, rows[1].size()));
+
+  const fs::path sensor0 = root / "cam0" / "sensor.yaml", sensor1 = root / "cam1" / "sensor.yaml";
+  if (fs::is_regular_file(sensor0) && fs::is_regular_file(sensor1)) {
+    if (!ImportEurocRig(sensor0.string(), sensor1.string(), &calibration_, error)) return false;
+    has_calibration_ = true;
+  } else {
+    spdlog::warn("{}: no cam0/sensor.yaml and cam1/sensor.yaml; the dataset has no calibration",
+                 path_);
+  }
+  return true;
+}
+
+bool DatasetReader::OpenKitti(const std::string& folder, std::string* error) {
+  format_ = DatasetFormat::kKitti;
+  const fs::path root(folder);
+  const std::string times = (root / "times.txt").string();
+  std::ifstream in(times);
+  if (!in) return SetError(error, times + ": cannot open the file for reading.");
+  std::string line;
+  int number = 0;
+  int index = 0;
+  while (std::getline(in, line)) {
+    ++number;
+    const std::string_view text = Trim(line);
+    if (text.empty()) continue;
+    double seconds = 0.0;
+    std::istringstream value{std::string(text)};
+    std::string extra;
+    if (!(value >> seconds) || (value >> extra) || !std::isfinite(seconds)) {
+      return SetError(error, times + ": line " + std::to_string(number) +
+                                 ": expected a time in seconds, got \"" + std::string(text) +
+                                 "\".");
+    }
+    char name[32];
+    std::snprintf(name, sizeof(name), "%06d.png", index++);
+    DatasetFrame frame;
+    frame.time_ns = std::llround(seconds * 1e9);
+    frame.left_path = (root / "image_0" / name).string();
+    frame.right_path = (root / "image_1" / name).string();
+    std::error_code ec;
+    if (!fs::is_regular_file(frame.left_path, ec) || !fs::is_regular_file(frame.right_path, ec)) {
+      if (++skipped_missing_ <= kMissingWarningsNamed) {
+        spdlog::warn("{}/{{image_0,image_1}}/{}: listed in times.txt but missing on disk; skipped",
+                     folder, name);
+      }
+      continue;
+    }
+    frames_.push_back(std::move(frame));
+  }
+  const fs::path calib = root / "calib.txt";
+  if (fs::is_regular_file(calib)) {
+    // Size filled in once the first image is read (Open).
+    if (!ReadKittiCalib(calib.string(), 1, 1, &calibration_, error)) return false;
+    has_calibration_ = true;
+  } else {
+    spdlog::warn("{}: no calib.txt; the dataset has no calibration", folder);
+  }
+  return true;
+}
+
+bool DatasetReader::ReadImage(const std::string& file, cv::Mat* image,
+                              std::vector<uint8_t>* scratch, std::string* error) const {
+  std::ifstream in(file, std::ios::binary | std::ios::ate);
+  if (!in) return SetError(error, file + ": cannot open the image.");
+  const std::streamsize size = in.tellg();
+  in.seekg(0);
+  scratch->resize(static_cast<size_t>(std::max<std::streamsize>(size, 0)));
+  if (size <= 0 || !in.read(reinterpret_cast<char*>(scratch->data()), size)) {
+    return SetError(error, file + ": cannot read the image.");
+  }
+  const int type = pixel_format_ == PixelFormat::kMono8 ? CV_8UC1 : CV_8UC3;
+  const bool fits = image->rows == height_ && image->cols == width_ && image->type() == type;
+  auto wrong_size = [&](const cv::Mat& m) {
+    return SetError(error, file + ": the image is " + std::to_string(m.cols) + "x" +
+                               std::to_string(m.rows) + " with " + std::to_string(m.channels()) +
+                               " channels, expected the first pair's " + std::to_string(width_) +
+                               "x" + std::to_string(height_) + " " +
+                               std::string(PixelFormatName(pixel_format_)) + ".");
+  };
+  int png_width = 0, png_height = 0;
+  if (fits && PngSize(*scratch, &png_width, &png_height) && png_width == width_ &&
+      png_height == height_) {
+    // Decode in place. OpenCV leaves `image` untouched when it cannot read the header, which
+    // PngSize has ruled out, and releases it when the pixel data is corrupt.
+    uint8_t* const before = image->data;
+    cv::imdecode(*scratch, cv::IMREAD_UNCHANGED, image);
+    if (image->empty()) return SetError(error, file + ": cannot decode the image.");
+    if (image->data != before) return wrong_size(*image);  // e.g. colour in a grey dataset
+    return true;
+  }
+  const cv::Mat decoded = cv::imdecode(*scratch, cv::IMREAD_UNCHANGED);
+  if (decoded.empty()) return SetError(error, file + ": cannot decode the image.");
+  if (decoded.rows != height_ || decoded.cols != width_ || decoded.type() != type) {
+    return wrong_size(decoded);
+  }
+  if (fits) {
+    decoded.copyTo(*image);  // same size and type: into the caller's pixels
+  } else {
+    *image = decoded;
+  }
+  return true;
+}
+
+bool DatasetReader::Read(size_t index, cv::Mat* left, cv::Mat* right, std::vector<uint8_t>* scratch,
+                         std::string* error) const {
+  if (index >= frames_.size()) {
+    return SetError(error, path_ + ": pair " + std::to_string(index) + " is past the end (" +
+                               std::to_string(frames_.size()) + " pairs).");
+  }
+  return ReadImage(frames_[index].left_path, left, scratch, error) &&
+         ReadImage(frames_[index].right_path, right, scratch, error);
+}
+
+}  // namespace fathom

@@ -1,0 +1,86 @@
+// DatasetReader: the frame list, timestamps and calibration of a recorded stereo dataset folder.
+#pragma once
+
+#include "slam/base/image.h"
+#include "slam/camera/rig.h"
+
+#include <opencv2/core/mat.hpp>
+
+#include <cstdint>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace fathom {
+
+enum class DatasetFormat {
+  kEuroc,  // EuRoC/ASL: mav0/cam0/data.csv + data/*.png, cam1 likewise, camN/sensor.yaml
+  kKitti,  // KITTI odometry sequence: image_0/, image_1/, times.txt, calib.txt (P0, P1)
+};
+std::string_view DatasetFormatName(DatasetFormat format);  // "EuRoC/ASL", "KITTI odometry"
+
+// One stereo pair of the dataset: its time and the two image files (which exist at Open).
+struct DatasetFrame {
+  int64_t time_ns = 0;
+  std::string left_path;
+  std::string right_path;
+};
+
+// Opens a dataset folder and lists its stereo pairs in time order. Rows whose image file is
+// missing on disk (real EuRoC folders have such rows) and cam0 rows without a cam1 row at the
+// same time (within kPairToleranceNs) are skipped with a warning and counted, never fatal.
+// Thread-compatible; Read may be called from any one thread at a time.
+class DatasetReader {
+ public:
+  // EuRoC cam0/cam1 rows pair when their timestamps differ by at most this.
+  static constexpr int64_t kPairToleranceNs = 1'000'000;
+
+  // `path` is an EuRoC folder (the one holding mav0/, or mav0/ itself) or a KITTI sequence
+  // folder. False with one sentence naming the path and what was expected, e.g. for a folder
+  // that is not a dataset, a malformed data.csv line, an unreadable calibration, or no pairs.
+  bool Open(const std::string& path, std::string* error);
+
+  DatasetFormat format() const { return format_; }
+  const std::string& path() const { return path_; }
+  const std::vector<DatasetFrame>& frames() const { return frames_; }
+  size_t size() const { return frames_.size(); }
+
+  // The rig calibration the dataset carries (EuRoC sensor.yaml pair, KITTI P0/P1); KITTI
+  // images are rectified, so its cameras have no distortion and cam1_from_cam0 has no rotation.
+  bool has_calibration() const { return has_calibration_; }
+  const RigCalibration& calibration() const { return calibration_; }
+
+  // Size and layout of the images, from the first pair (Mono8 for grey PNGs, Bgr8 for colour).
+  int width() const { return width_; }
+  int height() const { return height_; }
+  PixelFormat pixel_format() const { return pixel_format_; }
+
+  int skipped_missing() const { return skipped_missing_; }    // listed, not on disk
+  int skipped_unpaired() const { return skipped_unpaired_; }  // no partner in the other camera
+
+  // Decodes pair `index` into `left` and `right`. When they already have the dataset's size
+  // and type they are decoded into in place (no allocation: the replay source hands in Mats on
+  // its pool buffers); `scratch` holds the file bytes and is reused. False (with the file name)
+  // when a file cannot be read or decoded or its size differs from the first pair's.
+  bool Read(size_t index, cv::Mat* left, cv::Mat* right, std::vector<uint8_t>* scratch,
+            std::string* error) const;
+
+ private:
+  bool OpenEuroc(const std::string& mav0, std::string* error);
+  bool OpenKitti(const std::string& folder, std::string* error);
+  bool ReadImage(const std::string& file, cv::Mat* image, std::vector<uint8_t>* scratch,
+                 std::string* error) const;
+
+  DatasetFormat format_ = DatasetFormat::kEuroc;
+  std::string path_;
+  std::vector<DatasetFrame> frames_;
+  bool has_calibration_ = false;
+  RigCalibration calibration_;
+  int width_ = 0;
+  int height_ = 0;
+  PixelFormat pixel_format_ = PixelFormat::kMono8;
+  int skipped_missing_ = 0;
+  int skipped_unpaired_ = 0;
+};
+
+}  // namespace fathom

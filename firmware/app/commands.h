@@ -1,0 +1,13 @@
+// The `fathom` subcommand groups; each registers itself from its own <topic>_command.cc.
+#pragma once
+
+#include <CLI/CLI.hpp>
+
+namespace fathom {
+
+// Subcommands report failure by throwing CLI::RuntimeError(exit_code) after printing their own
+// message to stderr; main's CLI11_PARSE turns that into the process's exit code.
+
+void RegisterCalibCommands(CLI::App& app);  // calib import|show|check (calib_command.cc)
+
+}  // namespace fathom

@@ -1,0 +1,120 @@
+// FathomConfig: the settings in fathom.yaml (device, cameras, gpio, tracking, survey, web).
+#pragma once
+
+#include "drivers/camera/stereo_source.h"
+#include "slam/base/image.h"
+
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace fathom {
+
+// Every field below has the default fathomd uses when fathom.yaml leaves the key out; the
+// example firmware/config/fathom.yaml and docs/formats.md document each key and its range.
+// Paths are stored resolved: relative paths in the file are taken from the file's folder.
+
+enum class CaptureMode { kOverlap, kNewPoints, kTargets, kTimed };
+enum class ExposureMode { kAuto, kManual, kFixed };
+
+std::string_view CaptureModeName(CaptureMode mode);    // "overlap", "new_points", ...
+std::string_view ExposureModeName(ExposureMode mode);  // "auto", "manual", "fixed"
+
+struct DeviceConfig {
+  std::string name = "fathom";               // shown in the viewer and written into surveys
+  std::string data_dir = "/var/lib/fathom";  // surveys and the map database go here
+  std::string token_file;                    // "" = <data_dir>/token
+};
+
+struct ReplayConfig {
+  std::string path;       // dataset folder (EuRoC/ASL, KITTI odometry, fathom survey)
+  bool realtime = false;  // pace frames at the recorded rate instead of as fast as possible
+};
+
+struct CamerasConfig {
+  std::string backend = "aravis";  // aravis | libcamera | v4l2 | replay
+  std::string left_id;             // cameras.left.id
+  std::string right_id;            // cameras.right.id
+  PixelFormat pixel_format = PixelFormat::kBayerRG8;
+  int width = 0;  // 0 = the sensor's full width
+  int height = 0;
+  int offset_x = 0;
+  int offset_y = 0;
+  double rate_hz = 15.0;
+  double exposure_us = 5000.0;
+  double gain_db = 0.0;
+  int packet_size = 0;  // GigE Vision; 0 = negotiate
+  int timeout_ms = 1000;
+  std::string calibration;  // rig calibration YAML; "" = none (replay uses the dataset's)
+  ReplayConfig replay;
+};
+
+struct GpioConfig {
+  bool enabled = false;
+  std::string chip = "gpiochip0";
+  int start_stop_line = 17;
+  int pause_line = 27;
+  int mark_line = 22;
+  int led_line = 23;
+  bool active_low = true;  // buttons pull the line to ground (reed switches to GND)
+  int debounce_ms = 30;
+  int long_press_ms = 1000;
+};
+
+struct TrackingConfig {
+  int width = 0;  // image width tracking works at; 0 = full resolution
+  int features = 1000;
+  int pyramid_levels = 8;
+  double scale_factor = 1.2;
+};
+
+struct SurveyConfig {
+  double gsd_min_mm = 1.0;
+  double gsd_max_mm = 2.0;
+  double overlap = 0.8;
+  double blur_tolerance_px = 1.0;
+  CaptureMode capture_mode = CaptureMode::kOverlap;
+  double timed_rate_hz = 1.0;
+  std::string targets_file;
+  ExposureMode exposure_mode = ExposureMode::kAuto;
+  double exposure_target = 0.45;  // wanted mean brightness of in-range patches, 0..1
+};
+
+struct WebConfig {
+  int port = 8080;  // 0 = any free port (tests)
+  std::string bind = "0.0.0.0";
+  int max_clients = 8;
+  double status_rate_hz = 10.0;
+  double thumbnail_rate_hz = 2.0;  // 0 = no thumbnails
+};
+
+struct FathomConfig {
+  std::string source_path;  // the file it was read from ("" for defaults)
+  DeviceConfig device;
+  CamerasConfig cameras;
+  GpioConfig gpio;
+  TrackingConfig tracking;
+  SurveyConfig survey;
+  WebConfig web;
+};
+
+// Reads fathom.yaml. Keys left out keep their defaults; unknown keys, wrong types, out-of-range
+// values and contradictions (gsd_min_mm >= gsd_max_mm, two GPIO buttons on one line, ...) fail
+// with one sentence naming the file, the key path and what was expected, e.g.
+// "fathom.yaml: survey.gsd_min_mm: expected a number in [0.01, 1000], got -1.".
+bool LoadConfig(const std::string& path, FathomConfig* config, std::string* error);
+// The same from text; relative paths are resolved against `base_dir` ("" leaves them as they are).
+bool ParseConfig(std::string_view text, std::string_view source_name, const std::string& base_dir,
+                 FathomConfig* config, std::string* error);
+// Checks the relations between keys (ParseConfig calls it; useful after editing a config).
+bool ValidateConfig(const FathomConfig& config, std::string_view source_name, std::string* error);
+
+// The effective configuration as fathom.yaml text (every key, defaults included).
+std::string ConfigYamlString(const FathomConfig& config);
+// Every key path the file may contain ("device.name", "cameras.left.id", ...), in file order.
+std::vector<std::string> ConfigKeyPaths();
+
+// The capture backend's options from the cameras section.
+StereoSourceOptions ToStereoSourceOptions(const CamerasConfig& cameras);
+
+}  // namespace fathom
