@@ -2,3 +2,4 @@
 add_subdirectory(camera/pairing)
 add_subdirectory(camera)
 add_subdirectory(gpio)
+add_subdirectory(virtual)

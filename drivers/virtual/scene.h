@@ -1,0 +1,85 @@
+// Scene: the textured planar world the virtual rig renders, its light, and the path through it.
+#pragma once
+
+#include "drivers/virtual/camera_path.h"
+#include "drivers/virtual/texture.h"
+
+#include <Eigen/Core>
+
+#include <memory>
+#include <string>
+#include <string_view>
+#include <vector>
+
+namespace fathom {
+
+// One flat textured piece: a parallelogram (corners o, o+u, o+v, o+u+v) or a triangle
+// (o, o+u, o+v). Both sides are visible. The texture is laid on the piece's plane with
+// `texel_m` metres per texel, rotated by `texture_angle_rad` and shifted by `texture_offset_m`
+// (in the plane's u/v directions), and tiles beyond its edge.
+struct ScenePiece {
+  enum class Shape { kParallelogram, kTriangle };
+  Shape shape = Shape::kParallelogram;
+  Eigen::Vector3d origin = Eigen::Vector3d::Zero();
+  Eigen::Vector3d edge_u = Eigen::Vector3d::UnitX();
+  Eigen::Vector3d edge_v = Eigen::Vector3d::UnitY();
+  int texture = 0;  // index into Scene::textures
+  double texel_m = 0.001;
+  double texture_angle_rad = 0.0;
+  Eigen::Vector2d texture_offset_m = Eigen::Vector2d::Zero();
+  // Multiplies the texture's albedo per colour channel (R, G, B); above 1 for lit or emitting
+  // surfaces (a bright wall, the sky).
+  Eigen::Vector3f tint = Eigen::Vector3f::Ones();
+};
+
+// Light and medium. Radiance of a surface point = ambient × tint × albedo; with haze (water),
+// the radiance reaching the camera over a distance d is I = J·e^(−βd) + A·(1 − e^(−βd)).
+struct SceneLight {
+  float ambient = 1.0f;
+  Eigen::Vector3f background = Eigen::Vector3f(0.6f, 0.65f, 0.7f);  // rays that hit nothing
+  float haze_beta_per_m = 0.0f;
+  Eigen::Vector3f haze_colour = Eigen::Vector3f(0.1f, 0.35f, 0.4f);  // A
+};
+
+// The rig a scene is meant for (the defaults of `fathom render` and the virtual rig).
+struct SceneRigSpec {
+  int width = 1280;
+  int height = 1024;
+  double focal_px = 833.0;      // at width 1280; scaled with the width
+  double pixel_pitch_um = 4.8;  // at width 1280
+  double baseline_m = 0.27;
+  double convergence_deg = 0.0;
+  std::array<double, 5> distortion = {-0.05, 0.01, 0.0, 0.0, 0.0};  // mild radtan k1 k2 p1 p2 k3
+  double exposure_us = 4000.0;  // an exposure that images the scene well at 0 dB
+  double rate_hz = 20.0;
+};
+
+struct Scene {
+  std::string name;
+  std::vector<std::string> texture_files;                // as named in the scene
+  std::vector<std::shared_ptr<const Texture>> textures;  // loaded, same order
+  std::vector<ScenePiece> pieces;
+  SceneLight light;
+  PathSpec path;
+  SceneRigSpec rig;
+};
+
+// The built-in scenes: "tunnel", "facade", "seabed", "bright-background".
+std::vector<std::string> BuiltinSceneNames();
+// Builds a built-in scene with its textures loaded; false with one sentence in `error` for an
+// unknown name or a missing texture file.
+bool BuiltinScene(std::string_view name, Scene* scene, std::string* error);
+// Reads a scene YAML file (format in drivers/virtual/README.md) and loads its textures.
+bool LoadSceneYaml(const std::string& path, Scene* scene, std::string* error);
+// A built-in name, or else a YAML file path.
+bool LoadScene(const std::string& name_or_path, Scene* scene, std::string* error);
+
+// Adds the five visible faces (not the bottom) of a box standing on z = `base.z()`, centred
+// at `base` in x/y, rotated by `yaw_rad` about z. `piece` gives texture and tint.
+void AddBox(const Eigen::Vector3d& base, const Eigen::Vector3d& size, double yaw_rad,
+            const ScenePiece& piece, std::vector<ScenePiece>* pieces);
+
+// Seeds random texture angles and offsets for every piece (so no two walls look alike).
+void RandomizeTextureFrames(uint32_t seed, std::vector<ScenePiece>* pieces);
+
+}  // namespace fathom
