@@ -2,3 +2,4 @@
 add_subdirectory(browser)
 add_subdirectory(eval)
 add_subdirectory(capture)
+add_subdirectory(survey)
