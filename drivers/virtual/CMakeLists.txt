@@ -8,3 +8,25 @@ fathom_module(NAME fathom_drivers_virtual_render
 fathom_test(NAME camera_path_test SOURCES camera_path_test.cc DEPS fathom_drivers_virtual_render)
 fathom_test(NAME render_geometry_test SOURCES render_geometry_test.cc
   DEPS fathom_drivers_virtual_render opencv_calib3d)
+
+# The two GigE Vision cameras need Aravis (libaravis-dev; see toolchain/packages-apt.txt).
+if(TARGET PkgConfig::ARAVIS)
+  fathom_module(NAME fathom_drivers_virtual_rig
+    SOURCES virtual_rig.cc
+    DEPS fathom_drivers_virtual_render PkgConfig::ARAVIS
+    PRIVATE_DEPS yaml-cpp)
+  add_executable(fathom-virtual-rig virtual_rig_main.cc)
+  target_link_libraries(fathom-virtual-rig PRIVATE fathom_drivers_virtual_rig CLI11::CLI11)
+  fathom_apply_warnings(fathom-virtual-rig)
+
+  fathom_test(NAME virtual_rig_test SOURCES virtual_rig_test.cc
+    DEPS fathom_drivers_virtual_rig PkgConfig::ARAVIS TIMEOUT 240)
+  if(TARGET drivers_virtual_virtual_rig_test)
+    target_compile_definitions(drivers_virtual_virtual_rig_test PRIVATE
+      FATHOM_VIRTUAL_RIG_BIN="$<TARGET_FILE:fathom-virtual-rig>")
+    add_dependencies(drivers_virtual_virtual_rig_test fathom-virtual-rig)
+    set_tests_properties(drivers/virtual/virtual_rig_test PROPERTIES RESOURCE_LOCK gige)
+  endif()
+endif()
+
+fathom_benchmark(NAME virtual_render_bench SOURCES render_bench.cc DEPS fathom_drivers_virtual_render)
