@@ -13,6 +13,9 @@ target_link_libraries(fathom PRIVATE fathom_firmware_app fathom_slam_base fathom
   CLI11::CLI11 spdlog::spdlog)
 target_include_directories(fathom PRIVATE ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}/generated)
 fathom_apply_warnings(fathom)
+# fathom replay: the whole pipeline offline (replay_command.cc, replay.cc).
+target_sources(fathom PRIVATE replay_command.cc replay.cc)
+target_link_libraries(fathom PRIVATE fathom_slam_track fathom_slam_feature fathom_drivers_replay)
 
 # Runs the built `fathom calib ...` on tests/fixtures/calib.
 fathom_test(NAME calib_command_test SOURCES calib_command_test.cc DEPS fathom_slam_camera)

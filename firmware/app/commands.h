@@ -9,5 +9,6 @@ namespace fathom {
 // message to stderr; main's CLI11_PARSE turns that into the process's exit code.
 
 void RegisterCalibCommands(CLI::App& app);  // calib import|show|check (calib_command.cc)
+void RegisterReplayCommands(CLI::App& app);  // replay DATASET --out DIR (replay_command.cc)
 
 }  // namespace fathom

@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   bool version = false;
   app.add_flag("--version", version, "Print the version and exit");
   fathom::RegisterCalibCommands(app);
+  fathom::RegisterReplayCommands(app);
   CLI11_PARSE(app, argc, argv);
   if (version) {
     std::cout << "fathom " << fathom::kVersion << "\n";

@@ -1,0 +1,83 @@
+// RunReplay: the whole pipeline offline on a recorded dataset (decode, rectify, ORB, SLAM).
+#pragma once
+
+#include "slam/base/rigid3.h"
+#include "slam/camera/rectification.h"
+#include "slam/camera/rig.h"
+#include "slam/track/publisher.h"
+
+#include <opencv2/core/mat.hpp>
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+namespace fathom {
+
+struct ReplayOptions {
+  std::string dataset;      // EuRoC/ASL or KITTI odometry folder
+  std::string out_dir;      // trajectory.tum and stats.json go here
+  std::string calib_path;   // fathom rig YAML; "" = the dataset's own calibration
+  std::string config_path;  // fathom.yaml (tracking settings); "" = defaults
+  bool realtime = false;    // pace pairs at the recorded rate
+  int max_frames = 0;       // 0 = all
+  bool quiet = false;       // no progress line
+};
+
+// What a sink learns before the first frame.
+struct ReplayContext {
+  std::string out_dir;
+  RigCalibration rig;
+  const StereoRectifier* rectifier = nullptr;
+  int width = 0;  // raw image size
+  int height = 0;
+};
+
+// One processed pair. Images are the rectified tracking images (valid during the call).
+struct ReplayFrame {
+  int64_t index = 0;
+  int64_t t_ns = 0;
+  const FrameReport* report = nullptr;
+  Rigid3d world_from_cam0;  // cam0's own (unrectified) frame; valid when report->Trusted()
+  const cv::Mat* left = nullptr;
+  const cv::Mat* right = nullptr;
+};
+
+// A consumer of the replay's results, called on the pipeline's thread in frame order: the
+// built-in trajectory writer is one; the survey writer (issue 7) plugs in the same way.
+class ReplaySink {
+ public:
+  virtual ~ReplaySink() = default;
+  virtual bool Begin(const ReplayContext& context, std::string* error) = 0;
+  virtual void OnFrame(const ReplayFrame& frame) = 0;
+  virtual bool End(std::string* error) = 0;
+};
+
+struct StageTiming {
+  double median_ms = 0.0;
+  double p90_ms = 0.0;
+};
+
+struct ReplayStats {
+  int64_t frames_in = 0;
+  int64_t frames_tracked = 0;
+  int64_t times_lost = 0;
+  int64_t keyframes = 0;  // in the map at the end
+  int64_t keyframes_created = 0;
+  int64_t map_points = 0;
+  double wall_s = 0.0;
+  double pairs_per_second = 0.0;
+  double peak_rss_mb = 0.0;
+  int width = 0, height = 0, tracking_width = 0, tracking_height = 0;
+  StageTiming decode, rectify, features, track, frame_total, mapping_keyframe, local_ba;
+};
+
+// Runs the replay; writes OUT/trajectory.tum and OUT/stats.json and calls every sink. False
+// with one sentence in `error` (a folder that is not a dataset, an unreadable calibration...).
+bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& sinks,
+               ReplayStats* stats, std::string* error);
+
+// stats.json's content.
+std::string ReplayStatsJson(const ReplayStats& stats, const ReplayOptions& options);
+
+}  // namespace fathom

@@ -1,0 +1,90 @@
+// End to end: `fathom replay` on a rendered sequence with exact ground truth, scored with the
+// ATE tool; and the replay's error for a folder that is not a dataset.
+#include "tests/eval/trajectory_eval.h"
+
+#include <gtest/gtest.h>
+
+#include <cstdio>
+#include <cstdlib>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <string>
+
+namespace fathom {
+namespace {
+
+namespace fs = std::filesystem;
+
+int RunCommand(const std::string& command, std::string* output) {
+  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
+  if (pipe == nullptr) return -1;
+  char buffer[512];
+  output->clear();
+  while (fgets(buffer, sizeof(buffer), pipe) != nullptr) *output += buffer;
+  const int status = pclose(pipe);
+  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
+}
+
+std::string ReadFile(const fs::path& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// The integer after "key": in a flat JSON text, or −1.
+long JsonInt(const std::string& json, const std::string& key) {
+  const size_t at = json.find("\"" + key + "\":");
+  return at == std::string::npos ? -1
+                                 : std::strtol(json.c_str() + at + key.size() + 3, nullptr, 10);
+}
+
+TEST(ReplayAccuracyTest, RenderedTunnelIsTrackedEveryFrameWithinTheAteBound) {
+  const fs::path dataset = FATHOM_FIXTURE_DIR;
+  ASSERT_TRUE(fs::exists(dataset / "groundtruth.tum"))
+      << dataset << " is missing: the render fixture test must run first";
+  const fs::path out = fs::path(FATHOM_BINARY_DIR) / "tests/slam/replay_accuracy_out";
+  fs::remove_all(out);
+  std::string output;
+  const int code = RunCommand(std::string(FATHOM_BIN) + " replay " + dataset.string() + " --out " +
+                                  out.string() + " --quiet",
+                              &output);
+  ASSERT_EQ(code, 0) << output;
+
+  std::vector<StampedPose> gt, est, matched_gt, matched_est;
+  std::string error;
+  ASSERT_TRUE(ReadTumTrajectory((dataset / "groundtruth.tum").string(), &gt, &error)) << error;
+  ASSERT_TRUE(ReadTumTrajectory((out / "trajectory.tum").string(), &est, &error)) << error;
+  const std::string stats = ReadFile(out / "stats.json");
+  const long frames_in = JsonInt(stats, "frames_in");
+  EXPECT_GE(frames_in, 140) << stats;
+  EXPECT_EQ(JsonInt(stats, "frames_tracked"), frames_in) << stats;
+  EXPECT_EQ(JsonInt(stats, "times_lost"), 0) << stats;
+  EXPECT_GT(JsonInt(stats, "keyframes"), 1) << stats;
+  EXPECT_EQ(static_cast<long>(est.size()), frames_in);
+
+  AssociateByTime(gt, est, 0.002, &matched_gt, &matched_est);
+  ASSERT_EQ(matched_est.size(), est.size()) << "trajectory timestamps must be the dataset's";
+  const AteResult ate = EvaluateTrajectory(matched_gt, matched_est);
+  std::printf("tunnel 752x480: %s\n", AteResultJson(ate).c_str());
+  EXPECT_GT(ate.path_length_m, 1.0);
+  EXPECT_LT(ate.rmse_percent_of_path, FATHOM_ATE_BOUND_PERCENT) << AteResultJson(ate);
+  EXPECT_LT(ate.scale_error_percent, 0.5) << AteResultJson(ate);
+}
+
+TEST(ReplayAccuracyTest, FolderThatIsNotADatasetIsAClearError) {
+  const fs::path empty = fs::path(FATHOM_BINARY_DIR) / "tests/slam/not_a_dataset";
+  fs::create_directories(empty);
+  std::string output;
+  const int code = RunCommand(
+      std::string(FATHOM_BIN) + " replay " + empty.string() + " --out " + (empty / "out").string(),
+      &output);
+  EXPECT_NE(code, 0);
+  EXPECT_NE(output.find("fathom replay:"), std::string::npos) << output;
+  EXPECT_NE(output.find(empty.string()), std::string::npos) << output;
+  EXPECT_FALSE(fs::exists(empty / "out" / "trajectory.tum"));
+}
+
+}  // namespace
+}  // namespace fathom
