@@ -15,3 +15,5 @@ add_executable(fathom-web-standin standin_main.cc)
 target_link_libraries(fathom-web-standin PRIVATE fathom_firmware_web CLI11::CLI11 spdlog::spdlog
   opencv_core opencv_imgproc opencv_imgcodecs)
 fathom_apply_warnings(fathom-web-standin)
+
+fathom_benchmark(NAME web_publish_bench SOURCES web_publish_bench.cc DEPS fathom_firmware_web)

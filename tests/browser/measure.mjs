@@ -1,0 +1,83 @@
+// Measures the web link through fathom-web-standin and headless chromium (not a test; for the
+// issue note): status latency publish→browser (p50/p95), average link use per phone with a
+// growing cloud, and the publisher's cost with N phones against none.
+// Usage: node tests/browser/measure.mjs [--seconds 30] [--phones 4] [--port 18090]
+import { readFileSync, writeFileSync, mkdirSync } from 'node:fs';
+import { join } from 'node:path';
+import { cpus, loadavg } from 'node:os';
+import { env, requireParts, launchBrowser, startStandin, tempDir, until } from './harness.mjs';
+
+requireParts();
+const arg = (name, d) => {
+  const i = process.argv.indexOf(`--${name}`);
+  return i >= 0 ? Number(process.argv[i + 1]) : d;
+};
+const seconds = arg('seconds', 30);
+const phones = arg('phones', 4);
+const port = arg('port', 18090);
+const statusHz = arg('status-hz', 10);
+const thumbHz = arg('thumb-hz', 2);
+const pointsPerS = arg('points-per-s', 300);
+const TOKEN = 'measure0123456789abcdef';
+
+function runStandin(statsFile) {
+  return startStandin({
+    port, token: TOKEN, surveysDir: tempDir('fathom-measure'),
+    extra: ['--duration', String(seconds), '--stats-file', statsFile, '--status-hz', String(statusHz),
+      '--thumb-hz', String(thumbHz), '--points-per-s', String(pointsPerS)],
+  });
+}
+const exited = (child) => new Promise((r) => (child.exitCode !== null ? r() : child.on('exit', r)));
+const pct = (a, p) => {
+  const s = [...a].sort((x, y) => x - y);
+  return s.length ? s[Math.min(s.length - 1, Math.floor(p * s.length))] : NaN;
+};
+
+const out = tempDir('fathom-measure-stats');
+// 1. No phones.
+let child = await runStandin(join(out, 'none.json'));
+child.removeAllListeners('exit');
+await exited(child);
+const none = JSON.parse(readFileSync(join(out, 'none.json'), 'utf8'));
+
+// 2. N phones for the same time.
+const browser = await launchBrowser();
+child = await runStandin(join(out, 'phones.json'));
+child.removeAllListeners('exit');
+const pages = [];
+for (let i = 0; i < phones; i++) {
+  const ctx = await browser.newContext({ viewport: { width: 360, height: 740 }, isMobile: true, hasTouch: true });
+  const page = await ctx.newPage();
+  await page.goto(`http://127.0.0.1:${port}/?token=${TOKEN}`);
+  pages.push(page);
+}
+await until('connected', async () => (await Promise.all(pages.map((p) => p.evaluate(() => document.body.dataset.link === 'open')))).every(Boolean));
+const results = [];
+// Sample just before the stand-in's end.
+const startedAt = Date.now();
+await new Promise((r) => setTimeout(r, Math.max(1000, seconds * 1000 - 3000)));
+for (const page of pages) {
+  results.push(await page.evaluate(() => {
+    const s = window.fathom.conn.stats;
+    return { bytes: s.bytesRx, seconds: (performance.now() - s.since) / 1000, latencies: s.latencies.slice(), points: window.fathom.pointCount };
+  }));
+}
+await exited(child);
+await browser.close();
+const withPhones = JSON.parse(readFileSync(join(out, 'phones.json'), 'utf8'));
+
+const latencies = results.flatMap((r) => r.latencies.slice(10)); // skip the connection burst
+const summary = {
+  machine: `${cpus().length} × ${cpus()[0].model}, load ${loadavg().map((x) => x.toFixed(1)).join(' ')}`,
+  seconds, phones, status_hz: statusHz, thumb_hz: thumbHz, points_per_s: pointsPerS,
+  status_latency_ms: { p50: pct(latencies, 0.5), p95: pct(latencies, 0.95), max: Math.max(...latencies), samples: latencies.length },
+  link_kbit_s_per_phone: results.map((r) => +(8 * r.bytes / r.seconds / 1000).toFixed(1)),
+  points_at_end: results.map((r) => r.points),
+  publisher_none: { cpu_percent: none.cpu_percent, publish_us_mean: none.publish_us_mean, publish_us_p95: none.publish_us_p95 },
+  publisher_phones: { cpu_percent: withPhones.cpu_percent, publish_us_mean: withPhones.publish_us_mean, publish_us_p95: withPhones.publish_us_p95 },
+  server_bytes_sent_per_phone: withPhones.clients.map((c) => c.bytes_sent),
+  elapsed_s: (Date.now() - startedAt) / 1000,
+};
+mkdirSync(env.artifacts, { recursive: true });
+writeFileSync(join(env.artifacts, 'web_measure.json'), JSON.stringify(summary, null, 2));
+console.log(JSON.stringify(summary, null, 2));
