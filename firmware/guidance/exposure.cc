@@ -95,6 +95,16 @@ ExposureCommand ExposureController::Split(double product_us, double exposure_cap
   return cmd;
 }
 
+double ExposureController::BlurCapUs(const ExposureInput& input) const {
+  const double max_us = config_.limits.exposure_max_us;
+  if (!input.has_speed || input.gsd_m <= 0.0) return max_us;
+  // Blur rate in pixels per second.
+  const double px_per_s = config_.speed_margin * (input.speed_mps / input.gsd_m +
+                                                  input.angular_rate_radps * input.focal_px);
+  if (px_per_s <= 0.0) return max_us;
+  return std::min(max_us, config_.blur_tolerance_px / px_per_s * 1e6);
+}
+
 ExposureCommand ExposureController::Update(const ExposureInput& input) const {
   const ExposureLimits& lim = config_.limits;
   ExposureCommand cmd;
@@ -113,12 +123,7 @@ ExposureCommand ExposureController::Update(const ExposureInput& input) const {
       break;
   }
 
-  // The blur cap at the current speed and GSD.
-  double cap_us = lim.exposure_max_us;
-  if (input.has_speed && input.gsd_m > 0.0) {
-    cap_us = std::min(cap_us, MaxExposureUs(input.gsd_m, input.speed_mps * config_.speed_margin,
-                                            config_.blur_tolerance_px));
-  }
+  const double cap_us = BlurCapUs(input);
 
   // Log-domain error; saturated and black frames carry no ratio, so take the largest step.
   double error_log = 0.0;

@@ -50,7 +50,9 @@ struct ExposureControlConfig {
   double deadband_log = 0.03;   // |ln(target/level)| below this leaves the settings alone
   double max_step_log = 1.386;  // at most ×4 per frame (also the step used when saturated)
   double blur_tolerance_px = 1.0;
-  double speed_margin = 1.2;  // the exposure cap assumes this much more speed than measured
+  // The exposure cap assumes this much more speed (and angular rate) than measured, so a rig
+  // that speeds up between pairs still stays within b.
+  double speed_margin = 1.5;
   ExposureLimits limits;
   double manual_exposure_us = 5000.0;
   double manual_gain_db = 0.0;
@@ -63,7 +65,9 @@ struct ExposureInput {
   double gain_db = 0.0;
   bool has_speed = false;
   double speed_mps = 0.0;
-  double gsd_m = 0.0;  // the view's median GSD (0 when unknown)
+  double angular_rate_radps = 0.0;
+  double gsd_m = 0.0;     // the view's median GSD (0 when unknown)
+  double focal_px = 0.0;  // for the rotation blur ω·t·f (0: rotation ignored)
 };
 
 // A command for the capture source, applied between pairs.
@@ -84,6 +88,10 @@ class ExposureController {
   void set_config(const ExposureControlConfig& config) { config_ = config; }
 
   ExposureCommand Update(const ExposureInput& input) const;
+
+  // The longest exposure whose predicted blur (translation v·t/GSD plus rotation ω·t·f, with
+  // the speed margin) stays within b; the limits' maximum when the motion is unknown.
+  double BlurCapUs(const ExposureInput& input) const;
 
   // Splits an exposure product (µs at 0 dB) into exposure time and gain: the longest exposure
   // the cap allows, gain for the rest, so gain comes down first when there is headroom.

@@ -125,7 +125,7 @@ TEST(ExposureTest, GainComesDownFirst) {
   in.gain_db = 12.0;
   in.has_speed = true;
   in.speed_mps = 0.5;
-  in.gsd_m = 0.0015;  // cap = 1 · 1.5 mm / (0.6 m/s) = 2500 µs
+  in.gsd_m = 0.0015;  // cap = 1 · 1.5 mm / (1.5 · 0.5 m/s) = 2000 µs
   const ExposureCommand cmd = controller.Update(in);
   EXPECT_TRUE(cmd.changed);
   EXPECT_LT(cmd.gain_db, 12.0);

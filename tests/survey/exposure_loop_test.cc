@@ -107,7 +107,9 @@ LoopResult RunLoop(double speed_mps, MeteringMode mode, int frames) {
     ein.gain_db = settings.gain_db;
     ein.has_speed = g.has_speed;
     ein.speed_mps = g.speed_mps;
+    ein.angular_rate_radps = g.angular_rate_radps;
     ein.gsd_m = g.median_gsd_m;
+    ein.focal_px = camera.fx;
     const ExposureCommand cmd = controller.Update(ein);
     // The previous command reaches the cameras between this pair and the next.
     settings.exposure_us = pending.exposure_us;

@@ -19,7 +19,7 @@
 namespace fathom {
 namespace {
 
-struct Run {
+struct SurveyRun {
   int frames = 0;
   int overlap_saved = 0;
   int timed_saved = 0;
@@ -50,8 +50,8 @@ std::vector<int> Views(const std::vector<Rigid3d>& world_from_cams, const Camera
   return views;
 }
 
-Run Survey(const std::string& name, double overlap, double gsd_max_m, double duration_s,
-           bool still = false) {
+SurveyRun RunSurvey(const std::string& name, double overlap, double gsd_max_m, double duration_s,
+                    bool still = false) {
   Scene scene;
   std::string error;
   EXPECT_TRUE(BuiltinScene(name, &scene, &error)) << error;
@@ -87,7 +87,7 @@ Run Survey(const std::string& name, double overlap, double gsd_max_m, double dur
   }
   const double rate_hz = 20.0;
   std::vector<Rigid3d> overlap_saved, timed_saved, dense;
-  Run run;
+  SurveyRun run;
   for (int k = 0; k < static_cast<int>(duration_s * rate_hz); ++k) {
     const double t = still ? 2.0 : k / rate_hz;
     const Rigid3d world_from_cam0 = path.WorldFromRig(t) * geometry.rig_from_cam[0];
@@ -144,7 +144,7 @@ Run Survey(const std::string& name, double overlap, double gsd_max_m, double dur
   return run;
 }
 
-void Report(const char* name, double overlap, const Run& run) {
+void Report(const char* name, double overlap, const SurveyRun& run) {
   std::printf(
       "%s, overlap %.0f%%: %d frames; overlap rule %d pairs, timed 1 Hz %d pairs "
       "(%.1fx fewer); coverage of the reachable surface (%.0f%% of all) %.1f%% vs "
@@ -156,7 +156,7 @@ void Report(const char* name, double overlap, const Run& run) {
 
 TEST(SmartCaptureTest, FacadeOverlapRuleAgainstTimed) {
   // One pass along both strips (≈ 23 m at 0.4 m/s), target GSD ≤ 4 mm (depth ≤ 3.3 m).
-  const Run run = Survey("facade", 0.6, 0.004, 62.0);
+  const SurveyRun run = RunSurvey("facade", 0.6, 0.004, 62.0);
   Report("facade", 0.6, run);
   EXPECT_GE(run.timed_saved, 3 * run.overlap_saved);
   EXPECT_GE(run.overlap_coverage, run.timed_coverage - 0.02);
@@ -165,7 +165,7 @@ TEST(SmartCaptureTest, FacadeOverlapRuleAgainstTimed) {
 
 TEST(SmartCaptureTest, TunnelOverlapRuleAgainstTimed) {
   // One lap (44 m at 0.4 m/s).
-  const Run run = Survey("tunnel", 0.6, 0.004, 110.0);
+  const SurveyRun run = RunSurvey("tunnel", 0.6, 0.004, 110.0);
   Report("tunnel", 0.6, run);
   EXPECT_GE(run.timed_saved, 3 * run.overlap_saved);
   EXPECT_GE(run.overlap_coverage, run.timed_coverage - 0.02);
@@ -173,7 +173,7 @@ TEST(SmartCaptureTest, TunnelOverlapRuleAgainstTimed) {
 }
 
 TEST(SmartCaptureTest, StillRigSavesOnlyTheFirstPair) {
-  const Run run = Survey("facade", 0.6, 0.004, 30.0, /*still=*/true);
+  const SurveyRun run = RunSurvey("facade", 0.6, 0.004, 30.0, /*still=*/true);
   std::printf("still rig for 30 s: overlap rule %d pairs, timed 1 Hz %d\n", run.overlap_saved,
               run.timed_saved);
   EXPECT_EQ(run.overlap_saved, 1);
