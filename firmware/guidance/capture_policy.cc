@@ -82,8 +82,11 @@ CapturePolicy::Progress CapturePolicy::OverlapProgress(const CaptureInput& input
 
   // Conservative scene scale: the nearer of the two views' medians.
   auto nearer = [](double a, double b) { return a > 0.0 && b > 0.0 ? std::min(a, b) : a + b; };
-  const double gsd = nearer(last_saved_gsd_m_, input.guidance.median_gsd_m);
-  const double distance = nearer(last_saved_distance_m_, input.guidance.median_distance_m);
+  const double now_distance = input.guidance.near_distance_m > 0.0
+                                  ? input.guidance.near_distance_m
+                                  : input.guidance.median_distance_m;
+  const double distance = nearer(last_saved_distance_m_, now_distance);
+  const double gsd = input.focal_px > 0.0 ? distance / input.focal_px : 0.0;
   if (gsd > 0.0 && distance > 0.0) {
     // Across the image: N = the image's extent (pixels) along the motion's image direction.
     const double lateral = std::hypot(t.x(), t.y());
@@ -188,8 +191,7 @@ CaptureDecision CapturePolicy::Decide(const CaptureInput& input) {
   has_saved_ = true;
   last_saved_t_ns_ = input.t_ns;
   last_saved_world_from_cam0_ = input.world_from_cam0;
-  last_saved_gsd_m_ = g.median_gsd_m;
-  last_saved_distance_m_ = g.median_distance_m;
+  last_saved_distance_m_ = g.near_distance_m > 0.0 ? g.near_distance_m : g.median_distance_m;
   if (reason == CaptureReason::kTarget || config_.mode == CaptureMode::kTargets) {
     for (CaptureTarget& target : targets_) {
       const Rigid3d d = target.world_from_cam0.Inverse() * input.world_from_cam0;

@@ -111,7 +111,6 @@ class CapturePolicy {
   bool has_saved_ = false;
   int64_t last_saved_t_ns_ = 0;
   Rigid3d last_saved_world_from_cam0_;
-  double last_saved_gsd_m_ = 0.0;
   double last_saved_distance_m_ = 0.0;
   std::vector<CaptureTarget> targets_;
   CaptureCounters counters_;

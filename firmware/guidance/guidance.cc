@@ -104,6 +104,13 @@ GuidanceOutput Guidance::Update(const GuidanceInput& input, std::span<GsdClass> 
   }
   out.point_count = static_cast<int>(scratch_.size());
   out.median_distance_m = MedianInPlace(scratch_);
+  if (!scratch_.empty()) {
+    // After nth_element the lower half sits before the median: its middle is the quartile.
+    const auto lower_end = scratch_.begin() + scratch_.size() / 2;
+    const auto quartile = scratch_.begin() + scratch_.size() / 4;
+    std::nth_element(scratch_.begin(), quartile, std::max(lower_end, quartile + 1));
+    out.near_distance_m = *quartile;
+  }
   out.median_gsd_m = f > 0.0 ? GsdM(out.median_distance_m, f) : 0.0;
   out.gsd_class = ClassifyGsd(out.median_gsd_m, config_);
 

@@ -71,6 +71,9 @@ struct GuidanceOutput {
   int in_range_count = 0;     // green points
   double median_gsd_m = 0.0;  // 0 when there are no points
   double median_distance_m = 0.0;
+  // The nearer quartile of the depths: the scale the overlap rule keeps its baseline to, so the
+  // near surface (a tunnel's walls beside a deep view) is not under-sampled.
+  double near_distance_m = 0.0;
   GsdClass gsd_class = GsdClass::kUnknown;
   bool has_speed = false;  // false on the first frame and after a gap or a lost frame
   double speed_mps = 0.0;
