@@ -16,6 +16,9 @@ fathom_apply_warnings(fathom)
 # fathom replay: the whole pipeline offline (replay_command.cc, replay.cc).
 target_sources(fathom PRIVATE replay_command.cc replay.cc)
 target_link_libraries(fathom PRIVATE fathom_slam_track fathom_slam_feature fathom_drivers_replay)
+# export colmap|metashape, survey check (engineer G).
+target_sources(fathom PRIVATE export_command.cc survey_command.cc)
+target_link_libraries(fathom PRIVATE fathom_firmware_survey)
 
 # Runs the built `fathom calib ...` on tests/fixtures/calib.
 fathom_test(NAME calib_command_test SOURCES calib_command_test.cc DEPS fathom_slam_camera)

@@ -10,5 +10,7 @@ namespace fathom {
 
 void RegisterCalibCommands(CLI::App& app);  // calib import|show|check (calib_command.cc)
 void RegisterReplayCommands(CLI::App& app);  // replay DATASET --out DIR (replay_command.cc)
+void RegisterExportCommands(CLI::App& app);  // export colmap|metashape (export_command.cc)
+void RegisterSurveyCommands(CLI::App& app);  // survey check DIR (survey_command.cc)
 
 }  // namespace fathom

@@ -14,6 +14,8 @@ int main(int argc, char** argv) {
   app.add_flag("--version", version, "Print the version and exit");
   fathom::RegisterCalibCommands(app);
   fathom::RegisterReplayCommands(app);
+  fathom::RegisterExportCommands(app);
+  fathom::RegisterSurveyCommands(app);
   CLI11_PARSE(app, argc, argv);
   if (version) {
     std::cout << "fathom " << fathom::kVersion << "\n";
