@@ -2,6 +2,7 @@
 #include "slam/optimize/local_ba.h"
 
 #include <ceres/ceres.h>
+#include <ceres/product_manifold.h>
 #include <ceres/rotation.h>
 
 #include <array>
@@ -25,10 +26,12 @@ struct ReprojectionCost {
         u_r(o.right_u),
         sqrt_info(std::sqrt(o.information)) {}
 
+  // `pose` is one block: Eigen's quaternion x y z w, then the translation.
   template <typename T>
-  bool operator()(const T* q_xyzw, const T* t, const T* point, T* residual) const {
-    // Ceres' QuaternionRotatePoint wants w first; the parameter block is Eigen's x y z w.
-    const T q_wxyz[4] = {q_xyzw[3], q_xyzw[0], q_xyzw[1], q_xyzw[2]};
+  bool operator()(const T* pose, const T* point, T* residual) const {
+    const T* t = pose + 4;
+    // Ceres' QuaternionRotatePoint wants w first.
+    const T q_wxyz[4] = {pose[3], pose[0], pose[1], pose[2]};
     T p[3];
     ceres::UnitQuaternionRotatePoint(q_wxyz, point, p);
     p[0] += t[0];
@@ -46,9 +49,13 @@ struct ReprojectionCost {
 };
 
 struct Block {
-  std::array<double, 4> q;  // x y z w
-  std::array<double, 3> t;
+  std::array<double, 7> pose;  // quaternion x y z w, translation
+  const double* q() const { return pose.data(); }
+  const double* t() const { return pose.data() + 4; }
 };
+
+using PoseManifold =
+    ceres::ProductManifold<ceres::EigenQuaternionManifold, ceres::EuclideanManifold<3>>;
 
 void Classify(const StereoIntrinsics& camera, const std::vector<Block>& poses,
               const std::vector<BaPoint>& points, const std::vector<BaObservation>& observations,
@@ -56,9 +63,9 @@ void Classify(const StereoIntrinsics& camera, const std::vector<Block>& poses,
   for (size_t i = 0; i < observations.size(); ++i) {
     const BaObservation& o = observations[i];
     const Block& b = poses[o.keyframe];
-    const Eigen::Quaterniond q(b.q[3], b.q[0], b.q[1], b.q[2]);
+    const Eigen::Quaterniond q(b.q()[3], b.q()[0], b.q()[1], b.q()[2]);
     const Eigen::Vector3d p =
-        q * points[o.point].position_world + Eigen::Vector3d(b.t[0], b.t[1], b.t[2]);
+        q * points[o.point].position_world + Eigen::Vector3d(b.t()[0], b.t()[1], b.t()[2]);
     Eigen::Vector3d uvr = Eigen::Vector3d::Zero();
     if (!camera.Project(p, &uvr, options.min_depth_m)) {
       (*is_outlier)[i] = 1;
@@ -85,9 +92,9 @@ LocalBaResult SolveLocalBa(const StereoIntrinsics& camera, std::vector<BaKeyfram
   std::vector<Block> poses(keyframes->size());
   for (size_t k = 0; k < keyframes->size(); ++k) {
     const Rigid3d& pose = (*keyframes)[k].cam_from_world;
-    poses[k].q = {pose.rotation().x(), pose.rotation().y(), pose.rotation().z(),
-                  pose.rotation().w()};
-    poses[k].t = {pose.translation().x(), pose.translation().y(), pose.translation().z()};
+    poses[k].pose = {pose.rotation().x(),   pose.rotation().y(),    pose.rotation().z(),
+                     pose.rotation().w(),   pose.translation().x(), pose.translation().y(),
+                     pose.translation().z()};
   }
 
   for (int pass = 0; pass < 2; ++pass) {
@@ -95,7 +102,7 @@ LocalBaResult SolveLocalBa(const StereoIntrinsics& camera, std::vector<BaKeyfram
     problem_options.manifold_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
     problem_options.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
     ceres::Problem problem(problem_options);
-    ceres::EigenQuaternionManifold quaternion_manifold;
+    PoseManifold pose_manifold;
     ceres::HuberLoss huber_mono(std::sqrt(options.chi2_mono));
     ceres::HuberLoss huber_stereo(std::sqrt(options.chi2_stereo));
     int residual_blocks = 0;
@@ -105,25 +112,24 @@ LocalBaResult SolveLocalBa(const StereoIntrinsics& camera, std::vector<BaKeyfram
       Block& b = poses[o.keyframe];
       double* point = (*points)[o.point].position_world.data();
       if (o.right_u >= 0.0) {
-        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost<3>, 3, 4, 3, 3>(
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost<3>, 3, 7, 3>(
                                      new ReprojectionCost<3>(camera, o)),
-                                 pass == 0 ? &huber_stereo : nullptr, b.q.data(), b.t.data(),
-                                 point);
+                                 pass == 0 ? &huber_stereo : nullptr, b.pose.data(), point);
       } else {
-        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost<2>, 2, 4, 3, 3>(
+        problem.AddResidualBlock(new ceres::AutoDiffCostFunction<ReprojectionCost<2>, 2, 7, 3>(
                                      new ReprojectionCost<2>(camera, o)),
-                                 pass == 0 ? &huber_mono : nullptr, b.q.data(), b.t.data(), point);
+                                 pass == 0 ? &huber_mono : nullptr, b.pose.data(), point);
       }
       ++residual_blocks;
     }
     if (residual_blocks == 0) break;
     bool any_free = false;
     for (size_t k = 0; k < keyframes->size(); ++k) {
-      if (!problem.HasParameterBlock(poses[k].q.data())) continue;
-      problem.SetManifold(poses[k].q.data(), &quaternion_manifold);
+      double* pose = poses[k].pose.data();
+      if (!problem.HasParameterBlock(pose)) continue;
+      problem.SetManifold(pose, &pose_manifold);
       if ((*keyframes)[k].fixed) {
-        problem.SetParameterBlockConstant(poses[k].q.data());
-        problem.SetParameterBlockConstant(poses[k].t.data());
+        problem.SetParameterBlockConstant(pose);
       } else {
         any_free = true;
       }
@@ -134,6 +140,7 @@ LocalBaResult SolveLocalBa(const StereoIntrinsics& camera, std::vector<BaKeyfram
     solver_options.max_num_iterations =
         pass == 0 ? options.first_pass_iterations : options.second_pass_iterations;
     solver_options.num_threads = 1;
+    solver_options.function_tolerance = 1e-5;
     solver_options.logging_type = ceres::SILENT;
     solver_options.minimizer_progress_to_stdout = false;
     ceres::Solver::Summary summary;
@@ -149,8 +156,9 @@ LocalBaResult SolveLocalBa(const StereoIntrinsics& camera, std::vector<BaKeyfram
     for (size_t k = 0; k < keyframes->size(); ++k) {
       if ((*keyframes)[k].fixed) continue;
       const Block& b = poses[k];
-      (*keyframes)[k].cam_from_world = Rigid3d(Eigen::Quaterniond(b.q[3], b.q[0], b.q[1], b.q[2]),
-                                               Eigen::Vector3d(b.t[0], b.t[1], b.t[2]));
+      (*keyframes)[k].cam_from_world =
+          Rigid3d(Eigen::Quaterniond(b.q()[3], b.q()[0], b.q()[1], b.q()[2]),
+                  Eigen::Vector3d(b.t()[0], b.t()[1], b.t()[2]));
     }
   }
   result.outliers = 0;

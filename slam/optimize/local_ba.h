@@ -34,8 +34,8 @@ struct BaObservation {
 
 struct LocalBaOptions {
   // Two passes as in ORB-SLAM: robust solve, drop χ² outliers, solve again without them.
-  int first_pass_iterations = 5;
-  int second_pass_iterations = 10;
+  int first_pass_iterations = 4;
+  int second_pass_iterations = 6;
   double chi2_mono = 5.991;
   double chi2_stereo = 7.815;
   double min_depth_m = 0.05;

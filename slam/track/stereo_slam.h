@@ -41,6 +41,7 @@ class StereoSlam {
 
   Map& map() { return map_; }
   const Tracker& tracker() const { return tracker_; }
+  Tracker& tracker() { return tracker_; }
   LocalMapper& mapper() { return mapper_; }
 
  private:

@@ -1,0 +1,79 @@
+#!/usr/bin/env bash
+# SLAM accuracy and speed benchmark: renders every built-in scene at 752×480 and 1280×1024,
+# replays each through `fathom replay`, scores it with fathom-ate, and adds a standing-still
+# run (a rig sampled 10⁵ times a second: sub-millimetre true motion). Writes
+# BUILD/bench/slam/summary.txt and summary.json. Not part of `make test` (minutes of CPU).
+#   tests/slam/replay_bench.sh [BUILD] [FRAMES]      env: SCENES="tunnel facade", SIZES="752x480"
+set -euo pipefail
+build=${1:-build}
+frames=${2:-600}
+scenes=${SCENES:-tunnel facade seabed bright-background}
+sizes=${SIZES:-752x480 1280x1024}
+fathom=$build/bin/fathom
+ate=$build/bin/fathom-ate
+root=$build/bench/slam
+mkdir -p "$root"
+summary_json=$root/summary.json
+summary_txt=$root/summary.txt
+echo "[" > "$summary_json"
+printf "%-20s %-10s %7s %7s %5s %6s %9s %8s %8s %8s %7s\n" scene size frames tracked lost kf \
+  "ate_%path" "scale_%" drift_% pairs/s rss_MB | tee "$summary_txt"
+first=1
+emit() {  # scene size out_dir extra_json
+  local stats=$3/stats.json
+  python3 - "$1" "$2" "$stats" "$4" "$first" >> "$summary_json" <<'PY'
+import json, sys
+scene, size, stats_path, extra, first = sys.argv[1:6]
+s = json.load(open(stats_path)); e = json.loads(extra)
+row = {"scene": scene, "size": size, **{k: s[k] for k in ("frames_in", "frames_tracked", "times_lost", "keyframes", "keyframes_created", "map_points", "pairs_per_second", "peak_rss_mb")}, "timings_ms": s["timings_ms"], **e}
+print(("" if first == "1" else ",") + json.dumps(row))
+PY
+  first=0
+}
+for size in $sizes; do
+  w=${size%x*}; h=${size#*x}
+  for scene in $scenes; do
+    data=$root/data/${scene}_${size}
+    out=$root/out/${scene}_${size}
+    "$fathom" render "$scene" --out "$data" --frames "$frames" --width "$w" --height "$h" \
+      --if-changed --quiet
+    "$fathom" replay "$data" --out "$out" --quiet
+    a=$("$ate" "$data/groundtruth.tum" "$out/trajectory.tum")
+    emit "$scene" "$size" "$out" "$a"
+    python3 - "$scene" "$size" "$out/stats.json" "$a" <<'PY' | tee -a "$summary_txt"
+import json, sys
+scene, size, stats_path, a = sys.argv[1:5]
+s = json.load(open(stats_path)); a = json.loads(a)
+print(f"{scene:20s} {size:10s} {s['frames_in']:7d} {s['frames_tracked']:7d} {s['times_lost']:5d} {s['keyframes']:6d} {a['ate_percent_of_path']:9.4f} {a['scale_error_percent']:8.4f} {a['drift_percent']:8.3f} {s['pairs_per_second']:8.1f} {s['peak_rss_mb']:7.0f}")
+PY
+  done
+  # Standing still: 300 pairs 10 µs apart.
+  data=$root/data/still_${size}
+  out=$root/out/still_${size}
+  "$fathom" render tunnel --out "$data" --frames 300 --width "$w" --height "$h" --rate 100000 \
+    --if-changed --quiet
+  "$fathom" replay "$data" --out "$out" --quiet
+  still=$(python3 - "$data/groundtruth.tum" "$out/trajectory.tum" <<'PY'
+import json, sys
+import numpy as np
+def load(p):
+    rows = [l.split() for l in open(p) if l.strip() and not l.startswith('#')]
+    return np.array([[float(x) for x in r] for r in rows])
+gt, est = load(sys.argv[1]), load(sys.argv[2])
+true_motion = np.linalg.norm(gt[-1, 1:4] - gt[0, 1:4])
+# est is cam0 in a world that is cam0 at the first pair: its translation is the drift plus the
+# true motion (sub-millimetre here).
+drift = np.linalg.norm(est[:, 1:4] - est[0, 1:4], axis=1).max()
+print(json.dumps({"still_max_drift_m": float(drift), "still_true_motion_m": float(true_motion)}))
+PY
+)
+  emit still "$size" "$out" "$still"
+  python3 - "$size" "$out/stats.json" "$still" <<'PY' | tee -a "$summary_txt"
+import json, sys
+size, stats_path, a = sys.argv[1:4]
+s = json.load(open(stats_path)); a = json.loads(a)
+print(f"{'still':20s} {size:10s} {s['frames_in']:7d} {s['frames_tracked']:7d} {s['times_lost']:5d} {s['keyframes']:6d}   max drift {1000*a['still_max_drift_m']:.2f} mm (true motion {1000*a['still_true_motion_m']:.2f} mm) {s['pairs_per_second']:8.1f} pairs/s")
+PY
+done
+echo "]" >> "$summary_json"
+echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), load $(cut -d' ' -f1-3 /proc/loadavg)" | tee -a "$summary_txt"
