@@ -168,6 +168,46 @@ TEST(StereoSlamTest, StandingStillAddsNoKeyframesAndDoesNotDrift) {
   EXPECT_LT((r.last_world_from_cam.translation() - truth.translation()).norm(), 0.005);
 }
 
+TEST(StereoSlamTest, BlackoutIsReportedLostThenRelocalised) {
+  const StereoIntrinsics camera = Camera();
+  const World world = MakeWorld(6000, 4);
+  StereoSlamOptions options;
+  options.threaded_mapping = false;
+  StereoSlam slam(camera, 0.0, options);
+  slam.SetInitialPose(PathPose(0, false).Inverse());
+  std::mt19937 rng(9);
+  StereoFeatures f, empty;
+  int lost = 0, relocalized_at = -1;
+  double worst_after_m = 0.0;
+  for (int k = 0; k < 160; ++k) {
+    const Rigid3d truth = PathPose(k, false);
+    const bool blackout = k >= 100 && k < 106;  // lens covered: no features at all
+    if (!blackout) RenderFeatures(world, camera, truth, &rng, &f);
+    const FrameReport report = slam.Process(blackout ? empty : f, 50'000'000LL * k);
+    if (blackout) {
+      EXPECT_FALSE(report.Trusted()) << "frame " << k;
+      EXPECT_EQ(report.confidence, 0.0f);
+      lost += report.state == TrackingState::kLost;
+      continue;
+    }
+    if (k >= 106 && relocalized_at < 0) {
+      ASSERT_EQ(report.state, TrackingState::kRelocalized) << "frame " << k;
+      relocalized_at = k;
+    }
+    if (relocalized_at >= 0) {
+      ASSERT_TRUE(report.Trusted()) << "frame " << k;
+      worst_after_m =
+          std::max(worst_after_m,
+                   (report.cam_from_world.Inverse().translation() - truth.translation()).norm());
+    }
+  }
+  EXPECT_EQ(lost, 6);
+  EXPECT_EQ(relocalized_at, 106);
+  EXPECT_LT(worst_after_m, 0.03);
+  EXPECT_EQ(slam.tracker().stats().times_lost, 1);
+  EXPECT_EQ(slam.tracker().stats().relocalizations, 1);
+}
+
 TEST(StereoSlamTest, TooFewStereoMatchesDoesNotInitialise) {
   const StereoIntrinsics camera = Camera();
   StereoSlamOptions options;
