@@ -8,6 +8,7 @@ fathom_module(NAME fathom_drivers_virtual_render
 fathom_test(NAME camera_path_test SOURCES camera_path_test.cc DEPS fathom_drivers_virtual_render)
 fathom_test(NAME render_geometry_test SOURCES render_geometry_test.cc
   DEPS fathom_drivers_virtual_render opencv_calib3d)
+fathom_test(NAME radiometry_test SOURCES radiometry_test.cc DEPS fathom_drivers_virtual_render)
 
 # The two GigE Vision cameras need Aravis (libaravis-dev; see toolchain/packages-apt.txt).
 if(TARGET PkgConfig::ARAVIS)

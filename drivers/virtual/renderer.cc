@@ -64,6 +64,35 @@ inline void SampleBilinear(const Texture& texture, int level, float s, float t, 
   }
 }
 
+// Luminance of a linear RGB triple (the Mono8 sensor's response).
+inline float Luma(const Eigen::Vector3f& rgb) {
+  return 0.299f * rgb[0] + 0.587f * rgb[1] + 0.114f * rgb[2];
+}
+
+// floor(log2(x)) for a normal positive float, from its exponent bits.
+inline int FloorLog2(float x) {
+  uint32_t bits;
+  std::memcpy(&bits, &x, sizeof bits);
+  return static_cast<int>((bits >> 23) & 0xffu) - 127;
+}
+
+// Bilinear sample of the luminance of one mip level (see SampleBilinear).
+inline float SampleBilinearLuma(const Texture& texture, int level, float s, float t) {
+  const int log2 = texture.log2_size() - level;
+  const int mask = (1 << log2) - 1;
+  const float scale = 1.0f / static_cast<float>(1 << level);
+  const float sl = s * scale - 0.5f, tl = t * scale - 0.5f;
+  const float fs = std::floor(sl), ft = std::floor(tl);
+  const float ax = sl - fs, ay = tl - ft;
+  const int x0 = static_cast<int>(fs) & mask, y0 = static_cast<int>(ft) & mask;
+  const int x1 = (x0 + 1) & mask, y1 = (y0 + 1) & mask;
+  const uint8_t* texels = texture.luma(level);
+  const float a = texels[(y0 << log2) + x0], b = texels[(y0 << log2) + x1];
+  const float c = texels[(y1 << log2) + x0], d = texels[(y1 << log2) + x1];
+  const float top = a + ax * (b - a), bottom = c + ax * (d - c);
+  return top + ay * (bottom - top);
+}
+
 }  // namespace
 
 struct CameraRenderer::FramePiece {
@@ -73,6 +102,7 @@ struct CameraRenderer::FramePiece {
   float ts[3], s0;  // texture column in level-0 texels
   float tt[3], t0;  // texture row
   float tint[3];
+  float tint_luma;
   float inv_texel;
   float centre[3], radius, distance;  // bounding sphere (centre as a unit direction)
   float gamma, cos_gamma, sin_gamma;  // its angular radius
@@ -223,6 +253,7 @@ void CameraRenderer::PreparePieces(const Rigid3d& world_from_cam) {
       fp.tt[k] = static_cast<float>(tt[k]);
       fp.tint[k] = piece.tint[k] * scene_->light.ambient / 255.0f;
     }
+    fp.tint_luma = Luma(piece.tint) * scene_->light.ambient / 255.0f;
     fp.d = static_cast<float>(n.dot(o));
     fp.a0 = static_cast<float>(-ua.dot(o));
     fp.b0 = static_cast<float>(-va.dot(o));
@@ -251,13 +282,30 @@ void CameraRenderer::PreparePieces(const Rigid3d& world_from_cam) {
 }
 
 void CameraRenderer::RenderRadiance(const Rigid3d& world_from_cam, float weight, bool accumulate,
-                                    float* rgb) {
+                                    float* rgb, bool luminance_only) {
   PreparePieces(world_from_cam);
+  if (luminance_only) {
+    RenderTiles<1>(weight, accumulate, rgb);
+  } else {
+    RenderTiles<3>(weight, accumulate, rgb);
+  }
+}
+
+template <int kChannels>
+void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
   const int w = camera_.width;
   const SceneLight& light = scene_->light;
   const float haze_beta = light.haze_beta_per_m;
-  const float background[3] = {light.background[0] * weight, light.background[1] * weight,
-                               light.background[2] * weight};
+  float background[3], haze[3];
+  if (kChannels == 1) {
+    background[0] = Luma(light.background) * weight;
+    haze[0] = Luma(light.haze_colour) * weight;
+  } else {
+    for (int k = 0; k < 3; ++k) {
+      background[k] = light.background[k] * weight;
+      haze[k] = light.haze_colour[k] * weight;
+    }
+  }
   auto overlaps = [](const Tile& tile, const FramePiece& fp) {
     if (fp.contains_camera) return true;
     if (tile.half + fp.gamma >= kPi) return true;
@@ -268,8 +316,9 @@ void CameraRenderer::RenderRadiance(const Rigid3d& world_from_cam, float weight,
     coarse_candidates_.clear();
     if (coarse.cos_half <= 1.0f) {
       for (size_t i = 0; i < n_pieces; ++i) {
-        if (overlaps(coarse, frame_pieces_[i]))
+        if (overlaps(coarse, frame_pieces_[i])) {
           coarse_candidates_.push_back(static_cast<uint32_t>(i));
+        }
       }
     }
     for (int ty = coarse.y0; ty < coarse.y1; ++ty) {
@@ -281,19 +330,21 @@ void CameraRenderer::RenderRadiance(const Rigid3d& world_from_cam, float weight,
             if (overlaps(tile, frame_pieces_[i])) candidates_.push_back(i);
           }
         }
+        const uint32_t* candidates = candidates_.data();
+        const size_t n_candidates = candidates_.size();
         for (int y = tile.y0; y < tile.y1; ++y) {
           for (int x = tile.x0; x < tile.x1; ++x) {
             const size_t index = static_cast<size_t>(y) * w + x;
             const float* b = &bearings_[index * 3];
-            float* out = &rgb[index * 3];
-            float value[3];
+            float* out = &rgb[index * kChannels];
+            float value[kChannels];
             if (!std::isfinite(b[2])) {
-              value[0] = value[1] = value[2] = 0.0f;
+              for (int k = 0; k < kChannels; ++k) value[k] = 0.0f;
             } else {
               float best_t = std::numeric_limits<float>::infinity(), best_denom = 0.0f;
               const FramePiece* best = nullptr;
-              for (uint32_t i : candidates_) {
-                const FramePiece& fp = frame_pieces_[i];
+              for (size_t c = 0; c < n_candidates; ++c) {
+                const FramePiece& fp = frame_pieces_[candidates[c]];
                 const float denom = Dot(fp.n, b);
                 if (std::fabs(denom) < 1e-7f) continue;
                 const float t = fp.d / denom;
@@ -308,42 +359,39 @@ void CameraRenderer::RenderRadiance(const Rigid3d& world_from_cam, float weight,
                 best = &fp;
               }
               if (best == nullptr) {
-                value[0] = background[0];
-                value[1] = background[1];
-                value[2] = background[2];
+                for (int k = 0; k < kChannels; ++k) value[k] = background[k];
               } else {
                 const float p[3] = {best_t * b[0], best_t * b[1], best_t * b[2]};
                 const float s = Dot(best->ts, p) + best->s0;
                 const float tc = Dot(best->tt, p) + best->t0;
                 // Pixel footprint on the surface in texels (geometric mean of the foreshortened
-                // and the unforeshortened axis) picks the mip level.
+                // and the unforeshortened axis) picks the mip level: round(log2(footprint)).
                 const float footprint =
                     best_t * pixel_angle_rad_ * best->inv_texel / std::sqrt(std::fabs(best_denom));
                 int level = 0;
                 if (footprint > 1.41421356f) {
-                  std::frexp(footprint * 1.41421356f, &level);
-                  level = std::min(level - 1, best->texture->levels() - 1);
+                  level = std::min(FloorLog2(footprint * 1.41421356f), best->texture->levels() - 1);
                 }
-                float texel[3];
-                SampleBilinear(*best->texture, level, s, tc, texel);
-                for (int k = 0; k < 3; ++k) value[k] = texel[k] * best->tint[k] * weight;
+                if (kChannels == 1) {
+                  value[0] =
+                      SampleBilinearLuma(*best->texture, level, s, tc) * best->tint_luma * weight;
+                } else {
+                  float texel[3];
+                  SampleBilinear(*best->texture, level, s, tc, texel);
+                  for (int k = 0; k < kChannels; ++k) value[k] = texel[k] * best->tint[k] * weight;
+                }
                 if (haze_beta > 0.0f) {
                   const float transmission = std::exp(-haze_beta * best_t);
-                  for (int k = 0; k < 3; ++k) {
-                    value[k] = value[k] * transmission +
-                               light.haze_colour[k] * (1.0f - transmission) * weight;
+                  for (int k = 0; k < kChannels; ++k) {
+                    value[k] = value[k] * transmission + haze[k] * (1.0f - transmission);
                   }
                 }
               }
             }
             if (accumulate) {
-              out[0] += value[0];
-              out[1] += value[1];
-              out[2] += value[2];
+              for (int k = 0; k < kChannels; ++k) out[k] += value[k];
             } else {
-              out[0] = value[0];
-              out[1] = value[1];
-              out[2] = value[2];
+              for (int k = 0; k < kChannels; ++k) out[k] = value[k];
             }
           }
         }
@@ -456,10 +504,11 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
   std::vector<float>& radiance = radiance_[index];
   const double exposure_s = settings.exposure_us * 1e-6;
   const int k_frames = SubframesForBlur(BlurPixels(index, t_s, settings.exposure_us));
+  const bool mono = settings.format == PixelFormat::kMono8;
   for (int k = 0; k < k_frames; ++k) {
     const double t = t_s + ((k + 0.5) / k_frames - 0.5) * exposure_s;
     renderer.RenderRadiance(WorldFromCam(index, t), 1.0f / static_cast<float>(k_frames), k > 0,
-                            radiance.data());
+                            radiance.data(), mono);
   }
 
   // Sensor: radiance → electrons → noise → full well → gain → 8 bits.
@@ -492,14 +541,14 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
     uint8_t* row = out + static_cast<ptrdiff_t>(y) * stride;
     for (int x = 0; x < w; ++x) {
       const size_t i = static_cast<size_t>(y) * w + x;
-      const float* rgb = &radiance[i * 3];
+      const float* rgb = &radiance[i * (mono ? 1 : 3)];
       const float z = std::max(bearings[i * 3 + 2], 0.0f);
       const float z2 = z * z;
       const float vig = std::isfinite(z) ? 1.0f - vignetting * (1.0f - z2 * z2) : 0.0f;
       const uint32_t pixel = static_cast<uint32_t>(i) * 3u;
       switch (settings.format) {
         case PixelFormat::kMono8:
-          row[x] = to_dn(0.299f * rgb[0] + 0.587f * rgb[1] + 0.114f * rgb[2], vig, pixel);
+          row[x] = to_dn(rgb[0], vig, pixel);  // luminance, rendered as such
           break;
         case PixelFormat::kRgb8:
         case PixelFormat::kBgr8: {

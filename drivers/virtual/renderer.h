@@ -54,7 +54,10 @@ class CameraRenderer {
 
   // Linear RGB radiance (3 floats a pixel, row-major, width×height) seen from
   // `world_from_cam`; `weight` scales it, and `accumulate` adds to `rgb` instead of writing.
-  void RenderRadiance(const Rigid3d& world_from_cam, float weight, bool accumulate, float* rgb);
+  // With `luminance_only`, one float a pixel: texel luminance × tint luminance (what a Mono8
+  // sensor sees; exact for grey tints), about twice as fast.
+  void RenderRadiance(const Rigid3d& world_from_cam, float weight, bool accumulate, float* rgb,
+                      bool luminance_only = false);
   // The first scene hit along a camera-frame ray; false when it hits nothing.
   bool CastRay(const Rigid3d& world_from_cam, const Eigen::Vector3d& bearing_cam,
                double* distance_m, int* piece = nullptr) const;
@@ -67,6 +70,8 @@ class CameraRenderer {
   };
   struct FramePiece;  // a piece in camera coordinates, ready for the pixel loop
 
+  template <int kChannels>
+  void RenderTiles(float weight, bool accumulate, float* rgb);
   void BuildTiles();
   void PreparePieces(const Rigid3d& world_from_cam);
 

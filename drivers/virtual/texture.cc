@@ -72,6 +72,15 @@ Texture Texture::FromMat(const cv::Mat& image, int size) {
     }
     texture.levels_.push_back(std::move(coarser));
   }
+  for (const std::vector<uint32_t>& level : texture.levels_) {
+    std::vector<uint8_t> luma(level.size());
+    for (size_t i = 0; i < level.size(); ++i) {
+      luma[i] = static_cast<uint8_t>((299 * Channel(level[i], 0) + 587 * Channel(level[i], 1) +
+                                      114 * Channel(level[i], 2) + 500) /
+                                     1000);
+    }
+    texture.luma_.push_back(std::move(luma));
+  }
   return texture;
 }
 

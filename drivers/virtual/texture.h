@@ -29,11 +29,15 @@ class Texture {
   int log2_size() const { return log2_size_; }
   // Level `level` (0 = full size), (size >> level)² texels, row-major.
   const uint32_t* level(int level) const { return levels_[level].data(); }
+  // The same level as luminance (0.299 R + 0.587 G + 0.114 B), one byte a texel, for Mono8
+  // rendering (a quarter of the memory traffic of RGBA).
+  const uint8_t* luma(int level) const { return luma_[level].data(); }
   // Whether the source had colour (a greyscale source gives R = G = B).
   bool is_colour() const { return is_colour_; }
 
  private:
   std::vector<std::vector<uint32_t>> levels_;
+  std::vector<std::vector<uint8_t>> luma_;
   int log2_size_ = 0;
   bool is_colour_ = false;
 };
