@@ -13,6 +13,9 @@ target_link_libraries(fathom PRIVATE fathom_firmware_app fathom_slam_base fathom
   CLI11::CLI11 spdlog::spdlog)
 target_include_directories(fathom PRIVATE ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}/generated)
 fathom_apply_warnings(fathom)
+# fathom render: a virtual-rig scene into an EuRoC folder (drivers/virtual, engineer R).
+target_sources(fathom PRIVATE render_command.cc)
+target_link_libraries(fathom PRIVATE fathom_drivers_virtual_render)
 # fathom replay: the whole pipeline offline (replay_command.cc, replay.cc).
 target_sources(fathom PRIVATE replay_command.cc replay.cc)
 target_link_libraries(fathom PRIVATE fathom_slam_track fathom_slam_feature fathom_drivers_replay)

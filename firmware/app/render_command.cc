@@ -1,0 +1,111 @@
+// `fathom render SCENE --out DIR`: renders a scene's path into an EuRoC folder (virtual rig).
+#include "drivers/virtual/euroc_writer.h"
+#include "drivers/virtual/scene.h"
+#include "firmware/app/commands.h"
+
+#include <CLI/CLI.hpp>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <iostream>
+#include <memory>
+#include <sstream>
+#include <string>
+
+namespace fathom {
+namespace {
+
+struct RenderArgs {
+  std::string scene;
+  std::string format = "Mono8";
+  bool if_changed = false;
+  bool quiet = false;
+  RenderDatasetOptions options;
+};
+
+// The arguments that decide a folder's content, so `--if-changed` can skip a current one.
+std::string Stamp(const RenderArgs& a) {
+  std::ostringstream s;
+  s << "scene=" << a.scene << " frames=" << a.options.frames << " width=" << a.options.width
+    << " height=" << a.options.height << " rate=" << a.options.rate_hz
+    << " exposure=" << a.options.exposure_us << " gain=" << a.options.gain_db
+    << " start=" << a.options.start_time_s << " format=" << a.format << " seed=" << a.options.seed
+    << " renderer=1";
+  return s.str();
+}
+
+void Run(const RenderArgs& args) {
+  RenderDatasetOptions options = args.options;
+  if (!ParsePixelFormat(args.format, &options.format)) {
+    std::cerr << "fathom render: --format: expected Mono8 or BayerRG8, got '" << args.format
+              << "'\n";
+    throw CLI::RuntimeError(2);
+  }
+  namespace fs = std::filesystem;
+  const fs::path stamp_path = fs::path(options.out_dir) / ".render-stamp";
+  const std::string stamp = Stamp(args);
+  if (args.if_changed) {
+    std::ifstream in(stamp_path);
+    std::string existing;
+    std::getline(in, existing);
+    if (existing == stamp) {
+      if (!args.quiet) std::cout << "fathom render: " << options.out_dir << " is current\n";
+      return;
+    }
+  }
+  std::error_code ec;
+  fs::remove(stamp_path, ec);
+  const auto start = std::chrono::steady_clock::now();
+  std::string error;
+  auto progress = [&](int frame) {
+    if (!args.quiet && (frame + 1) % 50 == 0) {
+      std::cout << "fathom render: " << frame + 1 << "/" << options.frames << " frames\n"
+                << std::flush;
+    }
+  };
+  if (!RenderEurocDataset(args.scene, options, &error, progress)) {
+    std::cerr << "fathom render: " << error << "\n";
+    throw CLI::RuntimeError(1);
+  }
+  std::ofstream(stamp_path) << stamp << "\n";
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  if (!args.quiet) {
+    std::cout << "fathom render: wrote " << options.frames << " stereo pairs of '" << args.scene
+              << "' to " << options.out_dir << " in " << seconds << " s\n";
+  }
+}
+
+}  // namespace
+
+void RegisterRenderCommands(CLI::App& app) {
+  auto args = std::make_shared<RenderArgs>();
+  CLI::App* render = app.add_subcommand(
+      "render", "Render a virtual-rig scene into an EuRoC folder with groundtruth.tum");
+  std::string scenes;
+  for (const std::string& name : BuiltinSceneNames()) scenes += (scenes.empty() ? "" : ", ") + name;
+  render->add_option("scene", args->scene, "Built-in scene (" + scenes + ") or a scene YAML file")
+      ->required();
+  render->add_option("--out", args->options.out_dir, "Output folder")->required();
+  render->add_option("--frames", args->options.frames, "Stereo pairs to render")
+      ->capture_default_str();
+  render->add_option("--width", args->options.width, "Image width (default: the scene's, 1280)");
+  render->add_option("--height", args->options.height, "Image height (default: the scene's, 1024)");
+  render->add_option("--rate", args->options.rate_hz, "Frame rate in Hz (default: the scene's)");
+  render->add_option("--exposure-us", args->options.exposure_us,
+                     "Exposure time (default: the scene's)");
+  render->add_option("--gain-db", args->options.gain_db, "Analogue gain")->capture_default_str();
+  render->add_option("--start", args->options.start_time_s, "Path time of the first frame, s")
+      ->capture_default_str();
+  render->add_option("--format", args->format, "Mono8 or BayerRG8")->capture_default_str();
+  render->add_option("--seed", args->options.seed, "Noise seed")->capture_default_str();
+  render->add_option("--threads", args->options.threads, "Render threads (1 or 2)")
+      ->capture_default_str();
+  render->add_flag("--if-changed", args->if_changed,
+                   "Do nothing when OUT was rendered with the same arguments (test fixtures)");
+  render->add_flag("--quiet", args->quiet, "Print errors only");
+  render->callback([args] { Run(*args); });
+}
+
+}  // namespace fathom
