@@ -7,21 +7,34 @@
 namespace fathom {
 
 void Feed::SetStatus(std::string json_text) {
+  SetStatus(std::make_shared<const std::string>(std::move(json_text)));
+}
+
+void Feed::SetStatus(std::shared_ptr<const std::string> json_text) {
   // Counted here, not when sending, so a client stuck in a write shows what it is missing.
   for (auto& [id, c] : clients_) {
     if (status_ != nullptr && c.status_seq < status_seq_) ++c.stats.status_coalesced;
   }
-  status_ = std::make_shared<const std::string>(std::move(json_text));
+  status_ = std::move(json_text);
   ++status_seq_;
 }
 
-void Feed::SetThumbnail(std::span<const uint8_t> jpeg, double t_s) {
+std::shared_ptr<const std::string> Feed::MakeThumbnailFrame(std::span<const uint8_t> jpeg,
+                                                            double t_s) {
   auto frame = std::make_shared<std::string>(kBinaryHeaderBytes + jpeg.size(), '\0');
   uint64_t t_bits;
   std::memcpy(&t_bits, &t_s, sizeof t_bits);
   WriteBinaryHeader(BinaryKind::kThumbnail, 0, static_cast<uint32_t>(jpeg.size()), t_bits,
                     reinterpret_cast<uint8_t*>(frame->data()));
   if (!jpeg.empty()) std::memcpy(frame->data() + kBinaryHeaderBytes, jpeg.data(), jpeg.size());
+  return frame;
+}
+
+void Feed::SetThumbnail(std::span<const uint8_t> jpeg, double t_s) {
+  SetThumbnailFrame(MakeThumbnailFrame(jpeg, t_s));
+}
+
+void Feed::SetThumbnailFrame(std::shared_ptr<const std::string> frame) {
   for (auto& [id, c] : clients_) {
     if (thumbnail_ != nullptr && c.thumbnail_seq < thumbnail_seq_) ++c.stats.thumbnails_coalesced;
   }

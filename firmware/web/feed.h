@@ -65,7 +65,12 @@ class Feed {
 
   // Publisher side.
   void SetStatus(std::string json_text);
+  void SetStatus(std::shared_ptr<const std::string> json_text);
   void SetThumbnail(std::span<const uint8_t> jpeg, double t_s);
+  // A ready thumbnail frame (MakeThumbnailFrame), built outside any lock.
+  void SetThumbnailFrame(std::shared_ptr<const std::string> frame);
+  static std::shared_ptr<const std::string> MakeThumbnailFrame(std::span<const uint8_t> jpeg,
+                                                               double t_s);
   void ApplyMapDiff(const MapDiff& diff);
   void AddSavedPose(const SavedPose& pose);
   // Drops the whole map (e.g. a map was loaded); every client is sent a fresh snapshot.

@@ -82,13 +82,29 @@ struct WebServerImpl {
   WebServerStats stats;
   std::optional<ClientClock> client_clock;
   std::atomic<uint64_t> status_seq{0};  // publisher side
+  std::atomic<uint64_t> statuses_published{0};
   std::atomic<std::size_t> client_count{0};
 
   std::mutex handler_mutex;
   CommandHandler handler;
 
+  // The publishers' mailbox: they only ever wait for this lock, held for a pointer swap or a
+  // push, never for the I/O threads' encoding. Drain() moves it into the feed on the I/O side.
+  struct Op {
+    enum class Kind { kDiff, kSaved, kClearMap, kClearSaved } kind;
+    MapDiff diff;
+    SavedPose pose;
+  };
+  std::mutex mailbox_mutex;
+  std::shared_ptr<const std::string> mailbox_status;
+  std::shared_ptr<const std::string> mailbox_thumbnail;
+  std::vector<Op> mailbox_ops;
+  std::atomic<bool> drain_scheduled{false};
+  std::vector<Op> drain_ops;  // drain strand only
+
   // Declared after the shared state: sessions that die with the io_context still find it.
-  asio::io_context ioc{1};
+  asio::io_context ioc{std::max(1, options.io_threads)};
+  asio::strand<asio::io_context::executor_type> drain_strand{asio::make_strand(ioc)};
   std::optional<tcp::acceptor> acceptor;
   std::optional<asio::steady_timer> watchdog;
   std::vector<std::thread> threads;
@@ -100,6 +116,18 @@ struct WebServerImpl {
   // Wakes every idle session, then releases `lock`. Sessions are only let go after the unlock:
   // a session's destructor takes the mutex.
   void WakeAll(std::unique_lock<std::mutex>& lock);
+  // Publisher side: queue an operation / wake the drain (at most one pending).
+  void Post(Op op) {
+    {
+      std::lock_guard lock(mailbox_mutex);
+      mailbox_ops.push_back(std::move(op));
+    }
+    ScheduleDrain();
+  }
+  void ScheduleDrain() {
+    if (!drain_scheduled.exchange(true)) asio::post(drain_strand, [this] { Drain(); });
+  }
+  void Drain();
   CommandReply Handle(const Command& cmd) {
     std::lock_guard lock(handler_mutex);
     if (!handler) return {false, "the device does not accept commands yet", {}};
@@ -619,6 +647,38 @@ void WebServerImpl::WakeAll(std::unique_lock<std::mutex>& lock) {
   keep.clear();
 }
 
+void WebServerImpl::Drain() {
+  drain_scheduled = false;  // anything published from here on schedules another drain
+  std::shared_ptr<const std::string> status, thumbnail;
+  {
+    std::lock_guard lock(mailbox_mutex);
+    status.swap(mailbox_status);
+    thumbnail.swap(mailbox_thumbnail);
+    drain_ops.swap(mailbox_ops);
+  }
+  std::unique_lock lock(mutex);
+  if (status != nullptr) feed.SetStatus(std::move(status));
+  if (thumbnail != nullptr) feed.SetThumbnailFrame(std::move(thumbnail));
+  for (const Op& op : drain_ops) {
+    switch (op.kind) {
+      case Op::Kind::kDiff:
+        feed.ApplyMapDiff(op.diff);
+        break;
+      case Op::Kind::kSaved:
+        feed.AddSavedPose(op.pose);
+        break;
+      case Op::Kind::kClearMap:
+        feed.ClearMap();
+        break;
+      case Op::Kind::kClearSaved:
+        feed.ClearSavedPoses();
+        break;
+    }
+  }
+  WakeAll(lock);
+  drain_ops.clear();  // the diffs are freed outside both locks
+}
+
 WebServer::WebServer(WebServerOptions options)
     : impl_(std::make_unique<WebServerImpl>(std::move(options))) {}
 
@@ -691,42 +751,36 @@ void WebServer::PublishStatus(const nlohmann::json& status) {
   j["seq"] = ++s.status_seq;
   j["clients"] = s.client_count.load();
   j["t_pub_ms"] = UnixMs();
-  std::string text = j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
-  std::unique_lock lock(s.mutex);
-  s.feed.SetStatus(std::move(text));
-  ++s.stats.statuses_published;
-  s.WakeAll(lock);
+  auto text = std::make_shared<const std::string>(
+      j.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace));
+  {
+    std::lock_guard lock(s.mailbox_mutex);
+    s.mailbox_status = std::move(text);  // an undrained older status is simply replaced
+  }
+  s.statuses_published.fetch_add(1);
+  s.ScheduleDrain();
 }
 
 void WebServer::PublishThumbnail(std::span<const uint8_t> jpeg, double t_s) {
-  std::unique_lock lock(impl_->mutex);
-  impl_->feed.SetThumbnail(jpeg, t_s);
-  impl_->WakeAll(lock);
+  auto frame = Feed::MakeThumbnailFrame(jpeg, t_s);
+  {
+    std::lock_guard lock(impl_->mailbox_mutex);
+    impl_->mailbox_thumbnail = std::move(frame);
+  }
+  impl_->ScheduleDrain();
 }
 
 void WebServer::PublishMapDiff(const MapDiff& diff) {
-  std::unique_lock lock(impl_->mutex);
-  impl_->feed.ApplyMapDiff(diff);
-  impl_->WakeAll(lock);
+  impl_->Post({WebServerImpl::Op::Kind::kDiff, diff, {}});
 }
 
 void WebServer::PublishSavedPose(const SavedPose& pose) {
-  std::unique_lock lock(impl_->mutex);
-  impl_->feed.AddSavedPose(pose);
-  impl_->WakeAll(lock);
+  impl_->Post({WebServerImpl::Op::Kind::kSaved, {}, pose});
 }
 
-void WebServer::ClearMap() {
-  std::unique_lock lock(impl_->mutex);
-  impl_->feed.ClearMap();
-  impl_->WakeAll(lock);
-}
+void WebServer::ClearMap() { impl_->Post({WebServerImpl::Op::Kind::kClearMap, {}, {}}); }
 
-void WebServer::ClearSavedPoses() {
-  std::unique_lock lock(impl_->mutex);
-  impl_->feed.ClearSavedPoses();
-  impl_->WakeAll(lock);
-}
+void WebServer::ClearSavedPoses() { impl_->Post({WebServerImpl::Op::Kind::kClearSaved, {}, {}}); }
 
 void WebServer::SetCommandHandler(CommandHandler handler) {
   std::lock_guard lock(impl_->handler_mutex);
@@ -747,6 +801,7 @@ WebServerStats WebServer::Stats() const {
   std::lock_guard lock(impl_->mutex);
   WebServerStats s = impl_->stats;
   s.clients = impl_->feed.clients();
+  s.statuses_published = impl_->statuses_published.load();
   return s;
 }
 

@@ -67,9 +67,12 @@ struct ClientClock {
 
 struct WebServerImpl;  // in web_server.cc
 
-// All Publish methods are thread-safe and never wait for the network: they update the
-// latest-value slots and the map mirror under a short lock (no I/O under it) and wake the
+// All Publish methods are thread-safe and never wait for the network or the I/O threads: they
+// drop the message into a mailbox (a pointer swap or a push under a lock nobody holds for
+// longer) and wake a drain on the I/O side, which merges it into the Feed and wakes the
 // clients' writers. A client that stops reading costs O(1) memory and nothing to the caller.
+// Map diffs and saved poses wait in the mailbox only until the next drain (normally well under
+// a millisecond); status and thumbnail there are latest-value slots.
 class WebServer {
  public:
   explicit WebServer(WebServerOptions options);

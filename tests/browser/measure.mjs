@@ -20,10 +20,16 @@ const thumbHz = arg('thumb-hz', 2);
 const pointsPerS = arg('points-per-s', 300);
 const TOKEN = 'measure0123456789abcdef';
 
+// CPU seconds (user + system) the process has used so far, from /proc.
+function cpuSeconds(pid) {
+  const fields = readFileSync(`/proc/${pid}/stat`, 'utf8').split(') ')[1].split(' ');
+  return (Number(fields[11]) + Number(fields[12])) / 100;
+}
+
 function runStandin(statsFile) {
   return startStandin({
     port, token: TOKEN, surveysDir: tempDir('fathom-measure'),
-    extra: ['--duration', String(seconds), '--stats-file', statsFile, '--status-hz', String(statusHz),
+    extra: ['--stats-file', statsFile, '--status-hz', String(statusHz),
       '--thumb-hz', String(thumbHz), '--points-per-s', String(pointsPerS)],
   });
 }
@@ -37,6 +43,10 @@ const out = tempDir('fathom-measure-stats');
 // 1. No phones.
 let child = await runStandin(join(out, 'none.json'));
 child.removeAllListeners('exit');
+let cpu0 = cpuSeconds(child.pid);
+await new Promise((r) => setTimeout(r, seconds * 1000));
+const noneCpuPercent = (100 * (cpuSeconds(child.pid) - cpu0)) / seconds;
+child.kill('SIGTERM');
 await exited(child);
 const none = JSON.parse(readFileSync(join(out, 'none.json'), 'utf8'));
 
@@ -53,28 +63,35 @@ for (let i = 0; i < phones; i++) {
 }
 await until('connected', async () => (await Promise.all(pages.map((p) => p.evaluate(() => document.body.dataset.link === 'open')))).every(Boolean));
 const results = [];
-// Sample just before the stand-in's end.
 const startedAt = Date.now();
-await new Promise((r) => setTimeout(r, Math.max(1000, seconds * 1000 - 3000)));
-for (const page of pages) {
+cpu0 = cpuSeconds(child.pid);
+const before = await Promise.all(pages.map((p) => p.evaluate(() => ({ bytes: window.fathom.conn.stats.bytesRx, n: window.fathom.conn.stats.latencies.length }))));
+await new Promise((r) => setTimeout(r, seconds * 1000));
+const phonesCpuPercent = (100 * (cpuSeconds(child.pid) - cpu0)) / ((Date.now() - startedAt) / 1000);
+for (const [i, page] of pages.entries()) {
   results.push(await page.evaluate(() => {
     const s = window.fathom.conn.stats;
-    return { bytes: s.bytesRx, seconds: (performance.now() - s.since) / 1000, latencies: s.latencies.slice(), points: window.fathom.pointCount };
+    return { bytes: s.bytesRx, latencies: s.latencies.slice(), points: window.fathom.pointCount };
   }));
+  // Over the measuring window only (the snapshot at connection is not in it).
+  results[i].bytes -= before[i].bytes;
+  results[i].seconds = (Date.now() - startedAt) / 1000;
+  results[i].latencies = results[i].latencies.slice(before[i].n);
 }
+child.kill('SIGTERM');
 await exited(child);
 await browser.close();
 const withPhones = JSON.parse(readFileSync(join(out, 'phones.json'), 'utf8'));
 
-const latencies = results.flatMap((r) => r.latencies.slice(10)); // skip the connection burst
+const latencies = results.flatMap((r) => r.latencies);
 const summary = {
   machine: `${cpus().length} × ${cpus()[0].model}, load ${loadavg().map((x) => x.toFixed(1)).join(' ')}`,
   seconds, phones, status_hz: statusHz, thumb_hz: thumbHz, points_per_s: pointsPerS,
   status_latency_ms: { p50: pct(latencies, 0.5), p95: pct(latencies, 0.95), max: Math.max(...latencies), samples: latencies.length },
   link_kbit_s_per_phone: results.map((r) => +(8 * r.bytes / r.seconds / 1000).toFixed(1)),
   points_at_end: results.map((r) => r.points),
-  publisher_none: { cpu_percent: none.cpu_percent, publish_us_mean: none.publish_us_mean, publish_us_p95: none.publish_us_p95 },
-  publisher_phones: { cpu_percent: withPhones.cpu_percent, publish_us_mean: withPhones.publish_us_mean, publish_us_p95: withPhones.publish_us_p95 },
+  publisher_none: { cpu_percent_window: +noneCpuPercent.toFixed(2), publish_us_mean: none.publish_us_mean, publish_us_p95: none.publish_us_p95 },
+  publisher_phones: { cpu_percent_window: +phonesCpuPercent.toFixed(2), publish_us_mean: withPhones.publish_us_mean, publish_us_p95: withPhones.publish_us_p95 },
   server_bytes_sent_per_phone: withPhones.clients.map((c) => c.bytes_sent),
   elapsed_s: (Date.now() - startedAt) / 1000,
 };
