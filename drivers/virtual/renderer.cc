@@ -106,6 +106,7 @@ struct CameraRenderer::FramePiece {
   float inv_texel;
   float centre[3], radius, distance;  // bounding sphere (centre as a unit direction)
   float gamma, cos_gamma, sin_gamma;  // its angular radius
+  float near;                         // no point of the piece is closer than this
   bool triangle;
   bool contains_camera;
   const Texture* texture;
@@ -275,6 +276,7 @@ void CameraRenderer::PreparePieces(const Rigid3d& world_from_cam) {
     fp.radius = static_cast<float>(radius);
     fp.distance = static_cast<float>(distance);
     fp.contains_camera = distance <= radius;
+    fp.near = static_cast<float>(std::max(0.0, distance - radius));
     fp.gamma = fp.contains_camera ? kPi : static_cast<float>(std::asin(radius / distance));
     fp.cos_gamma = std::cos(fp.gamma);
     fp.sin_gamma = std::sin(fp.gamma);
@@ -329,6 +331,11 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
           for (uint32_t i : coarse_candidates_) {
             if (overlaps(tile, frame_pieces_[i])) candidates_.push_back(i);
           }
+          // Nearest first, so that a pixel stops as soon as its hit is nearer than anything
+          // left (looking down a corridor, the wall pieces behind the first are skipped).
+          std::sort(candidates_.begin(), candidates_.end(), [this](uint32_t a, uint32_t b) {
+            return frame_pieces_[a].near < frame_pieces_[b].near;
+          });
         }
         const uint32_t* candidates = candidates_.data();
         const size_t n_candidates = candidates_.size();
@@ -345,6 +352,7 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
               const FramePiece* best = nullptr;
               for (size_t c = 0; c < n_candidates; ++c) {
                 const FramePiece& fp = frame_pieces_[candidates[c]];
+                if (fp.near >= best_t) break;
                 const float denom = Dot(fp.n, b);
                 if (std::fabs(denom) < 1e-7f) continue;
                 const float t = fp.d / denom;
