@@ -224,9 +224,21 @@ bool CheckSurvey(const std::string& dir, bool repair, SurveyCheckReport* report,
         const std::string what = std::string(kLeftDir) + "/" + name + ": not in images.csv";
         const auto it = by_time.find(t_ns);
         if (!FileNonEmpty(root / kRightDir / name) || it == by_time.end() || !have_rig) {
-          report->problems.push_back(what +
-                                     " and cannot be restored (no right image, pose or "
-                                     "calibration)");
+          // The pair in flight at a crash (or a stray file): set aside, not deleted.
+          bool moved = false;
+          if (repair) {
+            const fs::path aside = root / "images" / "unlisted";
+            fs::create_directories(aside / "left", ec);
+            fs::create_directories(aside / "right", ec);
+            fs::rename(entry.path(), aside / "left" / name, ec);
+            moved = !ec;
+            if (moved && fs::exists(root / kRightDir / name, ec)) {
+              fs::rename(root / kRightDir / name, aside / "right" / name, ec);
+              moved = !ec;
+            }
+          }
+          problem(what + " and cannot be restored (no right image, pose or calibration)", moved,
+                  "moved to images/unlisted/");
           continue;
         }
         ImageRow row;

@@ -19,6 +19,7 @@ struct SurveyCheckReport {
 // trajectory's saved flags agree with images.csv, sparse.ply parses. With `repair`: truncates
 // torn last lines, drops unparsable rows and rows whose images are missing, removes temporary
 // files, rebuilds images.csv rows for image pairs on disk that trajectory.csv has a pose for,
+// moves images that cannot be restored (the pair in flight at a crash) to images/unlisted/,
 // fixes saved flags, rebuilds trajectory.tum from trajectory.csv, calibration.yaml from
 // survey.json's snapshot, and marks an interrupted survey.json closed. Files are rewritten by
 // write-then-rename. False (with `error`) only when the folder cannot be read at all.

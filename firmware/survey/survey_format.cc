@@ -118,8 +118,8 @@ bool CheckCount(const std::vector<std::string_view>& fields, size_t expected, st
 }
 
 bool ParseState(std::string_view name, TrackingState* state) {
-  for (TrackingState s : {TrackingState::kNotInitialised, TrackingState::kTracking,
-                          TrackingState::kRelocalising, TrackingState::kLost}) {
+  for (TrackingState s : {TrackingState::kNotInitialized, TrackingState::kTracking,
+                          TrackingState::kRelocalized, TrackingState::kLost}) {
     if (name == TrackingStateName(s)) {
       *state = s;
       return true;
