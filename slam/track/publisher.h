@@ -2,6 +2,7 @@
 #pragma once
 
 #include "slam/base/rigid3.h"
+#include "slam/base/tracking_state.h"
 #include "slam/map/map.h"
 
 #include <cstdint>
@@ -9,14 +10,6 @@
 
 namespace fathom {
 
-enum class TrackingState : uint8_t {
-  kNotInitialized,  // no map yet (waiting for a pair with enough stereo matches)
-  kTracking,        // pose trusted
-  kRelocalized,     // pose trusted again after being lost (this frame)
-  kLost,            // no trusted pose for this frame
-};
-
-const char* TrackingStateName(TrackingState state);
 
 // A feature of the current frame matched to the map (inlier of the pose optimisation).
 struct TrackedPoint {

@@ -9,20 +9,6 @@
 
 namespace fathom {
 
-const char* TrackingStateName(TrackingState state) {
-  switch (state) {
-    case TrackingState::kNotInitialized:
-      return "not_initialized";
-    case TrackingState::kTracking:
-      return "tracking";
-    case TrackingState::kRelocalized:
-      return "relocalized";
-    case TrackingState::kLost:
-      return "lost";
-  }
-  return "unknown";
-}
-
 void Tracker::Frame::Reset(size_t n) {
   features.resize(n);
   descriptors.resize(n);
@@ -465,6 +451,37 @@ void Tracker::UpdateLocalMap() {
         if (local_keyframes_.size() >= static_cast<size_t>(options_.max_local_keyframes)) break;
       }
     }
+  }
+  // Keyframes near the current pose that the covisibility graph does not link (an area mapped
+  // on an earlier pass): their points join the local map, so revisits re-use the map instead
+  // of duplicating it. The scan over keyframe centres runs every few frames only.
+  if (frame_.index % options_.nearby_scan_interval == 0) {
+    nearby_keyframes_.clear();
+    const Rigid3d world_from_cam = frame_.cam_from_world.Inverse();
+    const Eigen::Vector3d centre = world_from_cam.translation();
+    const Eigen::Vector3d axis = world_from_cam.rotation() * Eigen::Vector3d::UnitZ();
+    const double r2 = options_.nearby_radius_m * options_.nearby_radius_m;
+    for (const auto& [id, kf] : map_->keyframes()) {
+      const Rigid3d kf_world_from_cam = kf->cam_from_world.Inverse();
+      const double d2 = (kf_world_from_cam.translation() - centre).squaredNorm();
+      if (d2 > r2) continue;
+      if ((kf_world_from_cam.rotation() * Eigen::Vector3d::UnitZ()).dot(axis) < 0.5) continue;
+      nearby_keyframes_.emplace_back(d2, id);
+    }
+    const size_t n = std::min<size_t>(nearby_keyframes_.size(), options_.max_nearby_keyframes * 4);
+    std::partial_sort(nearby_keyframes_.begin(), nearby_keyframes_.begin() + n,
+                      nearby_keyframes_.end());
+    nearby_keyframes_.resize(n);
+  }
+  int added = 0;
+  for (const auto& [d2, id] : nearby_keyframes_) {
+    if (added >= options_.max_nearby_keyframes) break;
+    if (std::find(local_keyframes_.begin(), local_keyframes_.end(), id) != local_keyframes_.end()) {
+      continue;
+    }
+    if (map_->keyframe(id) == nullptr) continue;
+    local_keyframes_.push_back(id);
+    ++added;
   }
   local_points_.clear();
   for (KeyframeId id : local_keyframes_) {

@@ -39,6 +39,11 @@ struct TrackerOptions {
   double keyframe_min_rotation_rad = 0.02;
   int new_points_per_keyframe = 100;  // stereo points created at least (closest first)
   int relocalization_candidates = 8;
+  // Revisits: keyframes whose centre lies within this radius (and look the same way) join the
+  // local map even without covisibility; scanned every `nearby_scan_interval` frames.
+  double nearby_radius_m = 1.5;
+  int max_nearby_keyframes = 4;
+  int nearby_scan_interval = 5;
   PoseOptimizerOptions pose;
 };
 
@@ -135,6 +140,7 @@ class Tracker {
 
   std::vector<LocalPoint> local_points_;
   std::vector<KeyframeId> local_keyframes_;
+  std::vector<std::pair<double, KeyframeId>> nearby_keyframes_;  // squared distance, id
   std::vector<PoseObservation> observations_;
   std::vector<int> observation_feature_;
   std::vector<uint8_t> is_outlier_;

@@ -128,6 +128,54 @@ void BM_TrackFrame(benchmark::State& state) {
 }
 BENCHMARK(BM_TrackFrame)->Arg(50)->Arg(1500)->Iterations(300)->Unit(benchmark::kMillisecond);
 
+// Memory on revisits: laps of a circle in a walled room; the map after the first lap and after
+// the last should be about the same size (revisits re-use the map).
+void BM_LoopMapGrowth(benchmark::State& state) {
+  const int laps = static_cast<int>(state.range(0));
+  const StereoIntrinsics camera = Camera();
+  std::mt19937 world_rng(6);
+  std::uniform_real_distribution<double> u(-1.0, 1.0);
+  std::uniform_int_distribution<int> byte(0, 255);
+  Corridor room;  // walls of a 12 × 4 × 12 m room
+  for (int i = 0; i < 8000; ++i) {
+    Eigen::Vector3d p(6.0 * u(world_rng), 2.0 * u(world_rng), 6.0 * u(world_rng));
+    (i % 2 == 0 ? p.x() : p.z()) = (i % 4 < 2 ? 6.0 : -6.0);
+    room.points.push_back(p);
+    OrbDescriptor d;
+    for (auto& b : d) b = static_cast<uint8_t>(byte(world_rng));
+    room.descriptors.push_back(d);
+  }
+  const int per_lap = 471;  // 2 cm steps round a 1.5 m radius
+  auto pose = [&](int k) {
+    const double a = 2.0 * M_PI * k / per_lap;
+    return Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(-a, Eigen::Vector3d::UnitY())),
+                   Eigen::Vector3d(1.5 * std::sin(a), 0.0, 1.5 * std::cos(a)));
+  };
+  for (auto _ : state) {
+    StereoSlamOptions options;
+    options.threaded_mapping = false;
+    StereoSlam slam(camera, 0.0, options);
+    slam.SetInitialPose(pose(0).Inverse());
+    std::mt19937 rng(7);
+    StereoFeatures f;
+    int64_t untrusted = 0;
+    for (int k = 0; k < laps * per_lap; ++k) {
+      Render(room, camera, pose(k), &rng, &f);
+      untrusted += !slam.Process(f, k).Trusted();
+      if (k + 1 == per_lap) {
+        std::lock_guard lock(slam.map().mutex());
+        state.counters["points_lap1"] = static_cast<double>(slam.map().NumPoints());
+        state.counters["keyframes_lap1"] = static_cast<double>(slam.map().NumKeyframes());
+      }
+    }
+    std::lock_guard lock(slam.map().mutex());
+    state.counters["points_last"] = static_cast<double>(slam.map().NumPoints());
+    state.counters["keyframes_last"] = static_cast<double>(slam.map().NumKeyframes());
+    state.counters["untrusted_frames"] = static_cast<double>(untrusted);
+  }
+}
+BENCHMARK(BM_LoopMapGrowth)->Arg(5)->Iterations(1)->Unit(benchmark::kSecond);
+
 }  // namespace
 }  // namespace fathom
 
