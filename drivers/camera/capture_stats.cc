@@ -50,6 +50,7 @@ void CaptureStats::Reset() {
                   &disconnects_, &reconnects_}) {
     c->store(0, std::memory_order_relaxed);
   }
+  capture_cpu_ns_.store(0, std::memory_order_relaxed);
   std::lock_guard<std::mutex> lock(mutex_);
   skew_.Clear();
   first_pair_ns_ = 0;
@@ -80,6 +81,7 @@ CaptureCounters CaptureStats::Snapshot() const {
   c.timeouts = timeouts_.load(std::memory_order_relaxed);
   c.disconnects = disconnects_.load(std::memory_order_relaxed);
   c.reconnects = reconnects_.load(std::memory_order_relaxed);
+  c.capture_cpu_s = capture_cpu_ns_.load(std::memory_order_relaxed) * 1e-9;
   std::lock_guard<std::mutex> lock(mutex_);
   c.skew_p50_us = skew_.Quantile(0.50);
   c.skew_p99_us = skew_.Quantile(0.99);
@@ -93,6 +95,12 @@ CaptureCounters CaptureStats::Snapshot() const {
 int64_t MonotonicNowNs() {
   timespec ts{};
   clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
+}
+
+int64_t ThreadCpuNowNs() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
   return static_cast<int64_t>(ts.tv_sec) * 1000000000 + ts.tv_nsec;
 }
 

@@ -46,6 +46,8 @@ class CaptureStats {
   void AddReconnect() { reconnects_.fetch_add(1, std::memory_order_relaxed); }
   // For backends that drop a pair for another reason (counted only in `dropped`).
   void AddDropped() { dropped_.fetch_add(1, std::memory_order_relaxed); }
+  // The capture thread reports its CPU time (ThreadCpuNowNs) now and then.
+  void SetCaptureCpuNs(int64_t ns) { capture_cpu_ns_.store(ns, std::memory_order_relaxed); }
 
   CaptureCounters Snapshot() const;
 
@@ -56,6 +58,7 @@ class CaptureStats {
   }
   std::atomic<uint64_t> triggers_{0}, pairs_{0}, dropped_{0}, incomplete_{0}, missing_{0},
       queue_full_{0}, timeouts_{0}, disconnects_{0}, reconnects_{0};
+  std::atomic<int64_t> capture_cpu_ns_{0};
   mutable std::mutex mutex_;  // guards the histogram and the times
   MicrosecondHistogram skew_;
   int64_t first_pair_ns_ = 0;
@@ -64,5 +67,7 @@ class CaptureStats {
 
 // The host's monotonic clock in nanoseconds (the clock of StereoFrame times).
 int64_t MonotonicNowNs();
+// CPU time the calling thread has used, in nanoseconds.
+int64_t ThreadCpuNowNs();
 
 }  // namespace fathom

@@ -114,6 +114,8 @@ struct CaptureCounters {
   // Wall-clock time between the first and the latest delivered pair; pairs_per_s over it.
   double elapsed_s = 0.0;
   double pairs_per_s = 0.0;
+  // CPU time the backend's own capture thread has used since Start (0 if it has none).
+  double capture_cpu_s = 0.0;
 };
 
 // Two cameras triggered together. Lifecycle: Open → Start → NextPair... → Stop (→ Start ...).

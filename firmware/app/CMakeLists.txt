@@ -23,6 +23,10 @@ target_link_libraries(fathom PRIVATE fathom_slam_track fathom_slam_feature fatho
 target_sources(fathom PRIVATE export_command.cc survey_command.cc)
 target_link_libraries(fathom PRIVATE fathom_firmware_survey)
 
+# fathom capture: bench check of a rig through the StereoSource factory (engineer K).
+target_sources(fathom PRIVATE capture_command.cc)
+target_link_libraries(fathom PRIVATE fathom_drivers_camera_factory opencv_imgcodecs)
+
 # Runs the built `fathom calib ...` on tests/fixtures/calib.
 fathom_test(NAME calib_command_test SOURCES calib_command_test.cc DEPS fathom_slam_camera)
 if(TARGET firmware_app_calib_command_test)

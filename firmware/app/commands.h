@@ -13,5 +13,6 @@ void RegisterRenderCommands(CLI::App& app);  // render SCENE --out DIR (render_c
 void RegisterReplayCommands(CLI::App& app);  // replay DATASET --out DIR (replay_command.cc)
 void RegisterExportCommands(CLI::App& app);  // export colmap|metashape (export_command.cc)
 void RegisterSurveyCommands(CLI::App& app);  // survey check DIR (survey_command.cc)
+void RegisterCaptureCommands(CLI::App& app);  // capture --config FILE (capture_command.cc)
 
 }  // namespace fathom

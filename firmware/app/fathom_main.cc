@@ -17,6 +17,7 @@ int main(int argc, char** argv) {
   fathom::RegisterReplayCommands(app);
   fathom::RegisterExportCommands(app);
   fathom::RegisterSurveyCommands(app);
+  fathom::RegisterCaptureCommands(app);
   CLI11_PARSE(app, argc, argv);
   if (version) {
     std::cout << "fathom " << fathom::kVersion << "\n";

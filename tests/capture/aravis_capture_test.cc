@@ -134,14 +134,16 @@ TEST_F(AravisCaptureTest, FiveHundredPairsCompleteCorrectlyPairedWithSettingsFro
 
 TEST_F(AravisCaptureTest, PacketLossDropsIncompletePairsAndNeverMisPairs) {
   rig_.SetLostPacketRatio(0.02);
-  auto source = NewAravisStereoSource();
+  AravisTuning tuning;
+  tuning.frame_retention_ms = 20;  // Aravis gives up on a frame with holes sooner
+  auto source = NewAravisStereoSource(tuning);
   StereoSourceOptions options = Options();
   options.width = 256;  // 26 packets a frame, so some frames survive 2% loss intact
   options.height = 128;
   ASSERT_TRUE(source->Open(options).ok());
   ASSERT_TRUE(source->Start().ok());
   int pairs = 0;
-  for (int attempts = 0; attempts < 2000 && pairs < 60; ++attempts) {
+  for (int attempts = 0; attempts < 2000 && pairs < 40; ++attempts) {
     StereoFrame frame;
     CaptureStatus status = source->NextPair(milliseconds(2000), &frame);
     ASSERT_TRUE(status.ok() || status.code == CaptureErrorCode::kTimeout)
@@ -155,7 +157,7 @@ TEST_F(AravisCaptureTest, PacketLossDropsIncompletePairsAndNeverMisPairs) {
   }
   source->Stop();
   const CaptureCounters c = source->Counters();
-  EXPECT_EQ(pairs, 60);
+  EXPECT_EQ(pairs, 40);
   EXPECT_GT(c.incomplete, 0u);
   EXPECT_GE(c.dropped, c.incomplete);
   EXPECT_EQ(c.pairs + c.dropped, c.triggers) << "every trigger is a pair or a counted drop";

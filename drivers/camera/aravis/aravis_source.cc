@@ -171,11 +171,9 @@ class AravisStereoSource final : public StereoSource {
   uint64_t next_sequence_ = 0;
   int64_t next_trigger_ns_ = 0;
   int64_t last_trigger_ns_ = 0;
-  int64_t resume_after_ns_ = 0;
-  int timestamp_mismatches_ = 0;
-  bool pipelined_ =
-      false;  // more than one trigger in flight allowed  // consecutive pairs whose timestamps
-              // disagree  // after a (re)start, buffers before this are flushed
+  int64_t resume_after_ns_ = 0;   // after a (re)start, buffers before this are flushed
+  int timestamp_mismatches_ = 0;  // consecutive pairs whose timestamps disagree
+  bool pipelined_ = false;        // more than one trigger in flight allowed
   double exposure_us_ = 0.0;
   double gain_db_ = 0.0;
 
@@ -544,6 +542,8 @@ void AravisStereoSource::CaptureLoop() {
   // Free-running (rate 0) triggers one pair at a time: cameras ignore (or merge) a trigger
   // that arrives while they are still busy, and that would shift the pairing.
   const int max_in_flight = std::clamp(period_ns > 0 ? tuning_.max_in_flight : 1, 1, kMaxPending);
+  pipelined_ = max_in_flight > 1;
+  const int64_t cpu_start_ns = ThreadCpuNowNs();
   while (running_) {
     int64_t now = MonotonicNowNs();
     ServiceReconnects(now);
@@ -567,6 +567,7 @@ void AravisStereoSource::CaptureLoop() {
       wait_ns = std::clamp<int64_t>(next_trigger_ns_ - now, 0, wait_ns);
     }
     std::unique_lock<std::mutex> lock(wake_mutex_);
+    stats_.SetCaptureCpuNs(ThreadCpuNowNs() - cpu_start_ns);
     wake_cv_.wait_for(lock, std::chrono::nanoseconds(wait_ns),
                       [this] { return wake_ || !running_; });
     wake_ = false;
