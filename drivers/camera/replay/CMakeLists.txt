@@ -5,3 +5,5 @@ fathom_module(NAME fathom_drivers_replay
   PRIVATE_DEPS opencv_imgcodecs spdlog::spdlog)
 fathom_test(NAME replay_source_test SOURCES replay_source_test.cc
   DEPS fathom_drivers_replay opencv_imgcodecs)
+fathom_benchmark(NAME replay_bench SOURCES replay_bench.cc
+  DEPS fathom_drivers_replay opencv_imgcodecs opencv_imgproc spdlog::spdlog)

@@ -308,6 +308,25 @@ TEST(ReplaySource, ColourImagesAndUnreadableFrames) {
   EXPECT_EQ(pairs, 3);
   EXPECT_EQ(source.Counters().missing, 2u);
 
+  // A PNG cut short (valid header, truncated pixel data) is skipped too, and the pool buffer
+  // it was decoded into is not handed out.
+  const fs::path cam1 = fs::path(dir) / "mav0/cam1/data";
+  const fs::path victim = cam1 / (std::to_string(kT0 + 3 * kPeriod + 1000) + ".png");
+  {
+    cv::Mat noise(24, 32, CV_8UC1);
+    cv::randu(noise, 0, 255);
+    ASSERT_TRUE(cv::imwrite(victim.string(), noise));
+  }
+  fs::resize_file(victim, fs::file_size(victim) / 2);
+  ASSERT_TRUE(source.Open(Options(dir)).ok());
+  ASSERT_TRUE(source.Start().ok());
+  std::vector<uint64_t> sequences;
+  while (source.NextPair(std::chrono::milliseconds(1000), &frame).ok()) {
+    sequences.push_back(frame.sequence);
+  }
+  EXPECT_EQ(sequences, (std::vector<uint64_t>{0, 3}));  // 1: garbage, 2: truncated
+  EXPECT_EQ(source.Counters().missing, 3u);
+
   const fs::path colour = TestDir();
   std::ofstream(colour / "times.txt") << "0\n";
   WritePng(colour / "image_0/000000.png", 50, 3);
