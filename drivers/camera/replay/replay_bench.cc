@@ -43,7 +43,7 @@ std::string MakeDataset(int width, int height) {
 }
 
 void BM_ReplayPairs(benchmark::State& state) {
-  spdlog::set_level(spdlog::level::warn);  // no "replay: ..." line at every rewind
+  spdlog::set_level(spdlog::level::err);  // no log lines at every rewind
   const std::string path =
       MakeDataset(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)));
   ReplayStereoSource source;
