@@ -8,7 +8,7 @@ fathom_module(NAME fathom_firmware_app
   PRIVATE_DEPS yaml-cpp)
 fathom_test(NAME config_test SOURCES config_test.cc DEPS fathom_firmware_app yaml-cpp)
 
-add_executable(fathom fathom_main.cc calib_command.cc)
+add_executable(fathom fathom_main.cc calib_command.cc calibrate_command.cc)
 target_link_libraries(fathom PRIVATE fathom_firmware_app fathom_slam_base fathom_slam_camera
   CLI11::CLI11 spdlog::spdlog)
 target_include_directories(fathom PRIVATE ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}/generated)
@@ -36,6 +36,18 @@ if(TARGET firmware_app_calib_command_test)
 endif()
 
 if(FATHOM_BUILD_TESTS)
+  # fathom calibrate on opencv-doc's chessboard pairs (engineer C).
+  add_test(NAME firmware/app/fathom_calibrate COMMAND fathom calibrate
+    --left /usr/share/doc/opencv-doc/examples/data/left[0-9]*.jpg
+    --right /usr/share/doc/opencv-doc/examples/data/right[0-9]*.jpg
+    --board 9x6 --square 0.025 --out ${CMAKE_CURRENT_BINARY_DIR}/calibrate_rig.yaml)
+  set_tests_properties(firmware/app/fathom_calibrate PROPERTIES
+    PASS_REGULAR_EXPRESSION "pairs used: 13 of 13.*wrote .*calibrate_rig.yaml")
+  add_test(NAME firmware/app/fathom_calibrate_no_board COMMAND fathom calibrate
+    --left /usr/lib/python3/dist-packages/skimage/data/brick.png
+    --right /usr/lib/python3/dist-packages/skimage/data/brick.png
+    --out ${CMAKE_CURRENT_BINARY_DIR}/no_board_rig.yaml)
+  set_tests_properties(firmware/app/fathom_calibrate_no_board PROPERTIES WILL_FAIL TRUE)
   add_test(NAME firmware/app/fathom_version COMMAND fathom --version)
   set_tests_properties(firmware/app/fathom_version PROPERTIES
     PASS_REGULAR_EXPRESSION "^fathom ${PROJECT_VERSION}")

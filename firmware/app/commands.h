@@ -9,6 +9,7 @@ namespace fathom {
 // message to stderr; main's CLI11_PARSE turns that into the process's exit code.
 
 void RegisterCalibCommands(CLI::App& app);  // calib import|show|check (calib_command.cc)
+void RegisterCalibrateCommands(CLI::App& app);  // calibrate --left --right ... (calibrate_command.cc)
 void RegisterRenderCommands(CLI::App& app);  // render SCENE --out DIR (render_command.cc)
 void RegisterReplayCommands(CLI::App& app);  // replay DATASET --out DIR (replay_command.cc)
 void RegisterExportCommands(CLI::App& app);  // export colmap|metashape (export_command.cc)

@@ -13,6 +13,7 @@ int main(int argc, char** argv) {
   bool version = false;
   app.add_flag("--version", version, "Print the version and exit");
   fathom::RegisterCalibCommands(app);
+  fathom::RegisterCalibrateCommands(app);
   fathom::RegisterRenderCommands(app);
   fathom::RegisterReplayCommands(app);
   fathom::RegisterExportCommands(app);

@@ -138,15 +138,17 @@ bool CalibrateStereo(const std::vector<std::string>& left_paths,
                              std::to_string(right.rows) + " but its pair " + left_paths[i] +
                              " is " + std::to_string(left.cols) + "x" + std::to_string(left.rows));
     }
-    if (size.area() == 0) size = left.size();
-    if (left.size() != size) {
+    std::vector<cv::Point2f> lc, rc;
+    pair.used = FindBoard(left, board, &lc) && FindBoard(right, board, &rc);
+    // Images without the board may have any size ('left*.jpg' can catch other pictures); the
+    // pairs that calibrate must all have one size.
+    if (pair.used && size.area() == 0) size = left.size();
+    if (pair.used && left.size() != size) {
       return Fail(error, left_paths[i] + ": is " + std::to_string(left.cols) + "x" +
                              std::to_string(left.rows) + ", expected " +
                              std::to_string(size.width) + "x" + std::to_string(size.height) +
-                             " like the first image");
+                             " like the earlier board images");
     }
-    std::vector<cv::Point2f> lc, rc;
-    pair.used = FindBoard(left, board, &lc) && FindBoard(right, board, &rc);
     if (pair.used) {
       objects.push_back(object);
       left_corners.push_back(lc);

@@ -4,3 +4,5 @@ fathom_module(NAME fathom_slam_feature
 fathom_test(NAME orb_test SOURCES orb_test.cc DEPS fathom_slam_feature opencv_imgcodecs)
 fathom_test(NAME stereo_matcher_test SOURCES stereo_matcher_test.cc
   DEPS fathom_slam_feature opencv_imgcodecs)
+# The hot path of the tracker: let the compiler vectorise the orientation and SAD loops too.
+target_compile_options(fathom_slam_feature PRIVATE $<$<NOT:$<CONFIG:Debug>>:-O3>)

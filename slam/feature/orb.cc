@@ -184,6 +184,7 @@ namespace {
 void DetectFast(const cv::Mat& image, const cv::Rect& roi, int threshold,
                 std::vector<uint16_t>* score_rows_buffer, std::vector<int16_t>* candidates_buffer,
                 int row_cap, std::vector<Corner>* corners) {
+  using cv::v_int8x16;
   using cv::v_uint16x8;
   using cv::v_uint8x16;
   const int stride = static_cast<int>(image.step[0]);
@@ -194,7 +195,8 @@ void DetectFast(const cv::Mat& image, const cv::Rect& roi, int threshold,
   int offsets[16];
   for (int k = 0; k < 16; ++k) offsets[k] = kCircle[k][1] * stride + kCircle[k][0];
   const v_uint8x16 t = cv::v_setall_u8(static_cast<uint8_t>(std::clamp(threshold, 1, 254)));
-  const v_uint8x16 nine = cv::v_setall_u8(9);
+  const v_uint8x16 sign = cv::v_setall_u8(0x80);
+  const cv::v_int8x16 eight = cv::v_setall_s8(8);
   const int x_begin = roi.x;
   const int x_end = roi.x + roi.width;
   const int y_end = roi.y + roi.height;
@@ -237,48 +239,69 @@ void DetectFast(const cv::Mat& image, const cv::Rect& roi, int threshold,
     for (int x0 = x_begin; done_until < x_end; x0 += 16) {
       const int x = std::min(x0, x_last);
       const uint8_t* p = row + x;
+      // Comparisons in the signed domain (x ^ 0x80), which SSE2 and NEON compare natively.
       const v_uint8x16 c = cv::v_load(p);
-      const v_uint8x16 hi = c + t;  // saturating
-      const v_uint8x16 lo = c - t;
-      const v_uint8x16 p0 = cv::v_load(p + offsets[0]);
-      const v_uint8x16 p4 = cv::v_load(p + offsets[4]);
-      const v_uint8x16 p8 = cv::v_load(p + offsets[8]);
-      const v_uint8x16 p12 = cv::v_load(p + offsets[12]);
+      const v_uint8x16 hi_u = c + t;  // saturating
+      const v_uint8x16 lo_u = c - t;
+      const v_int8x16 hi = cv::v_reinterpret_as_s8(hi_u ^ sign);
+      const v_int8x16 lo = cv::v_reinterpret_as_s8(lo_u ^ sign);
+      const auto load_signed = [&](int k) {
+        return cv::v_reinterpret_as_s8(cv::v_load(p + offsets[k]) ^ sign);
+      };
+      const v_int8x16 p0 = load_signed(0), p4 = load_signed(4);
+      const v_int8x16 p8 = load_signed(8), p12 = load_signed(12);
       // A 9-arc contains one of pixels 0, 8 and one of 4, 12.
-      const v_uint8x16 bright = ((p0 > hi) | (p8 > hi)) & ((p4 > hi) | (p12 > hi));
-      const v_uint8x16 dark = ((p0 < lo) | (p8 < lo)) & ((p4 < lo) | (p12 < lo));
+      const v_int8x16 bright = ((p0 > hi) | (p8 > hi)) & ((p4 > hi) | (p12 > hi));
+      const v_int8x16 dark = ((lo > p0) | (lo > p8)) & ((lo > p4) | (lo > p12));
       const int lane_from = done_until - x;
       done_until = x + 16;
       if (!cv::v_check_any(bright | dark)) continue;
-      v_uint8x16 run_b = cv::v_setzero_u8(), run_d = cv::v_setzero_u8();
-      v_uint8x16 max_b = run_b, max_d = run_d;
-      v_uint16x8 sum_b_lo = cv::v_setzero_u16(), sum_b_hi = sum_b_lo;
-      v_uint16x8 sum_d_lo = sum_b_lo, sum_d_hi = sum_b_lo;
-      v_uint8x16 circle[16];
-      for (int k = 0; k < 16; ++k) circle[k] = cv::v_load(p + offsets[k]);
-      for (int k = 0; k < 25; ++k) {
-        const v_uint8x16 q = circle[k & 15];
-        const v_uint8x16 is_b = q > hi;
-        const v_uint8x16 is_d = q < lo;
-        // run = (run + 1) where the pixel qualifies, else 0 (masks are 0xFF = −1).
-        run_b = cv::v_sub_wrap(run_b, is_b) & is_b;
-        run_d = cv::v_sub_wrap(run_d, is_d) & is_d;
-        max_b = cv::v_max(max_b, run_b);
-        max_d = cv::v_max(max_d, run_d);
-        if (k < 16) {
-          v_uint16x8 a, b;
-          cv::v_expand(q - hi, a, b);
-          sum_b_lo += a;
-          sum_b_hi += b;
-          cv::v_expand(lo - q, a, b);
-          sum_d_lo += a;
-          sum_d_hi += b;
+      v_int8x16 is_b[16], is_d[16];
+      for (int k = 0; k < 16; ++k) {
+        const v_int8x16 q = load_signed(k);
+        is_b[k] = q > hi;
+        is_d[k] = lo > q;
+      }
+      // A 9-arc also contains 4 consecutive even pixels (of 0, 2, ..., 14).
+      v_int8x16 even_b = cv::v_setzero_s8(), even_d = even_b;
+      {
+        v_int8x16 pair_b[8], pair_d[8];
+        for (int k = 0; k < 8; ++k) {
+          pair_b[k] = is_b[2 * k] & is_b[(2 * k + 2) & 15];
+          pair_d[k] = is_d[2 * k] & is_d[(2 * k + 2) & 15];
+        }
+        for (int k = 0; k < 8; ++k) {
+          even_b = even_b | (pair_b[k] & pair_b[(k + 2) & 7]);
+          even_d = even_d | (pair_d[k] & pair_d[(k + 2) & 7]);
         }
       }
-      const v_uint8x16 is_corner = (max_b >= nine) | (max_d >= nine);
+      if (!cv::v_check_any(even_b | even_d)) continue;
+      v_int8x16 run_b = cv::v_setzero_s8(), run_d = run_b;
+      v_int8x16 max_b = run_b, max_d = run_b;
+      for (int k = 0; k < 25; ++k) {
+        // run = (run + 1) where the pixel qualifies, else 0 (masks are 0xFF = −1).
+        run_b = cv::v_sub_wrap(run_b, is_b[k & 15]) & is_b[k & 15];
+        run_d = cv::v_sub_wrap(run_d, is_d[k & 15]) & is_d[k & 15];
+        max_b = cv::v_max(max_b, run_b);
+        max_d = cv::v_max(max_d, run_d);
+      }
+      const v_int8x16 is_corner = (max_b > eight) | (max_d > eight);
       int mask = cv::v_signmask(is_corner) & (0xFFFF << lane_from) & 0xFFFF;
       if (x + 16 > x_end) mask &= (1 << (x_end - x)) - 1;
       if (mask == 0) continue;
+      // Rosten's score: the larger of the summed excess brightness and darkness.
+      v_uint16x8 sum_b_lo = cv::v_setzero_u16(), sum_b_hi = sum_b_lo;
+      v_uint16x8 sum_d_lo = sum_b_lo, sum_d_hi = sum_b_lo;
+      for (int k = 0; k < 16; ++k) {
+        const v_uint8x16 q = cv::v_load(p + offsets[k]);
+        v_uint16x8 lo16, hi16;
+        cv::v_expand(q - hi_u, lo16, hi16);
+        sum_b_lo += lo16;
+        sum_b_hi += hi16;
+        cv::v_expand(lo_u - q, lo16, hi16);
+        sum_d_lo += lo16;
+        sum_d_hi += hi16;
+      }
       alignas(16) uint16_t scores[16];
       cv::v_store_aligned(scores, cv::v_max(sum_b_lo, sum_d_lo));
       cv::v_store_aligned(scores + 8, cv::v_max(sum_b_hi, sum_d_hi));

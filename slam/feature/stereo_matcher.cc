@@ -128,6 +128,9 @@ void StereoMatcher::Match(StereoFeatures* frame) {
   std::vector<float>& sad_of = sad_;
   int accepted = 0;
   int sad_values[128];
+  // Pass 1: the best right candidate of every left keypoint by descriptor.
+  best_right_.assign(n, -1);
+  best_distance_.assign(n, INT_MAX);
   for (int i = 0; i < n; ++i) {
     const Keypoint& kl = left.keypoints[i];
     const int row = static_cast<int>(std::lround(kl.y));
@@ -154,8 +157,29 @@ void StereoMatcher::Match(StereoFeatures* frame) {
         static_cast<float>(best) >= options_.ratio * static_cast<float>(second)) {
       continue;
     }
+    best_right_[i] = best_j;
+    best_distance_[i] = best;
+  }
+  // Uniqueness: a right keypoint claimed by several left ones stays with the closest descriptor
+  // (ties: the first); the others were ambiguous or occluded.
+  if (options_.unique) {
+    right_claim_.assign(right.size(), -1);
+    for (int i = 0; i < n; ++i) {
+      const int j = best_right_[i];
+      if (j < 0) continue;
+      const int holder = right_claim_[j];
+      if (holder < 0 || best_distance_[i] < best_distance_[holder]) right_claim_[j] = i;
+    }
+    for (int i = 0; i < n; ++i) {
+      if (best_right_[i] >= 0 && right_claim_[best_right_[i]] != i) best_right_[i] = -1;
+    }
+  }
 
-    // SAD refinement on the left keypoint's level.
+  // Pass 2: SAD refinement on the left keypoint's level.
+  for (int i = 0; i < n; ++i) {
+    const int best_j = best_right_[i];
+    if (best_j < 0) continue;
+    const Keypoint& kl = left.keypoints[i];
     const float scale = left.pyramid.scale(kl.level);
     const cv::Mat& image_l = left.pyramid.level(kl.level);
     const cv::Mat& image_r = right.pyramid.level(kl.level);

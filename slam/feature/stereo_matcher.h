@@ -24,10 +24,13 @@ struct StereoGeometry {
 };
 
 struct StereoMatcherOptions {
-  double min_depth_m = 0.2;      // nearest depth searched (largest disparity)
-  double max_depth_m = 0.0;      // farthest depth searched; 0 = infinity (disparity ≥ 0)
-  int max_hamming = 75;          // accept a descriptor match only at or below this distance
-  float ratio = 1.0f;            // best/second-best Hamming ratio test; 1 = off
+  double min_depth_m = 0.2;  // nearest depth searched (largest disparity)
+  double max_depth_m = 0.0;  // farthest depth searched; 0 = infinity (disparity ≥ 0)
+  int max_hamming = 75;      // accept a descriptor match only at or below this distance
+  float ratio = 1.0f;        // best/second-best Hamming ratio test; 1 = off
+  // A right keypoint matches at most one left keypoint (the closest descriptor). Off by
+  // default: on Middlebury it trades ~20% of the matches for ~1-2% more correct ones.
+  bool unique = false;
   float row_band_px = 2.0f;      // row tolerance at level 0, scaled by the keypoint's level scale
   int sad_half_window = 5;       // SAD patch is (2w+1)², at the keypoint's level
   int sad_search_px = 5;         // SAD search ± this many level pixels around the descriptor match
@@ -67,6 +70,9 @@ class StereoMatcher {
   std::vector<int> row_items_;
   std::vector<float> sad_;  // scratch: SAD of accepted matches for the outlier test
   std::vector<float> median_scratch_;
+  std::vector<int> best_right_;
+  std::vector<int> best_distance_;
+  std::vector<int> right_claim_;
 };
 
 // The live rectification check: how far, in rows, matched features sit apart. A well
