@@ -54,16 +54,14 @@ PY
     --if-changed --quiet
   "$fathom" replay "$data" --out "$out" --quiet
   still=$(python3 - "$data/groundtruth.tum" "$out/trajectory.tum" <<'PY'
-import json, sys
-import numpy as np
+import json, math, sys
 def load(p):
-    rows = [l.split() for l in open(p) if l.strip() and not l.startswith('#')]
-    return np.array([[float(x) for x in r] for r in rows])
+    return [[float(x) for x in l.split()] for l in open(p) if l.strip() and not l.startswith('#')]
 gt, est = load(sys.argv[1]), load(sys.argv[2])
-true_motion = np.linalg.norm(gt[-1, 1:4] - gt[0, 1:4])
+true_motion = math.dist(gt[-1][1:4], gt[0][1:4])
 # est is cam0 in a world that is cam0 at the first pair: its translation is the drift plus the
 # true motion (sub-millimetre here).
-drift = np.linalg.norm(est[:, 1:4] - est[0, 1:4], axis=1).max()
+drift = max(math.dist(e[1:4], est[0][1:4]) for e in est)
 print(json.dumps({"still_max_drift_m": float(drift), "still_true_motion_m": float(true_motion)}))
 PY
 )
