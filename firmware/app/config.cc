@@ -285,32 +285,6 @@ void Resolve(const std::string& base_dir, std::string* path) {
 
 }  // namespace
 
-std::string_view CaptureModeName(CaptureMode mode) {
-  switch (mode) {
-    case CaptureMode::kOverlap:
-      return "overlap";
-    case CaptureMode::kNewPoints:
-      return "new_points";
-    case CaptureMode::kTargets:
-      return "targets";
-    case CaptureMode::kTimed:
-      return "timed";
-  }
-  return "?";
-}
-
-std::string_view ExposureModeName(ExposureMode mode) {
-  switch (mode) {
-    case ExposureMode::kAuto:
-      return "auto";
-    case ExposureMode::kManual:
-      return "manual";
-    case ExposureMode::kFixed:
-      return "fixed";
-  }
-  return "?";
-}
-
 bool ValidateConfig(const FathomConfig& c, std::string_view source_name, std::string* error) {
   const std::string source(source_name);
   auto fail = [&](const std::string& path, const std::string& message) {
@@ -463,6 +437,11 @@ std::vector<std::string> ConfigKeyPaths() {
   std::vector<std::string> paths;
   for (const Key& key : Schema(&dummy)) paths.push_back(key.path);
   return paths;
+}
+
+std::string ControlTokenFile(const FathomConfig& config) {
+  if (!config.device.token_file.empty()) return config.device.token_file;
+  return (std::filesystem::path(config.device.data_dir) / "control_token").string();
 }
 
 StereoSourceOptions ToStereoSourceOptions(const CamerasConfig& c) {

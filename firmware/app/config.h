@@ -2,6 +2,8 @@
 #pragma once
 
 #include "drivers/camera/stereo_source.h"
+#include "firmware/guidance/capture_policy.h"
+#include "firmware/guidance/exposure.h"
 #include "slam/base/image.h"
 
 #include <string>
@@ -14,11 +16,7 @@ namespace fathom {
 // example firmware/config/fathom.yaml and docs/formats.md document each key and its range.
 // Paths are stored resolved: relative paths in the file are taken from the file's folder.
 
-enum class CaptureMode { kOverlap, kNewPoints, kTargets, kTimed };
-enum class ExposureMode { kAuto, kManual, kFixed };
 
-std::string_view CaptureModeName(CaptureMode mode);    // "overlap", "new_points", ...
-std::string_view ExposureModeName(ExposureMode mode);  // "auto", "manual", "fixed"
 
 struct DeviceConfig {
   std::string name = "fathom";               // shown in the viewer and written into surveys
@@ -113,6 +111,10 @@ bool ValidateConfig(const FathomConfig& config, std::string_view source_name, st
 std::string ConfigYamlString(const FathomConfig& config);
 // Every key path the file may contain ("device.name", "cameras.left.id", ...), in file order.
 std::vector<std::string> ConfigKeyPaths();
+
+// The control token's file: device.token_file, else <data_dir>/control_token (the data folder
+// is writable by the service; the config folder need not be).
+std::string ControlTokenFile(const FathomConfig& config);
 
 // The capture backend's options from the cameras section.
 StereoSourceOptions ToStereoSourceOptions(const CamerasConfig& cameras);

@@ -13,12 +13,13 @@ int main(int argc, char** argv) {
   bool version = false;
   app.add_flag("--version", version, "Print the version and exit");
   fathom::RegisterCalibCommands(app);
-  fathom::RegisterCalibrateCommands(app);
   fathom::RegisterRenderCommands(app);
+  fathom::RegisterCalibrateCommands(app);
   fathom::RegisterReplayCommands(app);
   fathom::RegisterExportCommands(app);
   fathom::RegisterSurveyCommands(app);
   fathom::RegisterCaptureCommands(app);
+  fathom::RegisterTokenCommands(app);
   CLI11_PARSE(app, argc, argv);
   if (version) {
     std::cout << "fathom " << fathom::kVersion << "\n";

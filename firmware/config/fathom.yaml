@@ -8,7 +8,7 @@
 device:
   name: "fathom"                # shown in the phone viewer and written into every survey
   data_dir: "/var/lib/fathom"   # surveys and the map database are written here
-  token_file: ""                # the control token; "" = <data_dir>/token
+  token_file: ""                # the control token; "" = <data_dir>/control_token
 
 cameras:
   backend: aravis               # aravis | libcamera | v4l2 | replay

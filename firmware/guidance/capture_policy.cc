@@ -15,7 +15,7 @@ const char* CaptureModeName(CaptureMode mode) {
     case CaptureMode::kOverlap:
       return "overlap";
     case CaptureMode::kNewPoints:
-      return "new-points";
+      return "new_points";
     case CaptureMode::kTargets:
       return "targets";
     case CaptureMode::kTimed:
@@ -48,7 +48,7 @@ const char* CaptureReasonName(CaptureReason reason) {
     case CaptureReason::kRotation:
       return "rotation";
     case CaptureReason::kNewPoints:
-      return "new-points";
+      return "new_points";
     case CaptureReason::kTarget:
       return "target";
     case CaptureReason::kTimed:

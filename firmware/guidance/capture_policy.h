@@ -70,7 +70,7 @@ struct CaptureDecision {
   bool held_low_confidence = false;
 };
 
-struct CaptureCounters {
+struct CapturePolicyCounters {
   int saved = 0;
   int held_blurred = 0;
   int held_low_confidence = 0;
@@ -93,7 +93,7 @@ class CapturePolicy {
   void SetTargets(std::vector<CaptureTarget> targets) { targets_ = std::move(targets); }
   const std::vector<CaptureTarget>& targets() const { return targets_; }
   int RemainingTargets() const;
-  const CaptureCounters& counters() const { return counters_; }
+  const CapturePolicyCounters& counters() const { return counters_; }
 
   // The overlap rule's progress towards the next pair: translation (1 = baseline reached) and
   // rotation (1 = the FOV share reached), relative to the last saved pose. Exposed for tests
@@ -113,7 +113,7 @@ class CapturePolicy {
   Rigid3d last_saved_world_from_cam0_;
   double last_saved_distance_m_ = 0.0;
   std::vector<CaptureTarget> targets_;
-  CaptureCounters counters_;
+  CapturePolicyCounters counters_;
 };
 
 // Reads a camera network: either a survey's images.csv (columns t_ns, left_tx..left_qw) or a

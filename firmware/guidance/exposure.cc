@@ -6,6 +6,18 @@
 #include <cmath>
 
 namespace fathom {
+
+const char* ExposureModeName(ExposureMode mode) {
+  switch (mode) {
+    case ExposureMode::kAuto:
+      return "auto";
+    case ExposureMode::kManual:
+      return "manual";
+    case ExposureMode::kFixed:
+      return "fixed";
+  }
+  return "auto";
+}
 namespace {
 
 constexpr int kPatchRadius = 2;  // 5×5

@@ -33,6 +33,8 @@ enum class ExposureMode : uint8_t {
   kManual,  // the surveyor's exposure and gain
   kFixed,   // keep whatever the cameras use now
 };
+// "auto", "manual", "fixed" (the names fathom.yaml and the viewer use).
+const char* ExposureModeName(ExposureMode mode);
 
 struct ExposureLimits {
   double exposure_min_us = 20.0;

@@ -7,20 +7,6 @@
 
 namespace fathom {
 
-const char* TrackingStateName(TrackingState state) {
-  switch (state) {
-    case TrackingState::kNotInitialised:
-      return "not_initialised";
-    case TrackingState::kTracking:
-      return "tracking";
-    case TrackingState::kRelocalising:
-      return "relocalising";
-    case TrackingState::kLost:
-      return "lost";
-  }
-  return "unknown";
-}
-
 const char* GsdClassName(GsdClass gsd_class) {
   switch (gsd_class) {
     case GsdClass::kUnknown:
@@ -87,7 +73,7 @@ GuidanceOutput Guidance::Update(const GuidanceInput& input, std::span<GsdClass> 
   out.t_ns = input.t_ns;
   out.state = input.state;
   out.confidence = input.confidence;
-  const bool tracking = input.state == TrackingState::kTracking;
+  const bool tracking = IsTrusted(input.state);
   out.confident = tracking && input.confidence >= config_.min_confidence;
 
   // Depths of valid points; the view's distance and GSD are their medians.

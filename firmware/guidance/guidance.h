@@ -2,6 +2,7 @@
 #pragma once
 
 #include "slam/base/rigid3.h"
+#include "slam/base/tracking_state.h"
 
 #include <cstdint>
 #include <span>
@@ -16,14 +17,6 @@ struct StereoPoint {
   float depth_m = 0.0f;
 };
 
-// How the SLAM reports the frame (the daemon maps its own states onto these).
-enum class TrackingState : uint8_t {
-  kNotInitialised,
-  kTracking,
-  kRelocalising,
-  kLost,
-};
-const char* TrackingStateName(TrackingState state);
 
 // GSD classes, with the viewer's colours: blue too close, green in range, red too far.
 enum class GsdClass : uint8_t {
@@ -52,7 +45,7 @@ struct GuidanceConfig {
 struct GuidanceInput {
   int64_t t_ns = 0;
   Rigid3d world_from_cam0;
-  TrackingState state = TrackingState::kNotInitialised;
+  TrackingState state = TrackingState::kNotInitialized;
   double confidence = 0.0;  // 0..1
   std::span<const StereoPoint> points;
   double exposure_us = 0.0;
@@ -64,7 +57,7 @@ struct GuidanceInput {
 
 struct GuidanceOutput {
   int64_t t_ns = 0;
-  TrackingState state = TrackingState::kNotInitialised;
+  TrackingState state = TrackingState::kNotInitialized;
   double confidence = 0.0;
   bool confident = false;  // tracking and confidence ≥ min_confidence
   int point_count = 0;

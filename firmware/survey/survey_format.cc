@@ -165,7 +165,7 @@ bool ParseTrajectoryRow(std::string_view line, TrajectoryRow* row, std::string* 
   if (!ParseInt(f[0], &row->t_ns)) return Fail(error, "t_ns: expected an integer");
   if (!ParsePose(f, 1, "", &row->world_from_cam0, error)) return false;
   if (!ParseState(f[8], &row->state)) {
-    return Fail(error, "state: expected tracking, relocalising, lost or not_initialised");
+    return Fail(error, "state: expected tracking, relocalized, lost or not_initialized");
   }
   double* numbers[] = {&row->confidence, &row->median_distance_m, &row->median_gsd_m,
                        &row->speed_mps,  &row->v_max_mps,         &row->exposure_us,

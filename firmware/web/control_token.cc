@@ -8,7 +8,7 @@
 #include <fstream>
 #include <random>
 
-namespace fathom {
+namespace fathom::web {
 
 std::string GenerateControlToken() {
   std::random_device device;  // /dev/urandom on Linux
@@ -74,4 +74,4 @@ bool ConstantTimeEquals(std::string_view a, std::string_view b) {
   return diff == 0 && !b.empty();
 }
 
-}  // namespace fathom
+}  // namespace fathom::web

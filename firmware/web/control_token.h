@@ -6,7 +6,7 @@
 #include <string>
 #include <string_view>
 
-namespace fathom {
+namespace fathom::web {
 
 // A fresh token: 128 random bits from the OS (std::random_device), as 32 hex digits.
 std::string GenerateControlToken();
@@ -23,4 +23,4 @@ std::filesystem::path ControlTokenPathForConfig(const std::filesystem::path& con
 // so a guesser learns nothing from timing about how many characters were right.
 bool ConstantTimeEquals(std::string_view candidate, std::string_view secret);
 
-}  // namespace fathom
+}  // namespace fathom::web

@@ -4,7 +4,7 @@
 #include <algorithm>
 #include <cstring>
 
-namespace fathom {
+namespace fathom::web {
 
 void Feed::SetStatus(std::string json_text) {
   SetStatus(std::make_shared<const std::string>(std::move(json_text)));
@@ -262,4 +262,4 @@ ClientLinkStats* Feed::MutableStats(int client) {
   return it == clients_.end() ? nullptr : &it->second.stats;
 }
 
-}  // namespace fathom
+}  // namespace fathom::web

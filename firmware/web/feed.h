@@ -13,7 +13,7 @@
 #include <string>
 #include <vector>
 
-namespace fathom {
+namespace fathom::web {
 
 struct FeedLimits {
   // Largest binary map frame (header included); large maps go out in chunks of this size.
@@ -128,4 +128,4 @@ class Feed {
   int next_client_ = 1;
 };
 
-}  // namespace fathom
+}  // namespace fathom::web

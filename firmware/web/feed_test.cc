@@ -6,7 +6,7 @@
 #include <cstring>
 #include <map>
 
-namespace fathom {
+namespace fathom::web {
 namespace {
 
 MapPointUpdate Point(uint32_t id, float x) {
@@ -269,4 +269,4 @@ TEST(FeedTest, ClearMapResetsEveryClient) {
 }
 
 }  // namespace
-}  // namespace fathom
+}  // namespace fathom::web

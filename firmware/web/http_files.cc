@@ -5,7 +5,7 @@
 #include <chrono>
 #include <cstring>
 
-namespace fathom {
+namespace fathom::web {
 namespace fs = std::filesystem;
 
 namespace {
@@ -317,4 +317,4 @@ std::size_t TarStream::Read(std::span<uint8_t> buffer) {
   return n;
 }
 
-}  // namespace fathom
+}  // namespace fathom::web

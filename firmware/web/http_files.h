@@ -11,7 +11,7 @@
 #include <string_view>
 #include <vector>
 
-namespace fathom {
+namespace fathom::web {
 
 // Maps a request target ("/js/main.js?x=1") to a file under `root`. Rejects (false, with the
 // reason in `error`) anything that could leave root: "..", backslashes, NUL, hidden segments,
@@ -71,4 +71,4 @@ class TarStream {
   int read_errors_ = 0;
 };
 
-}  // namespace fathom
+}  // namespace fathom::web

@@ -7,7 +7,7 @@
 #include <cstdlib>
 #include <fstream>
 
-namespace fathom {
+namespace fathom::web {
 namespace {
 namespace fs = std::filesystem;
 
@@ -119,4 +119,4 @@ TEST_F(HttpFilesTest, SurveyListAndTarThatTarReads) {
 }
 
 }  // namespace
-}  // namespace fathom
+}  // namespace fathom::web

@@ -6,7 +6,7 @@
 #include <cmath>
 #include <cstring>
 
-namespace fathom {
+namespace fathom::web {
 namespace {
 
 void PutU16(uint16_t v, uint8_t* p) {
@@ -455,4 +455,4 @@ double UnixMs() {
   return duration<double, std::milli>(system_clock::now().time_since_epoch()).count();
 }
 
-}  // namespace fathom
+}  // namespace fathom::web

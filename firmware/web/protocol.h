@@ -14,7 +14,7 @@
 #include <string_view>
 #include <vector>
 
-namespace fathom {
+namespace fathom::web {
 
 // Bumped on any incompatible change of a message; the viewer refuses other versions.
 inline constexpr int kProtocolVersion = 1;
@@ -190,4 +190,4 @@ nlohmann::json StatusJson(const Status& status);
 // Unix time in milliseconds (system clock), with sub-millisecond resolution.
 double UnixMs();
 
-}  // namespace fathom
+}  // namespace fathom::web

@@ -7,7 +7,7 @@
 #include <cstring>
 #include <random>
 
-namespace fathom {
+namespace fathom::web {
 namespace {
 
 float F32At(const std::vector<uint8_t>& b, std::size_t at) {
@@ -274,4 +274,4 @@ TEST(ProtocolFuzzTest, ParserSurvivesRandomInput) {
 }
 
 }  // namespace
-}  // namespace fathom
+}  // namespace fathom::web

@@ -23,7 +23,7 @@
 #include <random>
 #include <thread>
 
-namespace fathom {
+namespace fathom::web {
 namespace {
 
 namespace fs = std::filesystem;
@@ -330,10 +330,11 @@ class StandIn {
 };
 
 }  // namespace
-}  // namespace fathom
+}  // namespace fathom::web
 
 int main(int argc, char** argv) {
   using namespace fathom;
+  using namespace fathom::web;
   CLI::App app{
       "fathom-web-standin: TEST TOOL. The web server fed by a synthetic rig (not fathomd)."};
   WebServerOptions web;

@@ -8,7 +8,7 @@
 #include <map>
 #include <unordered_map>
 
-namespace fathom {
+namespace fathom::web {
 
 // The web server's mirror of one kind of map element (points, keyframes, saved poses).
 // Diffs merge by construction: a record changed ten times while a client was behind is sent
@@ -107,4 +107,4 @@ class VersionedStore {
   uint64_t pruned_through_ = 0;
 };
 
-}  // namespace fathom
+}  // namespace fathom::web

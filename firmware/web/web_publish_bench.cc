@@ -14,7 +14,7 @@
 #include <filesystem>
 #include <thread>
 
-namespace fathom {
+namespace fathom::web {
 namespace {
 
 double ProcessCpuUs() {
@@ -119,6 +119,6 @@ void BM_FeedMapChunk(benchmark::State& state) {
 BENCHMARK(BM_FeedMapChunk)->Unit(benchmark::kMicrosecond);
 
 }  // namespace
-}  // namespace fathom
+}  // namespace fathom::web
 
 BENCHMARK_MAIN();

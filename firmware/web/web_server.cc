@@ -24,7 +24,7 @@
 #include <mutex>
 #include <thread>
 
-namespace fathom {
+namespace fathom::web {
 
 namespace asio = boost::asio;
 namespace beast = boost::beast;
@@ -810,4 +810,4 @@ std::optional<ClientClock> WebServer::LastClientClock() const {
   return impl_->client_clock;
 }
 
-}  // namespace fathom
+}  // namespace fathom::web

@@ -16,7 +16,7 @@
 #include <string>
 #include <vector>
 
-namespace fathom {
+namespace fathom::web {
 
 struct WebServerOptions {
   std::string bind_address = "0.0.0.0";
@@ -109,4 +109,4 @@ class WebServer {
   std::unique_ptr<WebServerImpl> impl_;
 };
 
-}  // namespace fathom
+}  // namespace fathom::web

@@ -16,7 +16,7 @@
 #include <fstream>
 #include <thread>
 
-namespace fathom {
+namespace fathom::web {
 namespace {
 
 namespace asio = boost::asio;
@@ -453,4 +453,4 @@ TEST_F(WebServerTest, AStalledClientDoesNotHoldBackThePublisherOrOthers) {
 }
 
 }  // namespace
-}  // namespace fathom
+}  // namespace fathom::web
