@@ -4,7 +4,7 @@ configure_file(version.h.in ${PROJECT_BINARY_DIR}/generated/firmware/app/version
 # App code that is not a main (config, subcommands' logic), shared by fathom, fathomd and tests.
 fathom_module(NAME fathom_firmware_app
   SOURCES config.cc
-  DEPS fathom_slam_base fathom_drivers_camera
+  DEPS fathom_slam_base fathom_drivers_camera fathom_firmware_guidance
   PRIVATE_DEPS yaml-cpp)
 fathom_test(NAME config_test SOURCES config_test.cc DEPS fathom_firmware_app yaml-cpp)
 
@@ -24,8 +24,8 @@ target_sources(fathom PRIVATE export_command.cc survey_command.cc)
 target_link_libraries(fathom PRIVATE fathom_firmware_survey)
 
 # fathom capture: bench check of a rig through the StereoSource factory (engineer K).
-target_sources(fathom PRIVATE capture_command.cc)
-target_link_libraries(fathom PRIVATE fathom_drivers_camera_factory opencv_imgcodecs)
+target_sources(fathom PRIVATE capture_command.cc token_command.cc)
+target_link_libraries(fathom PRIVATE fathom_drivers_camera_factory opencv_imgcodecs fathom_firmware_web)
 
 # Runs the built `fathom calib ...` on tests/fixtures/calib.
 fathom_test(NAME calib_command_test SOURCES calib_command_test.cc DEPS fathom_slam_camera)
@@ -51,4 +51,16 @@ if(FATHOM_BUILD_TESTS)
   add_test(NAME firmware/app/fathom_version COMMAND fathom --version)
   set_tests_properties(firmware/app/fathom_version PROPERTIES
     PASS_REGULAR_EXPRESSION "^fathom ${PROJECT_VERSION}")
+endif()
+
+# fathomd: the daemon (firmware/daemon wires the pipeline; this is its main).
+add_executable(fathomd fathomd_main.cc)
+target_link_libraries(fathomd PRIVATE fathom_firmware_daemon fathom_firmware_app CLI11::CLI11
+  spdlog::spdlog)
+target_include_directories(fathomd PRIVATE ${PROJECT_SOURCE_DIR} ${PROJECT_BINARY_DIR}/generated)
+fathom_apply_warnings(fathomd)
+if(FATHOM_BUILD_TESTS)
+  add_test(NAME firmware/app/fathomd_bad_config COMMAND fathomd --config ${PROJECT_SOURCE_DIR}/tests/fixtures/bad-fathom.yaml)
+  set_tests_properties(firmware/app/fathomd_bad_config PROPERTIES
+    PASS_REGULAR_EXPRESSION "survey.gsd_min_mm")
 endif()

@@ -1,0 +1,86 @@
+// TrackingPipeline: grey images → rectification → ORB stereo front end → SLAM, for one rig.
+#pragma once
+
+#include "slam/base/rigid3.h"
+#include "slam/camera/rectification.h"
+#include "slam/camera/rig.h"
+#include "slam/feature/stereo_front_end.h"
+#include "slam/track/stereo_slam.h"
+
+#include <opencv2/core/mat.hpp>
+
+#include <memory>
+#include <string>
+
+namespace fathom {
+
+struct TrackingPipelineOptions {
+  int tracking_width = 0;  // 0 = track at full resolution
+  int features = 1000;
+  int pyramid_levels = 8;
+  double scale_factor = 1.2;
+  bool parallel_front_end = true;  // right image's ORB on a second thread
+  bool threaded_mapping = true;    // local mapping on its own thread
+};
+
+// Per-stage times of the last frame, milliseconds.
+struct TrackingTimings {
+  float rectify_ms = 0.0f;
+  float features_ms = 0.0f;
+  float track_ms = 0.0f;
+};
+
+// The estimator with everything it needs in front of it, shared by fathomd and `fathom replay`
+// so both run the same code. The world frame is cam0's own (unrectified) frame at the first
+// tracked pair. Process is called from one thread (the tracking thread); the SLAM's local
+// mapping thread is owned inside.
+class TrackingPipeline {
+ public:
+  // Fails with one sentence in `error` for a rig that cannot be rectified.
+  static std::unique_ptr<TrackingPipeline> Create(const RigCalibration& rig,
+                                                  const TrackingPipelineOptions& options,
+                                                  SlamPublisher* publisher, std::string* error);
+  ~TrackingPipeline();
+
+  // One pair of raw-size 8-bit grey images. The returned report's points live until the next
+  // call. Returns a kLost report without touching the SLAM when an image has the wrong size.
+  const FrameReport& Process(const cv::Mat& grey_left, const cv::Mat& grey_right, int64_t t_ns);
+
+  // cam0 (unrectified left) in the world for a report's pose.
+  Rigid3d WorldFromCam0(const FrameReport& report) const {
+    return WorldFromCam0Pose(report.cam_from_world);
+  }
+  // The same for a SLAM pose (a keyframe's rect0_from_world).
+  Rigid3d WorldFromCam0Pose(const Rigid3d& rect0_from_world) const {
+    return (cam0_from_rect0_ * rect0_from_world).Inverse();
+  }
+  // A tracked point of the last frame in cam0's own frame (metres); false without depth.
+  bool PointInCam0(const TrackedPoint& point, Eigen::Vector3d* p_cam0) const;
+
+  const StereoRectifier& rectifier() const { return rectifier_; }
+  const RectifiedStereo& tracking_camera() const {
+    return rectifier_.Rectified(RectifiedResolution::kTracking);
+  }
+  // The rectified tracking images of the last frame.
+  const cv::Mat& rectified(int i) const { return rectified_[i]; }
+  const StereoFeatures& features() const { return features_; }
+  const TrackingTimings& timings() const { return timings_; }
+  StereoSlam& slam() { return *slam_; }
+  const RigCalibration& rig() const { return rectifier_.rig(); }
+  // Lets local mapping finish and stops its thread.
+  void Finish() { slam_->Finish(); }
+
+ private:
+  TrackingPipeline() = default;
+
+  StereoRectifier rectifier_;
+  Rigid3d cam0_from_rect0_;
+  std::unique_ptr<StereoFrontEnd> front_end_;
+  std::unique_ptr<StereoSlam> slam_;
+  cv::Mat rectified_[2];
+  StereoFeatures features_;
+  FrameReport report_;
+  TrackingTimings timings_;
+};
+
+}  // namespace fathom

@@ -1,0 +1,7 @@
+# fathomd end to end on the virtual rig (real Aravis over loopback, real WebSocket client).
+fathom_test(NAME fathomd_e2e_test SOURCES fathomd_e2e_test.cc
+  DEPS nlohmann_json::nlohmann_json Boost::headers Threads::Threads TIMEOUT 240)
+if(TARGET tests_e2e_fathomd_e2e_test)
+  add_dependencies(tests_e2e_fathomd_e2e_test fathomd fathom fathom-virtual-rig)
+  set_tests_properties(tests/e2e/fathomd_e2e_test PROPERTIES RESOURCE_LOCK gige)
+endif()

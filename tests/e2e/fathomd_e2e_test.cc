@@ -1,0 +1,290 @@
+// End to end: fathom-virtual-rig serves two GigE Vision cameras on loopback, fathomd tracks
+// them, and a WebSocket client (the phone's protocol) watches, starts and stops a survey.
+#include <boost/asio/connect.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/websocket.hpp>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <filesystem>
+#include <fstream>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace {
+
+namespace fs = std::filesystem;
+namespace beast = boost::beast;
+namespace websocket = beast::websocket;
+using tcp = boost::asio::ip::tcp;
+using Clock = std::chrono::steady_clock;
+using json = nlohmann::json;
+
+constexpr int kPort = 18490;
+const std::string kBin = std::string(FATHOM_BINARY_DIR) + "/bin/";
+
+pid_t Spawn(const std::vector<std::string>& args, const std::string& log) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    setpgid(0, 0);
+    FILE* out = std::fopen(log.c_str(), "w");
+    if (out != nullptr) {
+      dup2(fileno(out), 1);
+      dup2(fileno(out), 2);
+    }
+    std::vector<char*> argv;
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    execv(argv[0], argv.data());
+    _exit(127);
+  }
+  return pid;
+}
+
+// Waits for `pid` up to `timeout`; its exit status, or nothing if it is still running.
+std::optional<int> WaitExit(pid_t pid, std::chrono::seconds timeout) {
+  const auto end = Clock::now() + timeout;
+  while (Clock::now() < end) {
+    int status = 0;
+    if (waitpid(pid, &status, WNOHANG) == pid) {
+      return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return std::nullopt;
+}
+
+std::string ReadFile(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+int CountLines(const fs::path& p) {
+  std::ifstream in(p);
+  std::string line;
+  int n = 0;
+  while (std::getline(in, line)) {
+    if (!line.empty() && line[0] != '#') ++n;
+  }
+  return n;
+}
+
+// A phone: a WebSocket client on the daemon's /ws.
+class Phone {
+ public:
+  bool Connect(std::chrono::seconds timeout) {
+    const auto end = Clock::now() + timeout;
+    while (Clock::now() < end) {
+      try {
+        ws_ = std::make_unique<websocket::stream<tcp::socket>>(io_);
+        tcp::resolver resolver(io_);
+        boost::asio::connect(ws_->next_layer(),
+                             resolver.resolve("127.0.0.1", std::to_string(kPort)));
+        ws_->set_option(websocket::stream_base::decorator([](websocket::request_type& req) {
+          req.set(beast::http::field::origin, "http://127.0.0.1:" + std::to_string(kPort));
+        }));
+        ws_->handshake("127.0.0.1:" + std::to_string(kPort), "/ws");
+        beast::get_lowest_layer(*ws_).non_blocking(false);
+        return true;
+      } catch (const std::exception&) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(200));
+      }
+    }
+    return false;
+  }
+  void Send(const json& message) { ws_->write(boost::asio::buffer(message.dump())); }
+  // The next text message (binary frames skipped); nothing on error.
+  std::optional<json> Next() {
+    try {
+      while (true) {
+        beast::flat_buffer buffer;
+        ws_->read(buffer);
+        if (!ws_->got_text()) continue;
+        return json::parse(beast::buffers_to_string(buffer.data()));
+      }
+    } catch (const std::exception&) {
+      return std::nullopt;
+    }
+  }
+  // The next message of `type` within `timeout`.
+  std::optional<json> NextOfType(const std::string& type, std::chrono::seconds timeout) {
+    const auto end = Clock::now() + timeout;
+    while (Clock::now() < end) {
+      auto m = Next();
+      if (!m) return std::nullopt;
+      if (m->value("type", "") == type) return m;
+    }
+    return std::nullopt;
+  }
+  // The reply or error to command `id`.
+  std::optional<json> Answer(int id, std::chrono::seconds timeout) {
+    const auto end = Clock::now() + timeout;
+    while (Clock::now() < end) {
+      auto m = Next();
+      if (!m) return std::nullopt;
+      const std::string t = m->value("type", "");
+      if ((t == "reply" || t == "error") && m->value("id", -1) == id) return m;
+    }
+    return std::nullopt;
+  }
+
+ private:
+  boost::asio::io_context io_;
+  std::unique_ptr<websocket::stream<tcp::socket>> ws_;
+};
+
+class FathomdE2eTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::path(FATHOM_BINARY_DIR) / "tests" / "e2e_fathomd";
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    const std::string calib = (dir_ / "rig.yaml").string();
+    rig_ = Spawn({kBin + "fathom-virtual-rig", "--scene", "tunnel", "--time", "realtime", "--rate",
+                  "10", "--width", "640", "--height", "512", "--calibration-out", calib},
+                 (dir_ / "virtual-rig.log").string());
+    for (int i = 0; i < 100 && !fs::exists(calib); ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    if (!fs::exists(calib)) {
+      const std::string log = ReadFile(dir_ / "virtual-rig.log");
+      if (log.find("root") != std::string::npos) GTEST_SKIP() << log;
+      FAIL() << "the virtual rig did not start: " << log;
+    }
+    std::ofstream(dir_ / "fathom.yaml")
+        << "device:\n  name: e2e\n  data_dir: " << dir_.string() << "/data\n"
+        << "cameras:\n  backend: aravis\n"
+        << "  left: {id: FATHOM-VR0}\n  right: {id: FATHOM-VR1}\n"
+        << "  pixel_format: BayerRG8\n  width: 640\n  height: 512\n"
+        << "  rate_hz: 10\n  exposure_us: 3000\n"
+        << "  calibration: " << calib << "\n"
+        << "tracking:\n  features: 800\n"
+        << "survey:\n  gsd_min_mm: 1\n  gsd_max_mm: 5\n"
+        << "  capture_mode: timed\n  timed_rate_hz: 2\n"
+        << "web:\n  port: " << kPort << "\n  bind: 127.0.0.1\n";
+  }
+  void TearDown() override {
+    if (daemon_ > 0) {
+      kill(daemon_, SIGKILL);
+      WaitExit(daemon_, std::chrono::seconds(5));
+    }
+    if (rig_ > 0) {
+      kill(rig_, SIGTERM);
+      if (!WaitExit(rig_, std::chrono::seconds(5))) {
+        kill(rig_, SIGKILL);
+        WaitExit(rig_, std::chrono::seconds(5));
+      }
+    }
+  }
+  void StartDaemon() {
+    daemon_ = Spawn({kBin + "fathomd", "--config", (dir_ / "fathom.yaml").string()},
+                    (dir_ / "fathomd.log").string());
+  }
+  std::string Token() { return ReadFile(dir_ / "data" / "control_token"); }
+  std::string DaemonLog() { return ReadFile(dir_ / "fathomd.log"); }
+  int SurveyCheck(const fs::path& survey) {
+    const std::string cmd = kBin + "fathom survey check " + survey.string() + " > " +
+                            (dir_ / "check.log").string() + " 2>&1";
+    const int rc = std::system(cmd.c_str());
+    return WIFEXITED(rc) ? WEXITSTATUS(rc) : -1;
+  }
+
+  fs::path dir_;
+  pid_t rig_ = -1;
+  pid_t daemon_ = -1;
+};
+
+TEST_F(FathomdE2eTest, TracksTheVirtualRigAndRunsASurveyFromThePhone) {
+  StartDaemon();
+  Phone phone;
+  ASSERT_TRUE(phone.Connect(std::chrono::seconds(20))) << DaemonLog();
+  std::string token = Token();
+  while (!token.empty() && (token.back() == '\n' || token.back() == ' ')) token.pop_back();
+  ASSERT_EQ(token.size(), 32u);
+  phone.Send({{"type", "hello"}, {"v", 1}, {"id", 0}, {"token", token}});
+  auto hello = phone.NextOfType("hello", std::chrono::seconds(5));
+  ASSERT_TRUE(hello) << DaemonLog();
+  EXPECT_EQ(hello->value("role", ""), "control");
+
+  // Statuses flow at the daemon's rate and the rig is tracked.
+  int statuses = 0, tracked = 0;
+  double last_fps = 0;
+  const auto watch_end = Clock::now() + std::chrono::seconds(10);
+  while (Clock::now() < watch_end) {
+    auto s = phone.NextOfType("status", std::chrono::seconds(3));
+    ASSERT_TRUE(s) << "no status: " << DaemonLog();
+    ++statuses;
+    if (s->value("pose_valid", false)) ++tracked;
+    last_fps = s->value("fps", 0.0);
+  }
+  EXPECT_GE(statuses, 25) << "status rate below 2.5 Hz";
+  EXPECT_GT(tracked, statuses / 2) << DaemonLog();
+  EXPECT_GT(last_fps, 2.0);
+
+  // Start a survey from the phone; timed capture at 2 Hz saves pairs.
+  phone.Send({{"type", "cmd"}, {"id", 1}, {"cmd", "start"}, {"args", json::object()}});
+  auto started = phone.Answer(1, std::chrono::seconds(5));
+  ASSERT_TRUE(started);
+  ASSERT_EQ(started->value("type", ""), "reply") << started->dump();
+  const std::string survey = started->value("survey", "");
+  ASSERT_FALSE(survey.empty()) << started->dump();
+  std::this_thread::sleep_for(std::chrono::seconds(6));
+  phone.Send({{"type", "cmd"}, {"id", 2}, {"cmd", "stop"}, {"args", json::object()}});
+  auto stopped = phone.Answer(2, std::chrono::seconds(5));
+  ASSERT_TRUE(stopped);
+  EXPECT_EQ(stopped->value("type", ""), "reply") << stopped->dump();
+  const fs::path folder = dir_ / "data" / "surveys" / survey;
+  for (int i = 0; i < 100 && !fs::exists(folder / "sparse.ply"); ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  EXPECT_TRUE(fs::exists(folder / "survey.json"));
+  EXPECT_TRUE(fs::exists(folder / "calibration.yaml"));
+  EXPECT_GE(CountLines(folder / "images.csv"), 1 + 3) << "header + at least 3 saved pairs";
+  EXPECT_GE(CountLines(folder / "trajectory.csv"), 10);
+  EXPECT_EQ(SurveyCheck(folder), 0) << ReadFile(dir_ / "check.log");
+
+  // SIGTERM mid-survey: the survey is closed cleanly and fathomd exits 0.
+  phone.Send({{"type", "cmd"}, {"id", 3}, {"cmd", "start"}, {"args", json::object()}});
+  auto second = phone.Answer(3, std::chrono::seconds(5));
+  ASSERT_TRUE(second);
+  const std::string survey2 = second->value("survey", "");
+  ASSERT_FALSE(survey2.empty()) << second->dump();
+  std::this_thread::sleep_for(std::chrono::seconds(3));
+  kill(daemon_, SIGTERM);
+  const auto rc = WaitExit(daemon_, std::chrono::seconds(20));
+  ASSERT_TRUE(rc) << "fathomd did not exit after SIGTERM: " << DaemonLog();
+  EXPECT_EQ(*rc, 0) << DaemonLog();
+  daemon_ = -1;
+  EXPECT_EQ(SurveyCheck(dir_ / "data" / "surveys" / survey2), 0) << ReadFile(dir_ / "check.log");
+  EXPECT_TRUE(fs::exists(dir_ / "data" / "stats.json"));
+  const json stats = json::parse(ReadFile(dir_ / "data" / "stats.json"));
+  EXPECT_GT(stats.value("frames_tracked", 0), 0);
+}
+
+TEST_F(FathomdE2eTest, AViewerWithoutTheTokenCannotStartASurvey) {
+  StartDaemon();
+  Phone phone;
+  ASSERT_TRUE(phone.Connect(std::chrono::seconds(20))) << DaemonLog();
+  phone.Send({{"type", "hello"}, {"v", 1}, {"id", 0}});
+  auto hello = phone.NextOfType("hello", std::chrono::seconds(5));
+  ASSERT_TRUE(hello);
+  EXPECT_EQ(hello->value("role", ""), "view");
+  phone.Send({{"type", "cmd"}, {"id", 1}, {"cmd", "start"}, {"args", json::object()}});
+  auto answer = phone.Answer(1, std::chrono::seconds(5));
+  ASSERT_TRUE(answer);
+  EXPECT_EQ(answer->value("type", ""), "error");
+  EXPECT_EQ(answer->value("code", ""), "unauthorized");
+  EXPECT_FALSE(fs::exists(dir_ / "data" / "surveys") && !fs::is_empty(dir_ / "data" / "surveys"));
+}
+
+}  // namespace
