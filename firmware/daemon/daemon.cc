@@ -711,7 +711,10 @@ void DaemonImpl::TrackingLoop() {
       st.exposure_mode = exposure.config().mode == ExposureMode::kAuto     ? "auto"
                          : exposure.config().mode == ExposureMode::kManual ? "manual"
                                                                            : "fixed";
-      st.capture_mode = CaptureModeName(policy.config().mode);
+      // The viewer's three names: the geometric rules are "smart".
+      st.capture_mode = policy.config().mode == CaptureMode::kTimed ? "timed"
+                        : policy.config().mode == CaptureMode::kOff ? "manual"
+                                                                    : "smart";
       st.overlap = policy.config().overlap;
       st.confidence = report.confidence;
       st.tracked_points = report.num_inliers;
