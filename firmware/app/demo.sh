@@ -16,9 +16,13 @@ if [[ ! -x "$bin/fathom-virtual-rig" ]]; then
   "$bin/fathom" --version
   exit 0
 fi
-"$bin/fathom-virtual-rig" --scene tunnel --time realtime &
+mkdir -p /tmp/fathom-virtual
+rm -f /tmp/fathom-virtual/rig.yaml
+# 640x512 keeps the rendered rig live on a 2-core machine (1280x1024 renders at ~2 Hz here).
+"$bin/fathom-virtual-rig" --scene tunnel --time realtime --rate 10 --width 640 --height 512 \
+  --calibration-out /tmp/fathom-virtual/rig.yaml &
 pids+=($!)
-sleep 1
+for _ in $(seq 50); do [[ -f /tmp/fathom-virtual/rig.yaml ]] && break; sleep 0.2; done
 if [[ ! -x "$bin/fathomd" ]]; then
   echo "demo: fathomd is not built yet; the virtual rig serves two GigE Vision cameras on"
   echo "      127.0.0.1 and 127.0.0.2. Try: $bin/fathom capture --config firmware/config/virtual-rig.yaml"
@@ -27,5 +31,6 @@ if [[ ! -x "$bin/fathomd" ]]; then
 fi
 "$bin/fathomd" --config firmware/config/virtual-rig.yaml &
 pids+=($!)
-echo "demo: viewer at http://localhost:8080/  (Ctrl-C stops the demo)"
+for _ in $(seq 50); do [[ -f /tmp/fathom-virtual/control_token ]] && break; sleep 0.2; done
+echo "demo: viewer at http://localhost:8080/  (control token: $(cat /tmp/fathom-virtual/control_token 2>/dev/null || echo 'see fathom token'); Ctrl-C stops the demo)"
 wait "${pids[1]}"
