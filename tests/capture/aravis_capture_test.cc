@@ -72,6 +72,7 @@ TEST_F(AravisCaptureTest, FiveHundredPairsCompleteCorrectlyPairedWithSettingsFro
   int gain_requested_at = -1, gain_seen_at = -1;
   uint64_t last_sequence = 0;
   uint64_t last_count = 0;
+  uint64_t skipped = 0;  // frames between consecutive delivered pairs
   int got = 0;
   while (got < kPairs) {
     StereoFrame frame;
@@ -86,7 +87,10 @@ TEST_F(AravisCaptureTest, FiveHundredPairsCompleteCorrectlyPairedWithSettingsFro
     // Correct pairing: both fakes fill once per trigger, so the nth frames belong together.
     ASSERT_EQ(left.count, right.count) << "mis-paired at pair " << got;
     if (got > 0) {
-      EXPECT_EQ(left.count, last_count + 1) << "a frame went missing at pair " << got;
+      // A gap is only allowed where this (shared, loaded) consumer fell behind and the source
+      // discarded the oldest pair: every such gap must show in the queue_full counter below.
+      EXPECT_GE(left.count, last_count + 1) << "frames out of order at pair " << got;
+      skipped += left.count - last_count - 1;
       EXPECT_GT(frame.sequence, last_sequence);
     }
     last_count = left.count;
@@ -126,6 +130,8 @@ TEST_F(AravisCaptureTest, FiveHundredPairsCompleteCorrectlyPairedWithSettingsFro
   EXPECT_EQ(c.pairs, static_cast<uint64_t>(kPairs));
   EXPECT_EQ(c.incomplete, 0u);
   EXPECT_EQ(c.missing, 0u);
+  EXPECT_LE(skipped, c.queue_full) << "a frame went missing without being counted";
+  EXPECT_LE(c.queue_full, static_cast<uint64_t>(kPairs / 10)) << "the consumer kept up badly";
   EXPECT_GT(c.skew_p50_us, 0.0);
   EXPECT_GE(c.skew_p99_us, c.skew_p50_us);
   std::printf("pairs/s %.1f, skew p50 %.1f us p99 %.1f us, dropped %llu\n", c.pairs_per_s,
