@@ -8,13 +8,13 @@ namespace fathom {
 // Subcommands report failure by throwing CLI::RuntimeError(exit_code) after printing their own
 // message to stderr; main's CLI11_PARSE turns that into the process's exit code.
 
-void RegisterCalibCommands(CLI::App& app);  // calib import|show|check (calib_command.cc)
-void RegisterRenderCommands(CLI::App& app);  // render SCENE --out DIR (render_command.cc)
-void RegisterCalibrateCommands(CLI::App& app);  // calibrate --left --right ... (calibrate_command.cc)
-void RegisterReplayCommands(CLI::App& app);  // replay DATASET --out DIR (replay_command.cc)
-void RegisterExportCommands(CLI::App& app);  // export colmap|metashape (export_command.cc)
-void RegisterSurveyCommands(CLI::App& app);  // survey check DIR (survey_command.cc)
-void RegisterCaptureCommands(CLI::App& app);  // capture --config FILE (capture_command.cc)
-void RegisterTokenCommands(CLI::App& app);  // token [--config FILE] (token_command.cc)
+void RegisterCalibCommands(CLI::App& app);      // calib import|show|check (calib_command.cc)
+void RegisterRenderCommands(CLI::App& app);     // render SCENE --out DIR (render_command.cc)
+void RegisterCalibrateCommands(CLI::App& app);  // calibrate ... (calibrate_command.cc)
+void RegisterReplayCommands(CLI::App& app);     // replay DATASET --out DIR (replay_command.cc)
+void RegisterExportCommands(CLI::App& app);     // export colmap|metashape (export_command.cc)
+void RegisterSurveyCommands(CLI::App& app);     // survey check DIR (survey_command.cc)
+void RegisterCaptureCommands(CLI::App& app);    // capture --config FILE (capture_command.cc)
+void RegisterTokenCommands(CLI::App& app);      // token [--config FILE] (token_command.cc)
 
 }  // namespace fathom

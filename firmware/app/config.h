@@ -16,8 +16,6 @@ namespace fathom {
 // example firmware/config/fathom.yaml and docs/formats.md document each key and its range.
 // Paths are stored resolved: relative paths in the file are taken from the file's folder.
 
-
-
 struct DeviceConfig {
   std::string name = "fathom";               // shown in the viewer and written into surveys
   std::string data_dir = "/var/lib/fathom";  // surveys and the map database go here

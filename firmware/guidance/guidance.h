@@ -17,7 +17,6 @@ struct StereoPoint {
   float depth_m = 0.0f;
 };
 
-
 // GSD classes, with the viewer's colours: blue too close, green in range, red too far.
 enum class GsdClass : uint8_t {
   kUnknown,   // no points

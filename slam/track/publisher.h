@@ -10,7 +10,6 @@
 
 namespace fathom {
 
-
 // A feature of the current frame matched to the map (inlier of the pose optimisation).
 struct TrackedPoint {
   float u = 0.0f;  // rectified left pixel
