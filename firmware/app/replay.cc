@@ -5,9 +5,8 @@
 
 #include "drivers/camera/replay/dataset_reader.h"
 #include "firmware/app/config.h"
+#include "firmware/daemon/tracking_pipeline.h"
 #include "slam/camera/rig_io.h"
-#include "slam/feature/stereo_front_end.h"
-#include "slam/track/stereo_slam.h"
 
 #include <opencv2/imgproc.hpp>
 #include <sys/resource.h>
@@ -176,41 +175,17 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
     return false;
   }
 
-  RectificationOptions rect_options;
-  if (config.tracking.width > 0 && config.tracking.width < reader.width()) {
-    rect_options.tracking_scale = static_cast<double>(config.tracking.width) / reader.width();
-  }
-  StereoRectifier rectifier;
-  if (!StereoRectifier::Create(rig, rect_options, &rectifier, error)) return false;
-  const RectifiedStereo& rect = rectifier.Rectified(RectifiedResolution::kTracking);
-
-  OrbOptions orb;
-  orb.num_features = config.tracking.features;
-  orb.num_levels = config.tracking.pyramid_levels;
-  orb.scale_factor = static_cast<float>(config.tracking.scale_factor);
-  StereoGeometry geometry;
-  geometry.fx = rect.focal_px;
-  geometry.baseline_m = rect.baseline_m;
-  geometry.cx_offset_px = rect.CxOffsetPx();
-  StereoFrontEnd front_end(orb, geometry, StereoMatcherOptions(), /*parallel=*/true);
-
-  StereoIntrinsics camera;
-  camera.fx = camera.fy = rect.focal_px;
-  camera.cx = rect.cx[0];
-  camera.cy = rect.cy;
-  camera.baseline_m = rect.baseline_m;
-  camera.width = rect.width;
-  camera.height = rect.height;
-  StereoSlamOptions slam_options;
-  slam_options.map.num_levels = orb.num_levels;
-  slam_options.map.scale_factor = orb.scale_factor;
-  slam_options.tracker.close_depth_m = 40.0 * rect.baseline_m;
-  slam_options.mapper.close_depth_m = 40.0 * rect.baseline_m;
-  StereoSlam slam(camera, rect.CxOffsetPx(), slam_options);
-  // World = cam0's frame at the first pair: rect0_from_world = rect0_from_cam0.
-  const Rigid3d rect0_from_cam0(Eigen::Matrix3d(rectifier.RectFromCam(0)), Eigen::Vector3d::Zero());
-  const Rigid3d cam0_from_rect0 = rect0_from_cam0.Inverse();
-  slam.SetInitialPose(rect0_from_cam0);
+  TrackingPipelineOptions pipeline_options;
+  pipeline_options.tracking_width = config.tracking.width;
+  pipeline_options.features = config.tracking.features;
+  pipeline_options.pyramid_levels = config.tracking.pyramid_levels;
+  pipeline_options.scale_factor = config.tracking.scale_factor;
+  std::unique_ptr<TrackingPipeline> pipeline =
+      TrackingPipeline::Create(rig, pipeline_options, nullptr, error);
+  if (!pipeline) return false;
+  const StereoRectifier& rectifier = pipeline->rectifier();
+  const RectifiedStereo& rect = pipeline->tracking_camera();
+  StereoSlam& slam = pipeline->slam();
 
   TrajectorySink trajectory;
   std::vector<ReplaySink*> sinks = {&trajectory};
@@ -266,7 +241,6 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
 
   std::vector<float> decode_ms, rectify_ms, features_ms, track_ms, frame_ms;
   for (auto* v : {&decode_ms, &rectify_ms, &features_ms, &track_ms, &frame_ms}) v->reserve(total);
-  StereoFeatures features;
   auto last_progress = Clock::now();
   size_t s;
   while (ring.TakeReady(&s)) {
@@ -277,23 +251,21 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
       continue;
     }
     const auto a = Clock::now();
-    front_end.Process(slot.rectified[0], slot.rectified[1], &features);
-    const auto b = Clock::now();
-    const FrameReport report = slam.Process(features, slot.t_ns);
+    const FrameReport& report =
+        pipeline->ProcessRectified(slot.rectified[0], slot.rectified[1], slot.t_ns);
     const auto c = Clock::now();
     ReplayFrame frame;
     frame.index = slot.index;
     frame.t_ns = slot.t_ns;
     frame.report = &report;
-    frame.world_from_cam0 = report.cam_from_world.Inverse() * rect0_from_cam0;
-    (void)cam0_from_rect0;
+    frame.world_from_cam0 = pipeline->WorldFromCam0(report);
     frame.left = &slot.rectified[0];
     frame.right = &slot.rectified[1];
     for (ReplaySink* sink : sinks) sink->OnFrame(frame);
     decode_ms.push_back(slot.decode_ms);
     rectify_ms.push_back(slot.rectify_ms);
-    features_ms.push_back(static_cast<float>(Ms(a, b)));
-    track_ms.push_back(static_cast<float>(Ms(b, c)));
+    features_ms.push_back(pipeline->timings().features_ms);
+    track_ms.push_back(pipeline->timings().track_ms);
     frame_ms.push_back(slot.decode_ms + slot.rectify_ms + static_cast<float>(Ms(a, c)));
     ring.PutFree(s);
     if (!options.quiet && Ms(last_progress, Clock::now()) > 1000.0) {

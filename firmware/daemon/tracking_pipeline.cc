@@ -77,11 +77,17 @@ const FrameReport& TrackingPipeline::Process(const cv::Mat& grey_left, const cv:
     report_.state = TrackingState::kLost;
     return report_;
   }
-  front_end_->Process(rectified_[0], rectified_[1], &features_);
+  timings_.rectify_ms = Ms(a, b);
+  return ProcessRectified(rectified_[0], rectified_[1], t_ns);
+}
+
+const FrameReport& TrackingPipeline::ProcessRectified(const cv::Mat& left, const cv::Mat& right,
+                                                      int64_t t_ns) {
+  const auto b = Clock::now();
+  front_end_->Process(left, right, &features_);
   const auto c = Clock::now();
   report_ = slam_->Process(features_, t_ns);
   const auto d = Clock::now();
-  timings_.rectify_ms = Ms(a, b);
   timings_.features_ms = Ms(b, c);
   timings_.track_ms = Ms(c, d);
   return report_;

@@ -45,6 +45,9 @@ class TrackingPipeline {
   // One pair of raw-size 8-bit grey images. The returned report's points live until the next
   // call. Returns a kLost report without touching the SLAM when an image has the wrong size.
   const FrameReport& Process(const cv::Mat& grey_left, const cv::Mat& grey_right, int64_t t_ns);
+  // The same for a pair already rectified with rectifier() at the tracking resolution (a
+  // caller that rectifies on its own thread, as `fathom replay`'s loader does).
+  const FrameReport& ProcessRectified(const cv::Mat& left, const cv::Mat& right, int64_t t_ns);
 
   // cam0 (unrectified left) in the world for a report's pose.
   Rigid3d WorldFromCam0(const FrameReport& report) const {
