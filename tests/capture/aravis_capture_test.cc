@@ -152,7 +152,9 @@ TEST_F(AravisCaptureTest, PacketLossDropsIncompletePairsAndNeverMisPairs) {
   for (int attempts = 0; attempts < 2000 && pairs < 40; ++attempts) {
     StereoFrame frame;
     CaptureStatus status = source->NextPair(milliseconds(2000), &frame);
-    ASSERT_TRUE(status.ok() || status.code == CaptureErrorCode::kTimeout)
+    // Loss also hits GVCP: a trigger command may go unanswered and be reported as a transient
+    // loss. The stream must carry on either way.
+    ASSERT_TRUE(status.ok() || status.transient())
         << CaptureErrorName(status.code) << " " << status.message;
     if (!status.ok()) continue;
     FakeFrameStamp left, right;
