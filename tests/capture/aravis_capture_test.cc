@@ -1,15 +1,18 @@
 // The Aravis StereoSource against two Aravis GigE Vision fake cameras over loopback: lossless
-// pairs with settings changes, packet loss, a camera killed and restarted, bad configuration.
+// pairs with settings changes, packet loss, a camera killed and restarted, bad configuration,
+// cameras found by user id, and frames lent without copying.
 #include "drivers/camera/aravis/aravis_source.h"
 #include "drivers/camera/aravis/fake_gige_rig.h"
 #include "drivers/camera/stereo_source.h"
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <chrono>
 #include <cstdio>
 #include <cstdlib>
 #include <memory>
+#include <vector>
 
 namespace fathom {
 namespace {
@@ -223,6 +226,64 @@ TEST_F(AravisCaptureTest, KilledCameraIsReportedReopenedAndPairsFlowAgain) {
   const CaptureCounters c = source->Counters();
   EXPECT_GE(c.disconnects, 1u);
   EXPECT_GE(c.reconnects, 1u);
+}
+
+// Cameras named by the user (GigE "User-defined Name"), and frames lent straight from Aravis'
+// buffers: a frame the consumer still holds is never written over, and buffers it drops go
+// back to the stream so pairs keep flowing.
+TEST_F(AravisCaptureTest, CamerasFoundByUserIdAndHeldFramesAreNeverOverwritten) {
+  ASSERT_TRUE(rig_.SetUserName(0, "port-cam"));
+  ASSERT_TRUE(rig_.SetUserName(1, "starboard-cam"));
+  auto source = NewAravisStereoSource();
+  StereoSourceOptions options = Options();
+  options.left_id = "port-cam";
+  options.right_id = "starboard-cam";
+  CaptureStatus status = source->Open(options);
+  ASSERT_TRUE(status.ok()) << status.message;
+  const auto cameras = source->cameras();
+  EXPECT_EQ(cameras[0].serial, "FTM-L0");
+  EXPECT_EQ(cameras[0].user_id, "port-cam");
+  EXPECT_EQ(cameras[1].serial, "FTM-R1");
+  EXPECT_EQ(cameras[1].user_id, "starboard-cam");
+  ASSERT_TRUE(source->Start().ok());
+
+  // Hold a few pairs (as the tracker and the survey writer do) while many more flow past.
+  constexpr int kHeld = 3;
+  constexpr int kPairs = 200;
+  std::vector<StereoFrame> held;
+  std::vector<FakeFrameStamp> held_stamps;
+  std::vector<std::vector<uint8_t>> held_pixels;
+  int got = 0;
+  while (got < kPairs) {
+    StereoFrame frame;
+    status = source->NextPair(milliseconds(2000), &frame);
+    ASSERT_TRUE(status.ok()) << CaptureErrorName(status.code) << " " << status.message
+                             << " after " << got << " pairs";
+    FakeFrameStamp left, right;
+    ASSERT_TRUE(ReadFakeFrameStamp(frame.left, &left));
+    ASSERT_TRUE(ReadFakeFrameStamp(frame.right, &right));
+    ASSERT_EQ(left.count, right.count) << "mis-paired at pair " << got;
+    if (got % 50 == 10 && static_cast<int>(held.size()) < kHeld) {
+      held_stamps.push_back(left);
+      const uint8_t* p = frame.left.data();
+      held_pixels.emplace_back(p, p + frame.left.size_bytes());
+      held.push_back(frame);
+    }
+    ++got;
+  }
+  source->Stop();
+  ASSERT_EQ(static_cast<int>(held.size()), kHeld);
+  for (int k = 0; k < kHeld; ++k) {
+    FakeFrameStamp now;
+    ASSERT_TRUE(ReadFakeFrameStamp(held[k].left, &now));
+    EXPECT_EQ(now.count, held_stamps[k].count) << "held frame " << k << " was overwritten";
+    const uint8_t* p = held[k].left.data();
+    EXPECT_TRUE(std::equal(held_pixels[k].begin(), held_pixels[k].end(), p))
+        << "held frame " << k << "'s pixels changed";
+  }
+  const CaptureCounters c = source->Counters();
+  EXPECT_EQ(c.pairs, static_cast<uint64_t>(kPairs));
+  EXPECT_EQ(c.incomplete, 0u);
 }
 
 TEST_F(AravisCaptureTest, BadConfigurationNamesTheCameraAndTheSetting) {

@@ -1,9 +1,9 @@
 // AravisStereoSource: one capture thread triggers both cameras back to back, pairs the buffers
-// by trigger (validated by device timestamps), copies them into the pool and hands complete
-// pairs to the consumer; a lost camera is reported and reopened with back-off.
+// by trigger (validated by device timestamps) and hands complete pairs to the consumer without
+// copying: each Image lends the Aravis buffer it came in, which goes back to the stream once the
+// consumer drops it. A lost camera is reported and reopened with back-off.
 #include "drivers/camera/aravis/aravis_source.h"
 
-#include "drivers/camera/buffer_pool.h"
 #include "drivers/camera/capture_stats.h"
 
 #include <arv.h>
@@ -16,7 +16,9 @@
 #include <condition_variable>
 #include <cstring>
 #include <mutex>
+#include <memory>
 #include <thread>
+#include <vector>
 
 namespace fathom {
 namespace {
@@ -47,6 +49,26 @@ std::string JoinStrings(const char** strings, guint n) {
   std::string joined;
   for (guint i = 0; i < n; ++i) joined += (i ? ", " : "") + std::string(strings[i]);
   return joined;
+}
+
+// The name a user gave the camera: the SFNC DeviceUserID feature, or for a GigE Vision camera
+// whose description lacks it, the bootstrap register "User-defined Name" (16 bytes at 0x00E8,
+// GigE Vision 2.x section 8.2). Empty when there is none.
+std::string ReadUserId(ArvCamera* camera) {
+  if (arv_camera_is_feature_available(camera, "DeviceUserID", nullptr)) {
+    const char* user_id = arv_camera_get_string(camera, "DeviceUserID", nullptr);
+    return user_id != nullptr ? user_id : "";
+  }
+  if (!arv_camera_is_gv_device(camera)) return "";
+  constexpr guint64 kUserDefinedNameOffset = 0x00e8;
+  char name[17] = {};
+  GError* error = nullptr;
+  if (!arv_device_read_memory(arv_camera_get_device(camera), kUserDefinedNameOffset, 16, name,
+                              &error)) {
+    g_clear_error(&error);
+    return "";
+  }
+  return std::string(name, strnlen(name, 16));
 }
 
 // Every Aravis device this host sees, for error messages.
@@ -97,7 +119,12 @@ class AravisStereoSource final : public StereoSource {
     ArvCamera* camera = nullptr;
     ArvStream* stream = nullptr;
     CameraInfo info;
-    BufferPool pool;
+    // The stream's buffers, made with the stream: one reference each is ours (the Images
+    // lent from a buffer copy it, so the memory outlives a reconnect); `lent[i]` marks a buffer
+    // popped from the stream and not yet given back (we hold the stream's reference then).
+    std::vector<std::shared_ptr<ArvBuffer>> buffers;
+    std::vector<uint8_t> lent;
+    int lend_budget = 0;  // at most this many lent at once, so the stream always keeps some
     bool connected = false;
     bool have_id = false;        // last_id/last_sequence are valid
     uint64_t last_id = 0;        // frame id of the last matched frame
@@ -145,7 +172,9 @@ class AravisStereoSource final : public StereoSource {
   void Trigger(int64_t now);
   void ApplySettings();
   void DrainStreams();
-  void HandleBuffer(Camera* cam, ArvBuffer* buffer);
+  // True when the buffer was lent to an Image (the stream gets it back in ReclaimBuffers).
+  bool HandleBuffer(Camera* cam, ArvBuffer* buffer);
+  void ReclaimBuffers(Camera* cam);
   void ExpirePending(int64_t now);
   void ResolvePending();
   void Deliver(Pending* p);
@@ -271,12 +300,9 @@ CaptureStatus AravisStereoSource::OpenCamera(Camera* cam, const std::string& nam
       ArvCamera* probe = arv_camera_new(arv_get_device_id(i), &error);
       g_clear_error(&error);
       if (probe == nullptr) continue;
-      if (arv_camera_is_feature_available(probe, "DeviceUserID", nullptr)) {
-        const char* user_id = arv_camera_get_string(probe, "DeviceUserID", nullptr);
-        if (user_id != nullptr && name == user_id) {
-          camera = probe;
-          break;
-        }
+      if (ReadUserId(probe) == name) {
+        camera = probe;
+        break;
       }
       g_object_unref(probe);
     }
@@ -325,9 +351,7 @@ CaptureStatus AravisStereoSource::Configure(Camera* cam) {
   info.vendor = str(arv_camera_get_vendor_name(c, nullptr));
   info.model = str(arv_camera_get_model_name(c, nullptr));
   info.serial = str(arv_camera_get_device_serial_number(c, nullptr));
-  if (arv_camera_is_feature_available(c, "DeviceUserID", nullptr)) {
-    info.user_id = str(arv_camera_get_string(c, "DeviceUserID", nullptr));
-  }
+  info.user_id = ReadUserId(c);
   ArvDevice* device = arv_camera_get_device(c);
   if (arv_camera_is_gv_device(c)) {
     info.transport = "GigE Vision";
@@ -454,19 +478,20 @@ CaptureStatus AravisStereoSource::Configure(Camera* cam) {
                  ARV_GV_STREAM_SOCKET_BUFFER_AUTO, "frame-retention",
                  static_cast<guint>(tuning_.frame_retention_ms * 1000), nullptr);
   }
+  // The consumer may hold up to `lend_budget` frames (queue, pairs in flight, the frame it
+  // works on); the stream keeps kAravisBuffersPerStream more to receive into meanwhile.
   const guint payload = arv_camera_get_payload(c, nullptr);
-  for (int i = 0; i < kAravisBuffersPerStream; ++i) {
-    arv_stream_push_buffer(stream, arv_buffer_new_allocate(payload));
+  cam->lend_budget =
+      std::max(options_.buffers_per_camera, kQueueCapacity + tuning_.max_in_flight + 2);
+  const int total = kAravisBuffersPerStream + cam->lend_budget;
+  cam->buffers.clear();  // Images still alive keep their buffers' memory
+  cam->lent.assign(total, 0);
+  for (int i = 0; i < total; ++i) {
+    ArvBuffer* buffer = arv_buffer_new_allocate(payload);
+    cam->buffers.emplace_back(buffer, [](ArvBuffer* b) { g_object_unref(b); });
+    arv_stream_push_buffer(stream, ARV_BUFFER(g_object_ref(buffer)));  // the stream's reference
   }
   cam->stream = stream;
-
-  // The pool keeps its memory across a reconnect when the geometry is unchanged.
-  const size_t bytes = static_cast<size_t>(w) * h * BytesPerPixel(options_.pixel_format);
-  const int pool_size =
-      std::max(options_.buffers_per_camera, kQueueCapacity + tuning_.max_in_flight + 2);
-  if (cam->pool.count() != pool_size || cam->pool.buffer_bytes() != bytes) {
-    cam->pool = BufferPool(pool_size, bytes);
-  }
   {
     std::lock_guard<std::mutex> lock(info_mutex_);
     cam->info = info;
@@ -485,6 +510,12 @@ void AravisStereoSource::CloseCamera(Camera* cam, bool dead) {
     g_object_unref(cam->stream);
     cam->stream = nullptr;
   }
+  // Buffers lent out: drop the stream's reference we held; Images still alive keep theirs.
+  for (size_t i = 0; i < cam->buffers.size(); ++i) {
+    if (cam->lent[i]) g_object_unref(cam->buffers[i].get());
+  }
+  cam->buffers.clear();
+  cam->lent.clear();
   g_object_unref(cam->camera);
   cam->camera = nullptr;
   cam->connected = false;
@@ -634,18 +665,31 @@ void AravisStereoSource::Trigger(int64_t now) {
 void AravisStereoSource::DrainStreams() {
   for (Camera& cam : cams_) {
     if (!cam.connected || cam.stream == nullptr) continue;
+    ReclaimBuffers(&cam);
     while (ArvBuffer* buffer = arv_stream_try_pop_buffer(cam.stream)) {
-      HandleBuffer(&cam, buffer);
-      arv_stream_push_buffer(cam.stream, buffer);
+      if (!HandleBuffer(&cam, buffer)) arv_stream_push_buffer(cam.stream, buffer);
     }
   }
 }
 
-void AravisStereoSource::HandleBuffer(Camera* cam, ArvBuffer* buffer) {
+void AravisStereoSource::ReclaimBuffers(Camera* cam) {
+  for (size_t i = 0; i < cam->buffers.size(); ++i) {
+    if (!cam->lent[i]) continue;
+    // Only this thread copies the buffer's reference, so use_count()==1 is stable once seen;
+    // the fence pairs with the consumer's release of its last copy, so its reads of the pixels
+    // happen before the stream writes the buffer again.
+    if (cam->buffers[i].use_count() != 1) continue;
+    std::atomic_thread_fence(std::memory_order_acquire);
+    cam->lent[i] = 0;
+    arv_stream_push_buffer(cam->stream, cam->buffers[i].get());  // gives the reference back
+  }
+}
+
+bool AravisStereoSource::HandleBuffer(Camera* cam, ArvBuffer* buffer) {
   const int side = cam->side;
   const int64_t now = MonotonicNowNs();
   cam->last_buffer_ns = now;
-  if (now < resume_after_ns_) return;  // flushed: from before the (re)start
+  if (now < resume_after_ns_) return false;  // flushed: from before the (re)start
   int64_t device_ns = static_cast<int64_t>(arv_buffer_get_timestamp(buffer));
   if (device_ns == 0) device_ns = static_cast<int64_t>(arv_buffer_get_system_timestamp(buffer));
 
@@ -660,7 +704,7 @@ void AravisStereoSource::HandleBuffer(Camera* cam, ArvBuffer* buffer) {
     }
   } else {
     const int64_t step = FrameIdDelta(frame_id, cam->last_id);
-    if (step <= 0) return;  // repeated or older frame
+    if (step <= 0) return false;  // repeated or older frame
     const uint64_t sequence = cam->last_sequence + static_cast<uint64_t>(step);
     cam->last_id = frame_id;
     cam->last_sequence = sequence;
@@ -670,12 +714,12 @@ void AravisStereoSource::HandleBuffer(Camera* cam, ArvBuffer* buffer) {
     if (match < 0 && sequence >= next_sequence_) {
       // More frames than triggers: the count is off; relearn from the next trigger on.
       Resync(cam, "frame id ahead of the triggers");
-      return;
+      return false;
     }
   }
-  if (match < 0) return;  // its trigger was already given up (late frame)
+  if (match < 0) return false;  // its trigger was already given up (late frame)
   Pending& matched = pending_[(pending_head_ + match) % kMaxPending];
-  if (matched.state[side] != SideState::kPending) return;
+  if (matched.state[side] != SideState::kPending) return false;
   cam->have_id = true;
   cam->last_id = frame_id;
   cam->last_sequence = matched.sequence;
@@ -688,7 +732,7 @@ void AravisStereoSource::HandleBuffer(Camera* cam, ArvBuffer* buffer) {
   p.device_ns[side] = device_ns;
   if (arv_buffer_get_status(buffer) != ARV_BUFFER_STATUS_SUCCESS) {
     p.state[side] = SideState::kIncomplete;
-    return;
+    return false;
   }
   size_t size = 0;
   const void* data = arv_buffer_get_image_data(buffer, &size);
@@ -698,16 +742,26 @@ void AravisStereoSource::HandleBuffer(Camera* cam, ArvBuffer* buffer) {
                         BytesPerPixel(cam->info.pixel_format);
   if (data == nullptr || size < needed || w != cam->info.width || h != cam->info.height) {
     p.state[side] = SideState::kIncomplete;
-    return;
+    return false;
   }
-  const int slot = cam->pool.FindFree();
-  if (slot < 0) {
+  int slot = -1;
+  int lent = 0;
+  for (size_t i = 0; i < cam->buffers.size(); ++i) {
+    if (cam->buffers[i].get() == buffer) slot = static_cast<int>(i);
+    lent += cam->lent[i];
+  }
+  if (slot < 0 || lent >= cam->lend_budget) {  // the consumer holds too many frames
     p.state[side] = SideState::kNoBuffer;
-    return;
+    return false;
   }
-  std::memcpy(cam->pool.data(slot), data, needed);
-  p.image[side] = cam->pool.Wrap(slot, w, h, cam->info.pixel_format);
+  // Zero copy: the Image lends the Aravis buffer through its pre-made reference (copying a
+  // shared_ptr does not allocate); ReclaimBuffers() pushes it back once every copy is gone.
+  cam->lent[slot] = 1;
+  p.image[side] = Image::Wrap(static_cast<uint8_t*>(const_cast<void*>(data)), w, h,
+                              w * BytesPerPixel(cam->info.pixel_format), cam->info.pixel_format,
+                              std::shared_ptr<const void>(cam->buffers[slot]));
   p.state[side] = SideState::kOk;
+  return true;
 }
 
 void AravisStereoSource::ExpirePending(int64_t now) {

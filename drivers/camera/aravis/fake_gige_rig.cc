@@ -110,6 +110,15 @@ bool FakeGigeRig::StartOne(int index, std::string* why) {
   return true;
 }
 
+bool FakeGigeRig::SetUserName(int index, const std::string& name) {
+  if (cameras_[index] == nullptr || name.size() > 15) return false;
+  constexpr guint32 kUserDefinedNameOffset = 0x00e8;  // 16 bytes, NUL padded
+  char bytes[16] = {};
+  name.copy(bytes, name.size());
+  return arv_fake_camera_write_memory(arv_gv_fake_camera_get_fake_camera(cameras_[index]),
+                                      kUserDefinedNameOffset, sizeof(bytes), bytes);
+}
+
 void FakeGigeRig::Kill(int index) {
   if (cameras_[index] == nullptr) return;
   g_object_unref(cameras_[index]);

@@ -49,6 +49,9 @@ class FakeGigeRig {
   void SetLostPacketRatio(double ratio);
   // How often the fakes look for a software trigger (Aravis' default is 25 Hz).
   void SetTriggerPollHz(double hz);
+  // Writes the GigE Vision bootstrap "User-defined Name" (at most 15 characters) of a running
+  // fake, the way a user names a camera with its vendor's tool.
+  bool SetUserName(int index, const std::string& name);
   uint64_t frames_filled(int index) const { return counters_[index].count.load(); }
 
   std::string address(int index) const { return addresses_[index]; }
