@@ -59,10 +59,6 @@ bool LoadOrCreateControlToken(const std::filesystem::path& path, std::string* to
   return true;
 }
 
-std::filesystem::path ControlTokenPathForConfig(const std::filesystem::path& config_path) {
-  return config_path.parent_path() / "control_token";
-}
-
 bool ConstantTimeEquals(std::string_view a, std::string_view b) {
   // Compare over the expected length whatever the candidate's, folding the length mismatch in.
   volatile unsigned char diff = a.size() == b.size() ? 0 : 1;

@@ -16,9 +16,6 @@ std::string GenerateControlToken();
 bool LoadOrCreateControlToken(const std::filesystem::path& path, std::string* token,
                               std::string* error);
 
-// The token file that belongs to a config file: "<config dir>/control_token".
-std::filesystem::path ControlTokenPathForConfig(const std::filesystem::path& config_path);
-
 // Compares a presented token with the secret in time that depends only on the secret's length,
 // so a guesser learns nothing from timing about how many characters were right.
 bool ConstantTimeEquals(std::string_view candidate, std::string_view secret);
