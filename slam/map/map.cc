@@ -37,6 +37,20 @@ void Map::RecordPoint(PointId id, std::unordered_set<PointId>* set) {
   }
 }
 
+void Map::Clear() {
+  keyframes_.clear();
+  points_.clear();
+  first_keyframe_ = kNoId;
+  added_keyframes_.clear();
+  moved_keyframes_.clear();
+  removed_keyframes_.clear();
+  added_points_.clear();
+  moved_points_.clear();
+  removed_points_.clear();
+  diff_overflowed_ = false;
+  ++version_;
+}
+
 Keyframe* Map::AddKeyframe(std::unique_ptr<Keyframe> keyframe, int width, int height) {
   Keyframe* kf = keyframe.get();
   kf->id = next_keyframe_id_++;

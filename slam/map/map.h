@@ -133,6 +133,10 @@ class Map {
   void EraseKeyframe(KeyframeId id);
   // Folds `from` into `into` (fusion of duplicates): observations move, `from` is erased.
   void ReplacePoint(PointId from, PointId into);
+  // Drops every keyframe and point (a saved map is about to be loaded, slam/map/map_io.h).
+  // Ids keep increasing, so an id held elsewhere never names a new object; the pending diff
+  // is discarded.
+  void Clear();
 
   // Recomputes `keyframe`'s covisibility weights from shared points, and its neighbours'
   // edges to it.
