@@ -140,6 +140,8 @@ std::string_view DatasetFormatName(DatasetFormat format) {
       return "EuRoC/ASL";
     case DatasetFormat::kKitti:
       return "KITTI odometry";
+    case DatasetFormat::kSurvey:
+      return "fathom survey";
   }
   return "?";
 }
@@ -160,11 +162,16 @@ bool DatasetReader::Open(const std::string& path, std::string* error) {
   } else if (fs::is_directory(root / "image_0", ec) && fs::is_directory(root / "image_1", ec) &&
              fs::is_regular_file(root / "times.txt", ec)) {
     ok = OpenKitti(root.string(), error);
+  } else if (fs::is_regular_file(root / "calibration.yaml", ec) &&
+             fs::is_directory(root / "images" / "left", ec) &&
+             fs::is_directory(root / "images" / "right", ec)) {
+    ok = OpenSurvey(root.string(), error);
   } else {
     return SetError(error, path +
                                ": not a dataset folder, expected an EuRoC/ASL folder "
-                               "(mav0/cam0/data.csv, mav0/cam1/data.csv) or a KITTI odometry "
-                               "sequence (image_0/, image_1/, times.txt).");
+                               "(mav0/cam0/data.csv, mav0/cam1/data.csv), a KITTI odometry "
+                               "sequence (image_0/, image_1/, times.txt) or a fathom survey "
+                               "folder (calibration.yaml, images/left/, images/right/).");
   }
   if (!ok) return false;
   if (skipped_missing_ > kMissingWarningsNamed) {
@@ -302,6 +309,39 @@ bool DatasetReader::OpenKitti(const std::string& folder, std::string* error) {
   } else {
     spdlog::warn("{}: no calib.txt; the dataset has no calibration", folder);
   }
+  return true;
+}
+
+bool DatasetReader::OpenSurvey(const std::string& folder, std::string* error) {
+  format_ = DatasetFormat::kSurvey;
+  const fs::path root(folder);
+  std::error_code ec;
+  // <t_ns>.png in images/left; anything else there (a .tmp of an interrupted write) is not a
+  // saved pair.
+  for (const auto& entry : fs::directory_iterator(root / "images" / "left", ec)) {
+    if (entry.path().extension() != ".png") continue;
+    const std::string stem = entry.path().stem().string();
+    int64_t t_ns = 0;
+    const auto parsed = std::from_chars(stem.data(), stem.data() + stem.size(), t_ns);
+    if (parsed.ec != std::errc() || parsed.ptr != stem.data() + stem.size()) continue;
+    DatasetFrame frame;
+    frame.time_ns = t_ns;
+    frame.left_path = entry.path().string();
+    frame.right_path = (root / "images" / "right" / entry.path().filename()).string();
+    if (!fs::is_regular_file(frame.right_path, ec)) {
+      ++skipped_unpaired_;
+      continue;
+    }
+    frames_.push_back(std::move(frame));
+  }
+  if (ec) {
+    return SetError(error, (root / "images" / "left").string() + ": cannot list the folder (" +
+                               ec.message() + ").");
+  }
+  std::sort(frames_.begin(), frames_.end(),
+            [](const DatasetFrame& a, const DatasetFrame& b) { return a.time_ns < b.time_ns; });
+  if (!ReadRigYaml((root / "calibration.yaml").string(), &calibration_, error)) return false;
+  has_calibration_ = true;
   return true;
 }
 

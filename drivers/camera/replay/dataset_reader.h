@@ -14,10 +14,12 @@
 namespace fathom {
 
 enum class DatasetFormat {
-  kEuroc,  // EuRoC/ASL: mav0/cam0/data.csv + data/*.png, cam1 likewise, camN/sensor.yaml
-  kKitti,  // KITTI odometry sequence: image_0/, image_1/, times.txt, calib.txt (P0, P1)
+  kEuroc,   // EuRoC/ASL: mav0/cam0/data.csv + data/*.png, cam1 likewise, camN/sensor.yaml
+  kKitti,   // KITTI odometry sequence: image_0/, image_1/, times.txt, calib.txt (P0, P1)
+  kSurvey,  // a fathom survey folder: calibration.yaml, images/left|right/<t_ns>.png
 };
-std::string_view DatasetFormatName(DatasetFormat format);  // "EuRoC/ASL", "KITTI odometry"
+// "EuRoC/ASL", "KITTI odometry", "fathom survey"
+std::string_view DatasetFormatName(DatasetFormat format);
 
 // One stereo pair of the dataset: its time and the two image files (which exist at Open).
 struct DatasetFrame {
@@ -35,9 +37,12 @@ class DatasetReader {
   // EuRoC cam0/cam1 rows pair when their timestamps differ by at most this.
   static constexpr int64_t kPairToleranceNs = 1'000'000;
 
-  // `path` is an EuRoC folder (the one holding mav0/, or mav0/ itself) or a KITTI sequence
-  // folder. False with one sentence naming the path and what was expected, e.g. for a folder
-  // that is not a dataset, a malformed data.csv line, an unreadable calibration, or no pairs.
+  // `path` is an EuRoC folder (the one holding mav0/, or mav0/ itself), a KITTI sequence
+  // folder, or a fathom survey folder (its saved pairs: images/left/<t_ns>.png with the
+  // images/right/<t_ns>.png of the same name; a left image without its right one is skipped as
+  // unpaired, so a survey cut short by a crash still replays). False with one sentence naming the
+  // path and what was expected, e.g. for a folder that is not a dataset, a malformed data.csv line,
+  // an unreadable calibration, or no pairs.
   bool Open(const std::string& path, std::string* error);
 
   DatasetFormat format() const { return format_; }
@@ -45,7 +50,8 @@ class DatasetReader {
   const std::vector<DatasetFrame>& frames() const { return frames_; }
   size_t size() const { return frames_.size(); }
 
-  // The rig calibration the dataset carries (EuRoC sensor.yaml pair, KITTI P0/P1); KITTI
+  // The rig calibration the dataset carries (EuRoC sensor.yaml pair, KITTI P0/P1, a survey's
+  // calibration.yaml); KITTI
   // images are rectified, so its cameras have no distortion and cam1_from_cam0 has no rotation.
   bool has_calibration() const { return has_calibration_; }
   const RigCalibration& calibration() const { return calibration_; }
@@ -68,6 +74,7 @@ class DatasetReader {
  private:
   bool OpenEuroc(const std::string& mav0, std::string* error);
   bool OpenKitti(const std::string& folder, std::string* error);
+  bool OpenSurvey(const std::string& folder, std::string* error);
   bool ReadImage(const std::string& file, cv::Mat* image, std::vector<uint8_t>* scratch,
                  std::string* error) const;
 

@@ -183,6 +183,55 @@ TEST(DatasetReader, KittiBadCalibLine) {
   EXPECT_NE(error.find("calib.txt: line 1: P0: expected 12 numbers"), std::string::npos) << error;
 }
 
+// A survey folder as the survey writer leaves it: calibration.yaml, images/left|right/<t_ns>.png
+// (written out of order here), plus what a crash can leave: a left image without its right one,
+// a temporary file, and files that are not pairs.
+TEST(DatasetReader, SurveyFolderPairsInTimeOrder) {
+  const fs::path dir = TestDir();
+  RigCalibration rig;
+  rig.cameras[0] = rig.cameras[1] = CameraModel::Pinhole(32, 24, 30.0, 30.0, 15.5, 11.5);
+  rig.cam1_from_cam0 = Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(-0.25, 0, 0));
+  std::string error;
+  ASSERT_TRUE(WriteRigYaml(rig, (dir / "calibration.yaml").string(), &error)) << error;
+  const int64_t times[] = {kT0 + 3 * kPeriod, kT0, kT0 + kPeriod * 12, kT0 + 2 * kPeriod};
+  for (int i = 0; i < 4; ++i) {
+    const std::string name = std::to_string(times[i]) + ".png";
+    WritePng(dir / "images/left" / name, 10 + i, 3);
+    WritePng(dir / "images/right" / name, 20 + i, 3);
+  }
+  WritePng(dir / "images/left" / (std::to_string(kT0 + 20 * kPeriod) + ".png"), 5, 3);  // no right
+  std::ofstream(dir / "images/left" / (std::to_string(kT0 + 21 * kPeriod) + ".png.tmp")) << "x";
+  std::ofstream(dir / "images/left" / "notes.png") << "x";
+  std::ofstream(dir / "images.csv") << "t_ns\n";
+
+  DatasetReader reader;
+  ASSERT_TRUE(reader.Open(dir.string(), &error)) << error;
+  EXPECT_EQ(reader.format(), DatasetFormat::kSurvey);
+  EXPECT_EQ(DatasetFormatName(reader.format()), "fathom survey");
+  ASSERT_EQ(reader.size(), 4u);
+  const int64_t expected[] = {kT0, kT0 + 2 * kPeriod, kT0 + 3 * kPeriod, kT0 + 12 * kPeriod};
+  const int value[] = {11, 13, 10, 12};  // the left image's fill, by the write order above
+  std::vector<uint8_t> scratch;
+  for (size_t i = 0; i < 4; ++i) {
+    EXPECT_EQ(reader.frames()[i].time_ns, expected[i]) << i;
+    cv::Mat left, right;
+    ASSERT_TRUE(reader.Read(i, &left, &right, &scratch, &error)) << error;
+    EXPECT_EQ(left.channels(), 3);  // colour stays colour
+    EXPECT_EQ(left.at<cv::Vec3b>(0, 0)[0], value[i]) << i;
+    EXPECT_EQ(right.at<cv::Vec3b>(0, 0)[0], value[i] + 10) << i;
+  }
+  EXPECT_EQ(reader.skipped_unpaired(), 1);
+  EXPECT_EQ(reader.pixel_format(), PixelFormat::kBgr8);
+  ASSERT_TRUE(reader.has_calibration());
+  EXPECT_NEAR(reader.calibration().cam1_from_cam0.translation().x(), -0.25, 1e-12);
+  EXPECT_EQ(reader.width(), 32);
+
+  // A survey whose calibration does not parse: the error names the file.
+  std::ofstream(dir / "calibration.yaml") << "cameras: [\n";
+  EXPECT_FALSE(reader.Open(dir.string(), &error));
+  EXPECT_NE(error.find((dir / "calibration.yaml").string()), std::string::npos) << error;
+}
+
 TEST(DatasetReader, NotADatasetIsAClearError) {
   const fs::path dir = TestDir();
   std::ofstream(dir / "notes.txt") << "hello\n";
@@ -191,8 +240,9 @@ TEST(DatasetReader, NotADatasetIsAClearError) {
   EXPECT_FALSE(reader.Open(dir.string(), &error));
   EXPECT_EQ(error, dir.string() +
                        ": not a dataset folder, expected an EuRoC/ASL folder (mav0/cam0/data.csv, "
-                       "mav0/cam1/data.csv) or a KITTI odometry sequence (image_0/, image_1/, "
-                       "times.txt).");
+                       "mav0/cam1/data.csv), a KITTI odometry sequence (image_0/, image_1/, "
+                       "times.txt) or a fathom survey folder (calibration.yaml, images/left/, "
+                       "images/right/).");
   EXPECT_FALSE(reader.Open((dir / "nowhere").string(), &error));
   EXPECT_EQ(error, (dir / "nowhere").string() + ": no such dataset folder.");
 }
