@@ -22,7 +22,7 @@ static_assert(std::endian::native == std::endian::little,
 
 constexpr char kMagic[8] = {'F', 'A', 'T', 'H', 'O', 'M', 'A', 'P'};
 constexpr char kEndMagic[8] = {'F', 'M', 'A', 'P', 'E', 'N', 'D', '\0'};
-constexpr size_t kTrailerBytes = 8 + 8;             // checksum, end magic
+constexpr size_t kTrailerBytes = 8 + 8;  // checksum, end magic
 constexpr uint64_t kMaxFeaturesPerKeyframe = 1 << 20;
 constexpr uint64_t kMaxObservationsPerPoint = 1 << 20;
 constexpr uintmax_t kMaxFileBytes = uintmax_t{4} << 30;
@@ -169,8 +169,8 @@ bool Decode(Decoder* d, MapSnapshot* s, std::string* error) {
   if (!d->Get(&w) || !d->Get(&h)) return truncated("the header");
   s->camera.width = w;
   s->camera.height = h;
-  for (double* v : {&s->camera.fx, &s->camera.fy, &s->camera.cx, &s->camera.cy,
-                    &s->camera.baseline_m}) {
+  for (double* v :
+       {&s->camera.fx, &s->camera.fy, &s->camera.cx, &s->camera.cy, &s->camera.baseline_m}) {
     if (!d->Get(v)) return truncated("the header");
   }
   if (!d->Get(&s->scale_factor) || !d->Get(&levels)) return truncated("the header");
@@ -221,8 +221,8 @@ bool Decode(Decoder* d, MapSnapshot* s, std::string* error) {
       f.level = level;
       if (!std::isfinite(f.u) || !std::isfinite(f.v) || !std::isfinite(f.right_u) ||
           !std::isfinite(f.depth) || level < 0 || level >= levels) {
-        *error = "keyframe " + std::to_string(kf.id) + " feature " + std::to_string(i) +
-                 " is not valid";
+        *error =
+            "keyframe " + std::to_string(kf.id) + " feature " + std::to_string(i) + " is not valid";
         return false;
       }
     }
@@ -336,8 +336,8 @@ void RestoreMap(const MapSnapshot& snapshot, Map* map) {
     kf->cam_from_world = k.cam_from_world;
     kf->features = k.features;
     kf->descriptors = k.descriptors;
-    keyframes[k.id] = map->AddKeyframe(std::move(kf), snapshot.camera.width,
-                                       snapshot.camera.height);
+    keyframes[k.id] =
+        map->AddKeyframe(std::move(kf), snapshot.camera.width, snapshot.camera.height);
   }
   for (const MapFilePoint& p : snapshot.points) {
     const auto& first = p.observations.front();
@@ -416,7 +416,8 @@ bool ReadMapFile(const std::string& path, MapSnapshot* out, std::string* error) 
   std::vector<uint8_t> bytes(static_cast<size_t>(size));
   {
     std::ifstream in(path, std::ios::binary);
-    if (!in || !in.read(reinterpret_cast<char*>(bytes.data()), static_cast<std::streamsize>(size))) {
+    if (!in ||
+        !in.read(reinterpret_cast<char*>(bytes.data()), static_cast<std::streamsize>(size))) {
       return fail("cannot read the map file");
     }
   }
@@ -455,8 +456,8 @@ bool ValidMapName(const std::string& name, std::string* error) {
   });
   if (!name.empty() && name.size() <= 64 && chars_ok && name[0] != '.') return true;
   if (error != nullptr) {
-    *error = "map name \"" + name +
-             "\": expected 1 to 64 of A-Z a-z 0-9 . _ -, not starting with '.'";
+    *error =
+        "map name \"" + name + "\": expected 1 to 64 of A-Z a-z 0-9 . _ -, not starting with '.'";
   }
   return false;
 }

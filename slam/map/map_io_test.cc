@@ -28,8 +28,9 @@ std::unique_ptr<Keyframe> MakeKeyframe(int features, double x) {
   auto kf = std::make_unique<Keyframe>();
   kf->t_ns = static_cast<int64_t>(x * 1e9);
   kf->frame_index = static_cast<int64_t>(x * 10);
-  kf->cam_from_world = Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(0.1 * x, Eigen::Vector3d::UnitY())),
-                               Eigen::Vector3d(-x, 0.01, 0));
+  kf->cam_from_world =
+      Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(0.1 * x, Eigen::Vector3d::UnitY())),
+              Eigen::Vector3d(-x, 0.01, 0));
   for (int i = 0; i < features; ++i) {
     MapFeature f;
     f.u = 10.0f + 7.0f * i;
@@ -39,7 +40,8 @@ std::unique_ptr<Keyframe> MakeKeyframe(int features, double x) {
     f.level = i % 3;
     kf->features.push_back(f);
     OrbDescriptor d{};
-    for (int k = 0; k < 32; ++k) d[k] = static_cast<uint8_t>(i * 31 + k * 7 + static_cast<int>(x * 10));
+    for (int k = 0; k < 32; ++k)
+      d[k] = static_cast<uint8_t>(i * 31 + k * 7 + static_cast<int>(x * 10));
     kf->descriptors.push_back(d);
   }
   return kf;
@@ -81,7 +83,8 @@ std::vector<char> ReadBytes(const std::string& path) {
 }
 
 void WriteBytes(const std::string& path, const std::vector<char>& bytes) {
-  std::ofstream(path, std::ios::binary).write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  std::ofstream(path, std::ios::binary)
+      .write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
 }
 
 TEST(MapIoTest, RoundTripRestoresKeyframesPointsObservationsAndCovisibility) {
@@ -224,8 +227,9 @@ TEST_F(MapIoFileTest, FailedWriteLeavesTheOldFile) {
   ASSERT_TRUE(ReadMapFile(path_, &s, &error)) << error;
   ASSERT_TRUE(ReadMapFile(path_, &s, &error)) << error;
   EXPECT_FALSE(WriteMapFile(s, "/nonexistent-folder/x.fmap", &error));
-  EXPECT_EQ(error.rfind("/nonexistent-folder/x.fmap: cannot create /nonexistent-folder/x.fmap.tmp", 0),
-            0u)
+  EXPECT_EQ(
+      error.rfind("/nonexistent-folder/x.fmap: cannot create /nonexistent-folder/x.fmap.tmp", 0),
+      0u)
       << error;
   EXPECT_EQ(ReadBytes(path_), bytes_);
 }
@@ -234,7 +238,7 @@ TEST(MapIoTest, MapNames) {
   std::string error;
   EXPECT_TRUE(ValidMapName("fort-2024_east.v2", &error));
   EXPECT_TRUE(ValidMapName(std::string(64, 'a'), &error));
-  const std::vector<std::string> bad_names = {"",    ".hidden", "../etc/passwd",       "a/b",
+  const std::vector<std::string> bad_names = {"",     ".hidden",  "../etc/passwd",     "a/b",
                                               "t\tb", "\xc3\xbc", std::string(65, 'a')};
   for (const std::string& bad : bad_names) {
     EXPECT_FALSE(ValidMapName(bad, &error)) << bad;
