@@ -179,13 +179,18 @@ void OrbExtractor::Extract(const cv::Mat& gray, OrbFeatures* features) {
 namespace {
 
 // FAST-9 on `roi` of `image` (roi at least 3 pixels inside the image) with 3×3 non-maximum
-// suppression inside the roi; appends corners with Rosten's sum-of-differences score.
-// `score_rows` holds 3 × image.cols zeros on entry and on exit.
+// suppression inside the roi; appends corners scored by the largest threshold at which they
+// would still be corners (+1, so ≥ 1): min(arc) − centre for a bright arc, centre − max(arc)
+// for a dark one, maximised over the 16 arcs of 9. `score_rows` holds 3 × image.cols zeros on
+// entry and on exit.
+//
+// Sixteen pixels at a time, with nothing but unsigned byte min/max/saturating subtraction
+// (native on SSE2 and NEON): the min over every 9-arc comes from a min tree (pairs, quads,
+// eights, + one), 79 operations per polarity, instead of the per-threshold segment test and
+// a separate score.
 void DetectFast(const cv::Mat& image, const cv::Rect& roi, int threshold,
                 std::vector<uint16_t>* score_rows_buffer, std::vector<int16_t>* candidates_buffer,
                 int row_cap, std::vector<Corner>* corners) {
-  using cv::v_int8x16;
-  using cv::v_uint16x8;
   using cv::v_uint8x16;
   const int stride = static_cast<int>(image.step[0]);
   const int width = image.cols;
@@ -194,9 +199,9 @@ void DetectFast(const cv::Mat& image, const cv::Rect& roi, int threshold,
   int count[3] = {0, 0, 0};
   int offsets[16];
   for (int k = 0; k < 16; ++k) offsets[k] = kCircle[k][1] * stride + kCircle[k][0];
-  const v_uint8x16 t = cv::v_setall_u8(static_cast<uint8_t>(std::clamp(threshold, 1, 254)));
-  const v_uint8x16 sign = cv::v_setall_u8(0x80);
-  const cv::v_int8x16 eight = cv::v_setall_s8(8);
+  const uint8_t t_u8 = static_cast<uint8_t>(std::clamp(threshold, 1, 254));
+  const v_uint8x16 t = cv::v_setall_u8(t_u8);
+  const v_uint8x16 zero = cv::v_setzero_u8();
   const int x_begin = roi.x;
   const int x_end = roi.x + roi.width;
   const int y_end = roi.y + roi.height;
@@ -239,77 +244,50 @@ void DetectFast(const cv::Mat& image, const cv::Rect& roi, int threshold,
     for (int x0 = x_begin; done_until < x_end; x0 += 16) {
       const int x = std::min(x0, x_last);
       const uint8_t* p = row + x;
-      // Comparisons in the signed domain (x ^ 0x80), which SSE2 and NEON compare natively.
       const v_uint8x16 c = cv::v_load(p);
-      const v_uint8x16 hi_u = c + t;  // saturating
-      const v_uint8x16 lo_u = c - t;
-      const v_int8x16 hi = cv::v_reinterpret_as_s8(hi_u ^ sign);
-      const v_int8x16 lo = cv::v_reinterpret_as_s8(lo_u ^ sign);
-      const auto load_signed = [&](int k) {
-        return cv::v_reinterpret_as_s8(cv::v_load(p + offsets[k]) ^ sign);
-      };
-      const v_int8x16 p0 = load_signed(0), p4 = load_signed(4);
-      const v_int8x16 p8 = load_signed(8), p12 = load_signed(12);
-      // A 9-arc contains one of pixels 0, 8 and one of 4, 12.
-      const v_int8x16 bright = ((p0 > hi) | (p8 > hi)) & ((p4 > hi) | (p12 > hi));
-      const v_int8x16 dark = ((lo > p0) | (lo > p8)) & ((lo > p4) | (lo > p12));
+      const v_uint8x16 hi = c + t;  // saturating
+      const v_uint8x16 lo = c - t;
       const int lane_from = done_until - x;
       done_until = x + 16;
-      if (!cv::v_check_any(bright | dark)) continue;
-      v_int8x16 is_b[16], is_d[16];
-      for (int k = 0; k < 16; ++k) {
-        const v_int8x16 q = load_signed(k);
-        is_b[k] = q > hi;
-        is_d[k] = lo > q;
-      }
-      // A 9-arc also contains 4 consecutive even pixels (of 0, 2, ..., 14).
-      v_int8x16 even_b = cv::v_setzero_s8(), even_d = even_b;
+      // A 9-arc holds two neighbouring compass pixels (of 0, 4, 8, 12): one of 0, 8 and one of
+      // 4, 12. Rejects most vectors of flat areas with 4 loads.
       {
-        v_int8x16 pair_b[8], pair_d[8];
-        for (int k = 0; k < 8; ++k) {
-          pair_b[k] = is_b[2 * k] & is_b[(2 * k + 2) & 15];
-          pair_d[k] = is_d[2 * k] & is_d[(2 * k + 2) & 15];
-        }
-        for (int k = 0; k < 8; ++k) {
-          even_b = even_b | (pair_b[k] & pair_b[(k + 2) & 7]);
-          even_d = even_d | (pair_d[k] & pair_d[(k + 2) & 7]);
-        }
+        const v_uint8x16 p0 = cv::v_load(p + offsets[0]), p4 = cv::v_load(p + offsets[4]);
+        const v_uint8x16 p8 = cv::v_load(p + offsets[8]), p12 = cv::v_load(p + offsets[12]);
+        const v_uint8x16 bright = cv::v_min(cv::v_max(p0, p8), cv::v_max(p4, p12)) - hi;
+        const v_uint8x16 dark = lo - cv::v_max(cv::v_min(p0, p8), cv::v_min(p4, p12));
+        if (cv::v_check_all((bright | dark) == zero)) continue;
       }
-      if (!cv::v_check_any(even_b | even_d)) continue;
-      v_int8x16 run_b = cv::v_setzero_s8(), run_d = run_b;
-      v_int8x16 max_b = run_b, max_d = run_b;
-      for (int k = 0; k < 25; ++k) {
-        // run = (run + 1) where the pixel qualifies, else 0 (masks are 0xFF = −1).
-        run_b = cv::v_sub_wrap(run_b, is_b[k & 15]) & is_b[k & 15];
-        run_d = cv::v_sub_wrap(run_d, is_d[k & 15]) & is_d[k & 15];
-        max_b = cv::v_max(max_b, run_b);
-        max_d = cv::v_max(max_d, run_d);
-      }
-      const v_int8x16 is_corner = (max_b > eight) | (max_d > eight);
-      int mask = cv::v_signmask(is_corner) & (0xFFFF << lane_from) & 0xFFFF;
-      if (x + 16 > x_end) mask &= (1 << (x_end - x)) - 1;
-      if (mask == 0) continue;
-      // Rosten's score: the larger of the summed excess brightness and darkness.
-      v_uint16x8 sum_b_lo = cv::v_setzero_u16(), sum_b_hi = sum_b_lo;
-      v_uint16x8 sum_d_lo = sum_b_lo, sum_d_hi = sum_b_lo;
+      v_uint8x16 q[16];
+      for (int k = 0; k < 16; ++k) q[k] = cv::v_load(p + offsets[k]);
+      // min2/max2 over pixels k, k+1; then 4 (k..k+3); then 8 (k..k+7); the arc adds k+8.
+      v_uint8x16 mn2[16], mx2[16];
       for (int k = 0; k < 16; ++k) {
-        const v_uint8x16 q = cv::v_load(p + offsets[k]);
-        v_uint16x8 lo16, hi16;
-        cv::v_expand(q - hi_u, lo16, hi16);
-        sum_b_lo += lo16;
-        sum_b_hi += hi16;
-        cv::v_expand(lo_u - q, lo16, hi16);
-        sum_d_lo += lo16;
-        sum_d_hi += hi16;
+        mn2[k] = cv::v_min(q[k], q[(k + 1) & 15]);
+        mx2[k] = cv::v_max(q[k], q[(k + 1) & 15]);
       }
-      alignas(16) uint16_t scores[16];
-      cv::v_store_aligned(scores, cv::v_max(sum_b_lo, sum_d_lo));
-      cv::v_store_aligned(scores + 8, cv::v_max(sum_b_hi, sum_d_hi));
-      while (mask != 0) {
-        const int lane = std::countr_zero(static_cast<unsigned>(mask));
-        mask &= mask - 1;
+      v_uint8x16 mn4[16], mx4[16];
+      for (int k = 0; k < 16; ++k) {
+        mn4[k] = cv::v_min(mn2[k], mn2[(k + 2) & 15]);
+        mx4[k] = cv::v_max(mx2[k], mx2[(k + 2) & 15]);
+      }
+      v_uint8x16 arc_min = zero, arc_max = cv::v_setall_u8(255);
+      for (int k = 0; k < 16; ++k) {
+        const v_uint8x16 q8 = q[(k + 8) & 15];
+        arc_min = cv::v_max(arc_min, cv::v_min(cv::v_min(mn4[k], mn4[(k + 4) & 15]), q8));
+        arc_max = cv::v_min(arc_max, cv::v_max(cv::v_max(mx4[k], mx4[(k + 4) & 15]), q8));
+      }
+      const v_uint8x16 score = cv::v_max(arc_min - c, c - arc_max);  // saturating
+      int bits = cv::v_signmask(score > t) & (0xFFFF << lane_from) & 0xFFFF;
+      if (x + 16 > x_end) bits &= (1 << (x_end - x)) - 1;
+      if (bits == 0) continue;
+      alignas(16) uint8_t scores[16];
+      cv::v_store_aligned(scores, score);
+      while (bits != 0) {
+        const int lane = std::countr_zero(static_cast<unsigned>(bits));
+        bits &= bits - 1;
         if (count[slot] >= row_cap) break;
-        score_row[x + lane] = static_cast<uint16_t>(std::max<int>(scores[lane], 1));
+        score_row[x + lane] = scores[lane];
         xs[count[slot]++] = static_cast<int16_t>(x + lane);
       }
     }
@@ -360,18 +338,43 @@ void OrbExtractor::DetectLevel(const cv::Mat& image, int level, float scale,
     }
   };
 
+  auto cell_rect = [&](int cx, int cy) {
+    return cv::Rect(kBorder + cx * cell, kBorder + cy * cell, cell, cell) & inner;
+  };
+  // Threshold cascade. A corner's score is the largest threshold it passes, and non-maximum
+  // suppression only ever lets a stronger corner suppress a weaker one; so a cell that holds
+  // kPerCell corners scoring above a high threshold keeps exactly the corners a search at the
+  // normal threshold would keep (up to suppression across the cell border), while the high
+  // threshold rejects most of the image's pixels in the cheap compass test. Cells short of
+  // corners are searched again at the normal threshold.
+  const int high = options_.high_fast_threshold;
   s.corners.clear();
-  DetectFast(image, inner, options_.fast_threshold, &s.score_rows, &s.row_candidates, s.row_cap,
-             &s.corners);
-  add_to_cells(s.corners);
-  // Adaptive threshold: cells the first pass left empty (low contrast: shade, turbid water)
-  // are searched again with the low threshold.
+  if (high > options_.fast_threshold) {
+    DetectFast(image, inner, high, &s.score_rows, &s.row_candidates, s.row_cap, &s.corners);
+    add_to_cells(s.corners);
+    for (int cy = 0; cy < rows; ++cy) {
+      for (int cx = 0; cx < cols; ++cx) {
+        const int ci = cy * cols + cx;
+        if (s.cell_count[ci] >= kPerCell) continue;
+        s.cell_count[ci] = 0;
+        s.corners.clear();
+        DetectFast(image, cell_rect(cx, cy), options_.fast_threshold, &s.score_rows,
+                   &s.row_candidates, s.row_cap, &s.corners);
+        add_to_cells(s.corners);
+      }
+    }
+  } else {
+    DetectFast(image, inner, options_.fast_threshold, &s.score_rows, &s.row_candidates, s.row_cap,
+               &s.corners);
+    add_to_cells(s.corners);
+  }
+  // Adaptive threshold: cells the normal threshold left empty (low contrast: shade, turbid
+  // water) are searched again with the low threshold.
   if (options_.min_fast_threshold < options_.fast_threshold) {
     for (int cy = 0; cy < rows; ++cy) {
       for (int cx = 0; cx < cols; ++cx) {
         if (s.cell_count[cy * cols + cx] != 0) continue;
-        const cv::Rect rect =
-            cv::Rect(kBorder + cx * cell, kBorder + cy * cell, cell, cell) & inner;
+        const cv::Rect rect = cell_rect(cx, cy);
         if (rect.width < 1 || rect.height < 1) continue;
         s.corners.clear();
         DetectFast(image, rect, options_.min_fast_threshold, &s.score_rows, &s.row_candidates,

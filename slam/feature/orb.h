@@ -13,11 +13,14 @@ namespace fathom {
 
 // Everything that shapes the extracted features. The defaults suit 752×480 to 1280×1024 images.
 struct OrbOptions {
-  int num_features = 1500;     // target count over all levels; level l aims for a share
-                               // ∝ 1/scale_factor^l (OrbExtractor::LevelTargets)
-  int num_levels = 8;          // pyramid levels, level 0 the input
-  float scale_factor = 1.2f;   // size ratio between consecutive levels
-  int fast_threshold = 20;     // first FAST pass
+  int num_features = 1500;    // target count over all levels; level l aims for a share
+                              // ∝ 1/scale_factor^l (OrbExtractor::LevelTargets)
+  int num_levels = 8;         // pyramid levels, level 0 the input
+  float scale_factor = 1.2f;  // size ratio between consecutive levels
+  int fast_threshold = 20;    // the normal FAST threshold
+  // First pass over the whole level (exactness of this shortcut: see DetectLevel); cells that
+  // it leaves with fewer than 3 corners are searched at fast_threshold. ≤ fast_threshold = off.
+  int high_fast_threshold = 40;
   int min_fast_threshold = 7;  // cells left empty by the first pass are searched again with this
   int cell_size_px = 32;       // grid cell (in level pixels) for the even selection
   int blur_kernel = 7;         // Gaussian kernel (odd; 0 = none) smoothing before the BRIEF tests

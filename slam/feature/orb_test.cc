@@ -105,6 +105,34 @@ TEST(OrbExtractorTest, ReachesTheTargetEvenlyAndDeterministically) {
   }
 }
 
+// A lone dot on a flat background is a FAST corner whose score is its contrast: the largest
+// threshold at which the 16-pixel circle still forms a 9-arc. Dots below the high first-pass
+// threshold, below the normal one and of either polarity must all be found, each exactly once.
+TEST(OrbExtractorTest, FastScoreIsTheLargestPassingThreshold) {
+  cv::Mat image(240, 320, CV_8UC1, cv::Scalar(100));
+  const int contrast[6] = {-90, -60, -30, 12, 35, 100};  // centre minus background
+  for (int i = 0; i < 6; ++i)
+    image.at<uint8_t>(60 + 100 * (i / 3), 60 + 100 * (i % 3)) =
+        static_cast<uint8_t>(100 + contrast[i]);
+  OrbOptions options;
+  options.num_features = 200;
+  options.num_levels = 1;
+  ASSERT_GT(options.high_fast_threshold, 35);
+  ASSERT_LT(options.min_fast_threshold, 12);
+  ASSERT_GT(options.fast_threshold, 12);
+  OrbExtractor extractor(options);
+  std::vector<Keypoint> keypoints;
+  ImagePyramid pyramid;
+  pyramid.Build(image, 1, 1.2f);
+  extractor.Detect(pyramid, &keypoints);
+  ASSERT_EQ(keypoints.size(), 6u);
+  for (int i = 0; i < 6; ++i) {  // sorted by row, then column, like the dots
+    EXPECT_EQ(keypoints[i].x, 60 + 100 * (i % 3)) << i;
+    EXPECT_EQ(keypoints[i].y, 60 + 100 * (i / 3)) << i;
+    EXPECT_EQ(keypoints[i].response, std::abs(contrast[i])) << i;
+  }
+}
+
 TEST(OrbExtractorTest, AdaptiveThresholdFindsLowContrastCorners) {
   cv::Mat image = LoadGray(kBrick);
   ASSERT_FALSE(image.empty());
