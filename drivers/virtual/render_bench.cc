@@ -4,6 +4,7 @@
 
 #include <benchmark/benchmark.h>
 
+#include <algorithm>
 #include <filesystem>
 
 namespace fathom {
@@ -30,14 +31,17 @@ void BM_RenderStereoPair(benchmark::State& state, const std::string& name, int w
   settings.format = format;
   std::vector<uint8_t> out(static_cast<size_t>(width) * height);
   int frame = 0;
+  double subframes = 0.0;
   for (auto _ : state) {
     const double t = 2.0 + 0.05 * (frame++ % 100);
+    subframes += RigRenderer::SubframesForBlur(renderer.BlurPixels(0, t, settings.exposure_us));
     renderer.Render(0, t, settings, 1, out.data(), width);
     renderer.Render(1, t, settings, 2, out.data(), width);
     benchmark::DoNotOptimize(out.data());
   }
   state.counters["pairs_per_s"] =
       benchmark::Counter(state.iterations(), benchmark::Counter::kIsRate);
+  state.counters["subframes"] = subframes / std::max<double>(1.0, state.iterations());
 }
 
 BENCHMARK_CAPTURE(BM_RenderStereoPair, tunnel_752x480, std::string("tunnel"), 752, 480,

@@ -39,6 +39,12 @@ inline uint32_t Hash(uint32_t x) {
   return x;
 }
 
+// floor(x) for |x| < 2³¹, without the libm call that x86-64's baseline (no SSE4.1) needs.
+inline int FloorToInt(float x) {
+  const int i = static_cast<int>(x);
+  return i - (static_cast<float>(i) > x);
+}
+
 inline float Dot(const float* a, const float* b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 
 // Bilinear sample of one mip level with wrap-around; s, t in level-0 texels.
@@ -47,9 +53,9 @@ inline void SampleBilinear(const Texture& texture, int level, float s, float t, 
   const int mask = (1 << log2) - 1;
   const float scale = 1.0f / static_cast<float>(1 << level);
   const float sl = s * scale - 0.5f, tl = t * scale - 0.5f;
-  const float fs = std::floor(sl), ft = std::floor(tl);
-  const float ax = sl - fs, ay = tl - ft;
-  const int x0 = static_cast<int>(fs) & mask, y0 = static_cast<int>(ft) & mask;
+  const int is = FloorToInt(sl), it = FloorToInt(tl);
+  const float ax = sl - static_cast<float>(is), ay = tl - static_cast<float>(it);
+  const int x0 = is & mask, y0 = it & mask;
   const int x1 = (x0 + 1) & mask, y1 = (y0 + 1) & mask;
   const uint32_t* texels = texture.level(level);
   const uint32_t a = texels[(y0 << log2) + x0], b = texels[(y0 << log2) + x1];
@@ -82,9 +88,9 @@ inline float SampleBilinearLuma(const Texture& texture, int level, float s, floa
   const int mask = (1 << log2) - 1;
   const float scale = 1.0f / static_cast<float>(1 << level);
   const float sl = s * scale - 0.5f, tl = t * scale - 0.5f;
-  const float fs = std::floor(sl), ft = std::floor(tl);
-  const float ax = sl - fs, ay = tl - ft;
-  const int x0 = static_cast<int>(fs) & mask, y0 = static_cast<int>(ft) & mask;
+  const int is = FloorToInt(sl), it = FloorToInt(tl);
+  const float ax = sl - static_cast<float>(is), ay = tl - static_cast<float>(it);
+  const int x0 = is & mask, y0 = it & mask;
   const int x1 = (x0 + 1) & mask, y1 = (y0 + 1) & mask;
   const uint8_t* texels = texture.luma(level);
   const float a = texels[(y0 << log2) + x0], b = texels[(y0 << log2) + x1];
@@ -104,47 +110,49 @@ struct CameraRenderer::FramePiece {
   float tint[3];
   float tint_luma;
   float inv_texel;
-  float centre[3], radius, distance;  // bounding sphere (centre as a unit direction)
-  float gamma, cos_gamma, sin_gamma;  // its angular radius
-  float near;                         // no point of the piece is closer than this
-  bool triangle;
-  bool contains_camera;
+  float sum_max;  // α + β ≤ sum_max: 1 for a triangle, 2 (no constraint) for a parallelogram
+  float corner[4][3];
+  int corners;
+  float near;  // no point of the piece is closer to the camera than this
   const Texture* texture;
 };
+
+namespace {
+
+// Pixels of a fine tile, padded: the tile-major bearing arrays hold kTile² entries a tile.
+constexpr int kTilePixels = kTile * kTile;
+
+}  // namespace
 
 CameraRenderer::CameraRenderer(std::shared_ptr<const Scene> scene, const CameraModel& camera)
     : scene_(std::move(scene)), camera_(camera) {
   const int w = camera_.width, h = camera_.height;
-  bearings_.resize(static_cast<size_t>(w) * h * 3);
   const float nan = std::numeric_limits<float>::quiet_NaN();
+  tiles_x_ = (w + kTile - 1) / kTile;
+  tiles_y_ = (h + kTile - 1) / kTile;
+  const size_t n_tiles = static_cast<size_t>(tiles_x_) * tiles_y_;
+  bearings_.assign(n_tiles * 3 * kTilePixels, nan);
+  cos4_.assign(static_cast<size_t>(w) * h, nan);
+  distances_.assign(static_cast<size_t>(w) * h, 0.0f);
   for (int y = 0; y < h; ++y) {
     for (int x = 0; x < w; ++x) {
       Eigen::Vector3d bearing;
-      float* out = &bearings_[(static_cast<size_t>(y) * w + x) * 3];
-      if (camera_.Unproject(Eigen::Vector2d(x, y), &bearing) && std::isfinite(bearing.z())) {
-        bearing.normalize();
-        out[0] = static_cast<float>(bearing.x());
-        out[1] = static_cast<float>(bearing.y());
-        out[2] = static_cast<float>(bearing.z());
-      } else {
-        out[0] = out[1] = out[2] = nan;
+      if (!camera_.Unproject(Eigen::Vector2d(x, y), &bearing) || !std::isfinite(bearing.z())) {
+        continue;
       }
+      bearing.normalize();
+      const size_t tile = static_cast<size_t>(y / kTile) * tiles_x_ + x / kTile;
+      float* b = &bearings_[tile * 3 * kTilePixels + (y % kTile) * kTile + x % kTile];
+      b[0] = static_cast<float>(bearing.x());
+      b[kTilePixels] = static_cast<float>(bearing.y());
+      b[2 * kTilePixels] = static_cast<float>(bearing.z());
+      const float z = std::max(static_cast<float>(bearing.z()), 0.0f);
+      cos4_[static_cast<size_t>(y) * w + x] = z * z * z * z;
     }
   }
   pixel_angle_rad_ = static_cast<float>(1.0 / std::max(camera_.fx, camera_.fy));
-  BuildTiles();
-  frame_pieces_.resize(scene_->pieces.size());
-  coarse_candidates_.reserve(scene_->pieces.size());
-  candidates_.reserve(scene_->pieces.size());
-}
 
-CameraRenderer::~CameraRenderer() = default;
-
-void CameraRenderer::BuildTiles() {
-  const int w = camera_.width, h = camera_.height;
-  tiles_x_ = (w + kTile - 1) / kTile;
-  tiles_y_ = (h + kTile - 1) / kTile;
-  tiles_.resize(static_cast<size_t>(tiles_x_) * tiles_y_);
+  tiles_.resize(n_tiles);
   for (int ty = 0; ty < tiles_y_; ++ty) {
     for (int tx = 0; tx < tiles_x_; ++tx) {
       Tile& tile = tiles_[static_cast<size_t>(ty) * tiles_x_ + tx];
@@ -152,36 +160,20 @@ void CameraRenderer::BuildTiles() {
       tile.y0 = ty * kTile;
       tile.x1 = std::min(w, tile.x0 + kTile);
       tile.y1 = std::min(h, tile.y0 + kTile);
-      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-      for (int y = tile.y0; y < tile.y1; ++y) {
-        for (int x = tile.x0; x < tile.x1; ++x) {
-          const float* b = &bearings_[(static_cast<size_t>(y) * w + x) * 3];
-          if (std::isfinite(b[2])) sum += Eigen::Vector3d(b[0], b[1], b[2]);
+      BuildFrustum(tile.x0, tile.y0, tile.x1, tile.y1, &tile.frustum);
+      // The projection's Jacobian at the tile centre, for a point at distance 1 on its bearing.
+      std::memset(tile.jacobian, 0, sizeof tile.jacobian);
+      Eigen::Vector3d bearing;
+      Eigen::Vector2d pixel;
+      Eigen::Matrix<double, 2, 3> jacobian;
+      if (camera_.Unproject(
+              Eigen::Vector2d(0.5 * (tile.x0 + tile.x1 - 1), 0.5 * (tile.y0 + tile.y1 - 1)),
+              &bearing) &&
+          std::isfinite(bearing.z()) && camera_.Project(bearing.normalized(), &pixel, &jacobian)) {
+        for (int r = 0; r < 2; ++r) {
+          for (int c = 0; c < 3; ++c) tile.jacobian[r][c] = static_cast<float>(jacobian(r, c));
         }
       }
-      if (sum.norm() < 1e-9) {  // no pixel of this tile sees anything
-        tile.axis[0] = tile.axis[1] = 0.0f;
-        tile.axis[2] = 1.0f;
-        tile.half = 0.0f;
-        tile.cos_half = 2.0f;  // never a candidate
-        tile.sin_half = 0.0f;
-        continue;
-      }
-      const Eigen::Vector3d axis = sum.normalized();
-      double half = 0.0;
-      for (int y = tile.y0; y < tile.y1; ++y) {
-        for (int x = tile.x0; x < tile.x1; ++x) {
-          const float* b = &bearings_[(static_cast<size_t>(y) * w + x) * 3];
-          if (!std::isfinite(b[2])) continue;
-          const double c = std::clamp(axis.dot(Eigen::Vector3d(b[0], b[1], b[2])), -1.0, 1.0);
-          half = std::max(half, std::acos(c));
-        }
-      }
-      half += 2.0 * pixel_angle_rad_;
-      for (int k = 0; k < 3; ++k) tile.axis[k] = static_cast<float>(axis[k]);
-      tile.half = static_cast<float>(half);
-      tile.cos_half = static_cast<float>(std::cos(half));
-      tile.sin_half = static_cast<float>(std::sin(half));
     }
   }
   coarse_x_ = (tiles_x_ + kCoarse - 1) / kCoarse;
@@ -194,39 +186,91 @@ void CameraRenderer::BuildTiles() {
       coarse.y0 = cy * kCoarse;
       coarse.x1 = std::min(tiles_x_, coarse.x0 + kCoarse);
       coarse.y1 = std::min(tiles_y_, coarse.y0 + kCoarse);
-      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-      for (int ty = coarse.y0; ty < coarse.y1; ++ty) {
-        for (int tx = coarse.x0; tx < coarse.x1; ++tx) {
-          const Tile& t = tiles_[static_cast<size_t>(ty) * tiles_x_ + tx];
-          if (t.cos_half <= 1.0f) sum += Eigen::Vector3d(t.axis[0], t.axis[1], t.axis[2]);
-        }
-      }
-      if (sum.norm() < 1e-9) {
-        coarse.axis[0] = coarse.axis[1] = 0.0f;
-        coarse.axis[2] = 1.0f;
-        coarse.half = 0.0f;
-        coarse.cos_half = 2.0f;
-        coarse.sin_half = 0.0f;
-        continue;
-      }
-      const Eigen::Vector3d axis = sum.normalized();
-      double half = 0.0;
-      for (int ty = coarse.y0; ty < coarse.y1; ++ty) {
-        for (int tx = coarse.x0; tx < coarse.x1; ++tx) {
-          const Tile& t = tiles_[static_cast<size_t>(ty) * tiles_x_ + tx];
-          if (t.cos_half > 1.0f) continue;
-          const double c =
-              std::clamp(axis.dot(Eigen::Vector3d(t.axis[0], t.axis[1], t.axis[2])), -1.0, 1.0);
-          half = std::max(half, std::acos(c) + t.half);
-        }
-      }
-      half = std::min(half, static_cast<double>(kPi));
-      for (int k = 0; k < 3; ++k) coarse.axis[k] = static_cast<float>(axis[k]);
-      coarse.half = static_cast<float>(half);
-      coarse.cos_half = static_cast<float>(std::cos(half));
-      coarse.sin_half = static_cast<float>(std::sin(half));
+      BuildFrustum(coarse.x0 * kTile, coarse.y0 * kTile, std::min(w, coarse.x1 * kTile),
+                   std::min(h, coarse.y1 * kTile), &coarse.frustum);
     }
   }
+  BuildFrustum(0, 0, w, h, &image_frustum_);
+  frame_pieces_.resize(scene_->pieces.size());
+  visible_.reserve(scene_->pieces.size());
+  coarse_candidates_.reserve(scene_->pieces.size());
+  candidates_.reserve(scene_->pieces.size());
+}
+
+CameraRenderer::~CameraRenderer() = default;
+
+bool CameraRenderer::BuildFrustum(int x0, int y0, int x1, int y1, Frustum* frustum) const {
+  frustum->usable = false;
+  const int xs[4] = {x0, x1 - 1, x1 - 1, x0}, ys[4] = {y0, y0, y1 - 1, y1 - 1};
+  Eigen::Vector3d corner[4];
+  for (int k = 0; k < 4; ++k) {
+    if (!camera_.Unproject(Eigen::Vector2d(xs[k], ys[k]), &corner[k]) ||
+        !std::isfinite(corner[k].z())) {
+      return false;
+    }
+    corner[k].normalize();
+  }
+  const Eigen::Vector3d axis = (corner[0] + corner[1] + corner[2] + corner[3]).normalized();
+  // Every pixel ray of the region, to size the margins (pixel centres are the only rays cast).
+  std::vector<Eigen::Vector3d> rays;
+  const int step = std::max(1, std::min(x1 - x0, y1 - y0) / 64);
+  for (int y = y0; y < y1; ++y) {
+    // Interior rows far from the edges cannot bound a plane; sample them sparsely.
+    const bool edge_row = y - y0 < 2 || y1 - 1 - y < 2 || (y - y0) % step == 0;
+    for (int x = x0; x < x1; ++x) {
+      if (!edge_row && x - x0 >= 2 && x1 - 1 - x >= 2 && (x - x0) % step != 0) continue;
+      const size_t tile = static_cast<size_t>(y / kTile) * tiles_x_ + x / kTile;
+      const float* b = &bearings_[tile * 3 * kTilePixels + (y % kTile) * kTile + x % kTile];
+      if (!std::isfinite(b[0])) return false;
+      rays.emplace_back(b[0], b[kTilePixels], b[2 * kTilePixels]);
+    }
+  }
+  for (int k = 0; k < 4; ++k) {
+    const Eigen::Vector3d& a = corner[k];
+    const Eigen::Vector3d& b = corner[(k + 1) % 4];
+    Eigen::Vector3d normal = a.cross(b);
+    if (normal.norm() < 1e-12) return false;
+    normal.normalize();
+    if (normal.dot(axis) < 0.0) normal = -normal;
+    // In the plane, perpendicular to the edge and pointing at it: tilting the plane towards it
+    // by an angle m lets rays up to m outside the plane in.
+    Eigen::Vector3d along = normal.cross((b - a).normalized());
+    if (along.dot(a + b) < 0.0) along = -along;
+    double violation = 0.0;
+    for (const Eigen::Vector3d& ray : rays) violation = std::max(violation, -normal.dot(ray));
+    double margin = std::asin(std::min(1.0, violation)) + 0.25 * pixel_angle_rad_;
+    bool ok = false;
+    for (int attempt = 0; attempt < 8 && !ok; ++attempt) {
+      const Eigen::Vector3d tilted = std::cos(margin) * normal + std::sin(margin) * along;
+      ok = true;
+      for (const Eigen::Vector3d& ray : rays) {
+        if (tilted.dot(ray) < 1e-7) {
+          ok = false;
+          break;
+        }
+      }
+      if (ok) {
+        for (int c = 0; c < 3; ++c) frustum->normal[k][c] = static_cast<float>(tilted[c]);
+      } else {
+        margin = 2.0 * margin + pixel_angle_rad_;
+      }
+    }
+    if (!ok) return false;
+  }
+  frustum->usable = true;
+  return true;
+}
+
+bool CameraRenderer::Culled(const Frustum& frustum, const FramePiece& fp) {
+  if (!frustum.usable) return false;
+  for (int k = 0; k < 4; ++k) {
+    bool all_outside = true;
+    for (int c = 0; c < fp.corners && all_outside; ++c) {
+      all_outside = Dot(frustum.normal[k], fp.corner[c]) < 0.0f;
+    }
+    if (all_outside) return true;
+  }
+  return false;
 }
 
 void CameraRenderer::PreparePieces(const Rigid3d& world_from_cam) {
@@ -261,25 +305,37 @@ void CameraRenderer::PreparePieces(const Rigid3d& world_from_cam) {
     fp.s0 = static_cast<float>(-ts.dot(o) + piece.texture_offset_m.x() * inv_texel);
     fp.t0 = static_cast<float>(-tt.dot(o) + piece.texture_offset_m.y() * inv_texel);
     fp.inv_texel = static_cast<float>(inv_texel);
-    fp.triangle = piece.shape == ScenePiece::Shape::kTriangle;
+    const bool triangle = piece.shape == ScenePiece::Shape::kTriangle;
+    fp.sum_max = triangle ? 1.0f : 2.0f;
     fp.texture = scene_->textures[piece.texture].get();
-    const Eigen::Vector3d centre =
-        fp.triangle ? Eigen::Vector3d(o + (u + v) / 3.0) : Eigen::Vector3d(o + (u + v) / 2.0);
-    double radius = (o - centre).norm();
-    radius = std::max(radius, (o + u - centre).norm());
-    radius = std::max(radius, (o + v - centre).norm());
-    if (!fp.triangle) radius = std::max(radius, (o + u + v - centre).norm());
-    radius += 1e-3;
-    const double distance = centre.norm();
-    for (int k = 0; k < 3; ++k)
-      fp.centre[k] = static_cast<float>(centre[k] / std::max(distance, 1e-9));
-    fp.radius = static_cast<float>(radius);
-    fp.distance = static_cast<float>(distance);
-    fp.contains_camera = distance <= radius;
-    fp.near = static_cast<float>(std::max(0.0, distance - radius));
-    fp.gamma = fp.contains_camera ? kPi : static_cast<float>(std::asin(radius / distance));
-    fp.cos_gamma = std::cos(fp.gamma);
-    fp.sin_gamma = std::sin(fp.gamma);
+    const Eigen::Vector3d corners[4] = {o, o + u, o + u + v, o + v};
+    const int order[4] = {0, 1, 2, 3}, triangle_order[3] = {0, 1, 3};
+    fp.corners = triangle ? 3 : 4;
+    for (int k = 0; k < fp.corners; ++k) {
+      const Eigen::Vector3d& p = corners[triangle ? triangle_order[k] : order[k]];
+      for (int j = 0; j < 3; ++j) fp.corner[k][j] = static_cast<float>(p[j]);
+    }
+    // The nearest point of the piece: the camera's foot on the plane if it falls inside, else
+    // the nearest point of an edge.
+    const Eigen::Vector3d foot = n * n.dot(o);
+    const double alpha = ua.dot(foot - o), beta = va.dot(foot - o);
+    double near;
+    if (alpha >= 0.0 && beta >= 0.0 &&
+        (triangle ? alpha + beta <= 1.0 : alpha <= 1.0 && beta <= 1.0)) {
+      near = foot.norm();
+    } else {
+      near = std::numeric_limits<double>::infinity();
+      for (int k = 0; k < fp.corners; ++k) {
+        const Eigen::Vector3d a(fp.corner[k][0], fp.corner[k][1], fp.corner[k][2]);
+        const int k1 = (k + 1) % fp.corners;
+        const Eigen::Vector3d b(fp.corner[k1][0], fp.corner[k1][1], fp.corner[k1][2]);
+        const Eigen::Vector3d ab = b - a;
+        const double f = std::clamp(-a.dot(ab) / std::max(ab.squaredNorm(), 1e-18), 0.0, 1.0);
+        near = std::min(near, (a + f * ab).norm());
+      }
+    }
+    // float rounding of the corners and of the ray parameter: stay on the safe side.
+    fp.near = static_cast<float>(std::max(0.0, near * (1.0 - 1e-5) - 1e-5));
   }
 }
 
@@ -292,6 +348,43 @@ void CameraRenderer::RenderRadiance(const Rigid3d& world_from_cam, float weight,
     RenderTiles<3>(weight, accumulate, rgb);
   }
 }
+
+namespace {
+
+// The depth pass of one tile for one piece: every ray that hits the piece nearer than its
+// current best takes it. Written without branches so that it vectorises; returns the largest
+// best distance left in the tile (a pixel without a bearing counts 0: it never hits).
+float IntersectTile(const float* __restrict bx, const float* __restrict by,
+                    const float* __restrict bz, const float n[3], float d, const float ua[3],
+                    float a0, const float va[3], float b0, float sum_max, int32_t id,
+                    float* __restrict best_t, int32_t* __restrict best_id) {
+  const float nx = n[0], ny = n[1], nz = n[2];
+  const float ux = ua[0], uy = ua[1], uz = ua[2];
+  const float vx = va[0], vy = va[1], vz = va[2];
+  for (int i = 0; i < kTilePixels; ++i) {
+    const float denom = nx * bx[i] + ny * by[i] + nz * bz[i];
+    const float t = d / denom;
+    const float alpha = t * (ux * bx[i] + uy * by[i] + uz * bz[i]) + a0;
+    const float beta = t * (vx * bx[i] + vy * by[i] + vz * bz[i]) + b0;
+    const bool hit = (t > kNearM) & (t < best_t[i]) & (alpha >= 0.0f) & (beta >= 0.0f) &
+                     (alpha <= 1.0f) & (beta <= 1.0f) & (alpha + beta <= sum_max);
+    best_t[i] = hit ? t : best_t[i];
+    best_id[i] = hit ? id : best_id[i];
+  }
+  // Distances are ≥ 0 (or +inf): their bit patterns order like integers, and an integer
+  // maximum vectorises where a float one (NaN rules) does not.
+  int32_t farthest = 0;
+  for (int i = 0; i < kTilePixels; ++i) {
+    int32_t bits;
+    std::memcpy(&bits, &best_t[i], sizeof bits);
+    farthest = std::max(farthest, bits);
+  }
+  float result;
+  std::memcpy(&result, &farthest, sizeof result);
+  return result;
+}
+
+}  // namespace
 
 template <int kChannels>
 void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
@@ -308,91 +401,80 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
       haze[k] = light.haze_colour[k] * weight;
     }
   }
-  auto overlaps = [](const Tile& tile, const FramePiece& fp) {
-    if (fp.contains_camera) return true;
-    if (tile.half + fp.gamma >= kPi) return true;
-    return Dot(tile.axis, fp.centre) >= tile.cos_half * fp.cos_gamma - tile.sin_half * fp.sin_gamma;
-  };
-  const size_t n_pieces = frame_pieces_.size();
+  const float inf = std::numeric_limits<float>::infinity();
+  visible_.clear();
+  for (size_t i = 0; i < frame_pieces_.size(); ++i) {
+    if (!Culled(image_frustum_, frame_pieces_[i])) visible_.push_back(static_cast<uint32_t>(i));
+  }
+  alignas(64) float best_t[kTilePixels];
+  alignas(64) int32_t best_id[kTilePixels];
   for (const Tile& coarse : coarse_) {
     coarse_candidates_.clear();
-    if (coarse.cos_half <= 1.0f) {
-      for (size_t i = 0; i < n_pieces; ++i) {
-        if (overlaps(coarse, frame_pieces_[i])) {
-          coarse_candidates_.push_back(static_cast<uint32_t>(i));
-        }
-      }
+    for (uint32_t i : visible_) {
+      if (!Culled(coarse.frustum, frame_pieces_[i])) coarse_candidates_.push_back(i);
     }
+    // Nearest first, so that a tile stops as soon as every ray's hit is nearer than anything
+    // left (looking down a corridor, the wall pieces behind the first are skipped).
+    std::sort(coarse_candidates_.begin(), coarse_candidates_.end(), [this](uint32_t a, uint32_t b) {
+      return frame_pieces_[a].near < frame_pieces_[b].near;
+    });
     for (int ty = coarse.y0; ty < coarse.y1; ++ty) {
       for (int tx = coarse.x0; tx < coarse.x1; ++tx) {
-        const Tile& tile = tiles_[static_cast<size_t>(ty) * tiles_x_ + tx];
-        candidates_.clear();
-        if (tile.cos_half <= 1.0f) {
-          for (uint32_t i : coarse_candidates_) {
-            if (overlaps(tile, frame_pieces_[i])) candidates_.push_back(i);
-          }
-          // Nearest first, so that a pixel stops as soon as its hit is nearer than anything
-          // left (looking down a corridor, the wall pieces behind the first are skipped).
-          std::sort(candidates_.begin(), candidates_.end(), [this](uint32_t a, uint32_t b) {
-            return frame_pieces_[a].near < frame_pieces_[b].near;
-          });
+        const size_t tile_index = static_cast<size_t>(ty) * tiles_x_ + tx;
+        const Tile& tile = tiles_[tile_index];
+        const float* bx = &bearings_[tile_index * 3 * kTilePixels];
+        const float* by = bx + kTilePixels;
+        const float* bz = by + kTilePixels;
+        for (int i = 0; i < kTilePixels; ++i) {
+          best_t[i] = std::isfinite(bz[i]) ? inf : 0.0f;
+          best_id[i] = -1;
         }
-        const uint32_t* candidates = candidates_.data();
-        const size_t n_candidates = candidates_.size();
+        float farthest = inf;
+        for (uint32_t c : coarse_candidates_) {
+          const FramePiece& fp = frame_pieces_[c];
+          if (fp.near >= farthest) break;
+          if (Culled(tile.frustum, fp)) continue;
+          farthest = IntersectTile(bx, by, bz, fp.n, fp.d, fp.ua, fp.a0, fp.va, fp.b0, fp.sum_max,
+                                   static_cast<int32_t>(c), best_t, best_id);
+        }
+        // Shading.
         for (int y = tile.y0; y < tile.y1; ++y) {
           for (int x = tile.x0; x < tile.x1; ++x) {
+            const int i = (y - tile.y0) * kTile + (x - tile.x0);
             const size_t index = static_cast<size_t>(y) * w + x;
-            const float* b = &bearings_[index * 3];
             float* out = &rgb[index * kChannels];
             float value[kChannels];
-            if (!std::isfinite(b[2])) {
-              for (int k = 0; k < kChannels; ++k) value[k] = 0.0f;
+            distances_[index] = best_t[i];
+            if (best_id[i] < 0) {
+              for (int k = 0; k < kChannels; ++k)
+                value[k] = best_t[i] > 0.0f ? background[k] : 0.0f;
             } else {
-              float best_t = std::numeric_limits<float>::infinity(), best_denom = 0.0f;
-              const FramePiece* best = nullptr;
-              for (size_t c = 0; c < n_candidates; ++c) {
-                const FramePiece& fp = frame_pieces_[candidates[c]];
-                if (fp.near >= best_t) break;
-                const float denom = Dot(fp.n, b);
-                if (std::fabs(denom) < 1e-7f) continue;
-                const float t = fp.d / denom;
-                if (!(t > kNearM && t < best_t)) continue;
-                const float p[3] = {t * b[0], t * b[1], t * b[2]};
-                const float alpha = Dot(fp.ua, p) + fp.a0;
-                const float beta = Dot(fp.va, p) + fp.b0;
-                if (alpha < 0.0f || beta < 0.0f) continue;
-                if (fp.triangle ? alpha + beta > 1.0f : (alpha > 1.0f || beta > 1.0f)) continue;
-                best_t = t;
-                best_denom = denom;
-                best = &fp;
+              const FramePiece* best = &frame_pieces_[best_id[i]];
+              const float t = best_t[i];
+              const float p[3] = {t * bx[i], t * by[i], t * bz[i]};
+              const float s = Dot(best->ts, p) + best->s0;
+              const float tc = Dot(best->tt, p) + best->t0;
+              const float b[3] = {bx[i], by[i], bz[i]};
+              // Pixel footprint on the surface in texels (geometric mean of the foreshortened
+              // and the unforeshortened axis) picks the mip level: round(log2(footprint)).
+              const float footprint =
+                  t * pixel_angle_rad_ * best->inv_texel / std::sqrt(std::fabs(Dot(best->n, b)));
+              int level = 0;
+              if (footprint > 1.41421356f) {
+                level = std::min(FloorLog2(footprint * 1.41421356f), best->texture->levels() - 1);
               }
-              if (best == nullptr) {
-                for (int k = 0; k < kChannels; ++k) value[k] = background[k];
+              if (kChannels == 1) {
+                value[0] =
+                    SampleBilinearLuma(*best->texture, level, s, tc) * best->tint_luma * weight;
               } else {
-                const float p[3] = {best_t * b[0], best_t * b[1], best_t * b[2]};
-                const float s = Dot(best->ts, p) + best->s0;
-                const float tc = Dot(best->tt, p) + best->t0;
-                // Pixel footprint on the surface in texels (geometric mean of the foreshortened
-                // and the unforeshortened axis) picks the mip level: round(log2(footprint)).
-                const float footprint =
-                    best_t * pixel_angle_rad_ * best->inv_texel / std::sqrt(std::fabs(best_denom));
-                int level = 0;
-                if (footprint > 1.41421356f) {
-                  level = std::min(FloorLog2(footprint * 1.41421356f), best->texture->levels() - 1);
-                }
-                if (kChannels == 1) {
-                  value[0] =
-                      SampleBilinearLuma(*best->texture, level, s, tc) * best->tint_luma * weight;
-                } else {
-                  float texel[3];
-                  SampleBilinear(*best->texture, level, s, tc, texel);
-                  for (int k = 0; k < kChannels; ++k) value[k] = texel[k] * best->tint[k] * weight;
-                }
-                if (haze_beta > 0.0f) {
-                  const float transmission = std::exp(-haze_beta * best_t);
-                  for (int k = 0; k < kChannels; ++k) {
-                    value[k] = value[k] * transmission + haze[k] * (1.0f - transmission);
-                  }
+                float texel[3];
+                SampleBilinear(*best->texture, level, s, tc, texel);
+                for (int k = 0; k < kChannels; ++k) value[k] = texel[k] * best->tint[k] * weight;
+              }
+              if (haze_beta > 0.0f) {
+                const float transmission = std::exp(-haze_beta * t);
+                for (int k = 0; k < kChannels; ++k) {
+                  value[k] = value[k] * transmission + haze[k] * (1.0f - transmission);
                 }
               }
             }
@@ -403,6 +485,45 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
             }
           }
         }
+      }
+    }
+  }
+}
+
+void CameraRenderer::PixelMotion(const Rigid3d& start_from_cam, const Rigid3d& end_from_cam,
+                                 float* motion) {
+  // A point p = t·b moves by δ = (R_e − R_s)·p + (c_e − c_s) between the poses; its image
+  // moves by J·δ/t with J the projection's Jacobian at distance 1 (constant over a tile).
+  const Eigen::Matrix3d dr = end_from_cam.RotationMatrix() - start_from_cam.RotationMatrix();
+  const Eigen::Vector3d dc = end_from_cam.translation() - start_from_cam.translation();
+  const int w = camera_.width;
+  for (size_t tile_index = 0; tile_index < tiles_.size(); ++tile_index) {
+    const Tile& tile = tiles_[tile_index];
+    float m[2][3], j[2];
+    for (int r = 0; r < 2; ++r) {
+      for (int c = 0; c < 3; ++c) {
+        m[r][c] =
+            static_cast<float>(tile.jacobian[r][0] * dr(0, c) + tile.jacobian[r][1] * dr(1, c) +
+                               tile.jacobian[r][2] * dr(2, c));
+      }
+      j[r] = static_cast<float>(tile.jacobian[r][0] * dc[0] + tile.jacobian[r][1] * dc[1] +
+                                tile.jacobian[r][2] * dc[2]);
+    }
+    const float* bx = &bearings_[tile_index * 3 * kTilePixels];
+    const float* by = bx + kTilePixels;
+    const float* bz = by + kTilePixels;
+    for (int y = tile.y0; y < tile.y1; ++y) {
+      const int row = (y - tile.y0) * kTile;
+      float* out = &motion[(static_cast<size_t>(y) * w + tile.x0) * 2];
+      const float* distance = &distances_[static_cast<size_t>(y) * w + tile.x0];
+      for (int x = 0; x < tile.x1 - tile.x0; ++x) {
+        const int i = row + x;
+        const float t = distance[x];
+        const float inv_t = t > 0.0f ? 1.0f / t : 0.0f;  // +inf (sky): rotation only
+        const float u = m[0][0] * bx[i] + m[0][1] * by[i] + m[0][2] * bz[i] + j[0] * inv_t;
+        const float v = m[1][0] * bx[i] + m[1][1] * by[i] + m[1][2] * bz[i] + j[1] * inv_t;
+        out[2 * x] = std::isfinite(u) ? u : 0.0f;
+        out[2 * x + 1] = std::isfinite(v) ? v : 0.0f;
       }
     }
   }
@@ -511,13 +632,65 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
   const CameraModel& camera = renderer.camera();
   std::vector<float>& radiance = radiance_[index];
   const double exposure_s = settings.exposure_us * 1e-6;
-  const int k_frames = SubframesForBlur(BlurPixels(index, t_s, settings.exposure_us));
   const bool mono = settings.format == PixelFormat::kMono8;
-  for (int k = 0; k < k_frames; ++k) {
-    const double t = t_s + ((k + 0.5) / k_frames - 0.5) * exposure_s;
-    renderer.RenderRadiance(WorldFromCam(index, t), 1.0f / static_cast<float>(k_frames), k > 0,
-                            radiance.data(), mono);
+  const int channels = mono ? 1 : 3;
+  const int w = camera.width, h = camera.height;
+  const float* sharp = radiance.data();
+  bool blur = false;  // per-pixel motion blur (kPixelMotion) in motion_[index]
+  if (sensor_.motion_blur == SensorModel::MotionBlur::kSubframes) {
+    const int k_frames = SubframesForBlur(BlurPixels(index, t_s, settings.exposure_us));
+    for (int k = 0; k < k_frames; ++k) {
+      const double t = t_s + ((k + 0.5) / k_frames - 0.5) * exposure_s;
+      renderer.RenderRadiance(WorldFromCam(index, t), 1.0f / static_cast<float>(k_frames), k > 0,
+                              radiance.data(), mono);
+    }
+  } else {
+    const Rigid3d world_from_cam = WorldFromCam(index, t_s);
+    renderer.RenderRadiance(world_from_cam, 1.0f, false, radiance.data(), mono);
+    // Each pixel integrates its own surface's motion over the exposure: K samples of the sharp
+    // frame along the pixel's motion vector, centred on it (K as SubframesForBlur).
+    const Rigid3d start_from_cam =
+        WorldFromCam(index, t_s - 0.5 * exposure_s).Inverse() * world_from_cam;
+    const Rigid3d end_from_cam =
+        WorldFromCam(index, t_s + 0.5 * exposure_s).Inverse() * world_from_cam;
+    std::vector<float>& motion = motion_[index];
+    motion.resize(static_cast<size_t>(w) * h * 2);
+    renderer.PixelMotion(start_from_cam, end_from_cam, motion.data());
+    float largest = 0.0f;
+    for (size_t i = 0; i < motion.size(); ++i) largest = std::max(largest, std::fabs(motion[i]));
+    blur = largest >= 0.35f;  // some pixel may move 0.5 px (|m| ≤ √2 · largest component)
   }
+  const float* motion = motion_[index].data();
+  const float max_x = static_cast<float>(w - 1), max_y = static_cast<float>(h - 1);
+  // Radiance of channel c at pixel (x, y) = i: sharp, or the mean of K samples of the sharp
+  // frame along the pixel's motion, centred on it (K as SubframesForBlur: 0.5 px apart).
+  auto radiance_at = [&](int x, int y, size_t i, int c) -> float {
+    if (blur) {
+      const float mx = motion[2 * i], my = motion[2 * i + 1];
+      const float length2 = mx * mx + my * my;
+      if (length2 >= 0.25f) {
+        const int k_samples = std::min(48, 1 + FloorToInt(2.0f * std::sqrt(length2)));
+        const float step = 1.0f / static_cast<float>(k_samples);
+        float sum = 0.0f;
+        for (int k = 0; k < k_samples; ++k) {
+          const float f = (static_cast<float>(k) + 0.5f) * step - 0.5f;
+          const float sx = std::clamp(static_cast<float>(x) + f * mx, 0.0f, max_x);
+          const float sy = std::clamp(static_cast<float>(y) + f * my, 0.0f, max_y);
+          const int x0 = static_cast<int>(sx), y0 = static_cast<int>(sy);
+          const int x1 = std::min(x0 + 1, w - 1), y1 = std::min(y0 + 1, h - 1);
+          const float ax = sx - static_cast<float>(x0), ay = sy - static_cast<float>(y0);
+          const float p00 = sharp[(static_cast<size_t>(y0) * w + x0) * channels + c];
+          const float p01 = sharp[(static_cast<size_t>(y0) * w + x1) * channels + c];
+          const float p10 = sharp[(static_cast<size_t>(y1) * w + x0) * channels + c];
+          const float p11 = sharp[(static_cast<size_t>(y1) * w + x1) * channels + c];
+          const float top = p00 + ax * (p01 - p00), bottom = p10 + ax * (p11 - p10);
+          sum += top + ay * (bottom - top);
+        }
+        return sum * step;
+      }
+    }
+    return sharp[i * channels + c];
+  };
 
   // Sensor: radiance → electrons → noise → full well → gain → 8 bits.
   const std::vector<float>& normal = NormalTable();
@@ -533,7 +706,6 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
                          sensor_.gain_mismatch[index]);
   const float vignetting = static_cast<float>(sensor_.vignetting);
   const bool noise = sensor_.noise;
-  const int w = camera.width, h = camera.height;
   auto to_dn = [&](float value, float vig, uint32_t pixel) -> uint8_t {
     float e = value * electrons_per_radiance * vig;
     if (noise) {
@@ -544,47 +716,43 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
     const float dn = e * dn_per_electron + 0.5f;
     return static_cast<uint8_t>(std::min(dn, 255.0f));
   };
-  const float* bearings = renderer.bearings();
+  const float* cos4 = renderer.cos4();
+  const bool rgb_out =
+      settings.format == PixelFormat::kRgb8 || settings.format == PixelFormat::kBgr8;
+  const bool bgr = settings.format == PixelFormat::kBgr8;
   for (int y = 0; y < h; ++y) {
     uint8_t* row = out + static_cast<ptrdiff_t>(y) * stride;
+    // The colour each photosite of this row sees, for even and odd x (Bayer), else 0.
+    int channel[2] = {0, 0};
+    if (!mono && !rgb_out) {
+      const int yo = y & 1;
+      for (int xo = 0; xo < 2; ++xo) {
+        switch (settings.format) {
+          case PixelFormat::kBayerGR8:
+            channel[xo] = (xo == yo) ? 1 : (yo == 0 ? 0 : 2);
+            break;
+          case PixelFormat::kBayerGB8:
+            channel[xo] = (xo == yo) ? 1 : (yo == 0 ? 2 : 0);
+            break;
+          case PixelFormat::kBayerBG8:
+            channel[xo] = (xo != yo) ? 1 : (yo == 0 ? 2 : 0);
+            break;
+          default:  // RG
+            channel[xo] = (xo != yo) ? 1 : (yo == 0 ? 0 : 2);
+            break;
+        }
+      }
+    }
     for (int x = 0; x < w; ++x) {
       const size_t i = static_cast<size_t>(y) * w + x;
-      const float* rgb = &radiance[i * (mono ? 1 : 3)];
-      const float z = std::max(bearings[i * 3 + 2], 0.0f);
-      const float z2 = z * z;
-      const float vig = std::isfinite(z) ? 1.0f - vignetting * (1.0f - z2 * z2) : 0.0f;
+      const float vig = std::isfinite(cos4[i]) ? 1.0f - vignetting * (1.0f - cos4[i]) : 0.0f;
       const uint32_t pixel = static_cast<uint32_t>(i) * 3u;
-      switch (settings.format) {
-        case PixelFormat::kMono8:
-          row[x] = to_dn(rgb[0], vig, pixel);  // luminance, rendered as such
-          break;
-        case PixelFormat::kRgb8:
-        case PixelFormat::kBgr8: {
-          const bool bgr = settings.format == PixelFormat::kBgr8;
-          for (int c = 0; c < 3; ++c)
-            row[3 * x + (bgr ? 2 - c : c)] = to_dn(rgb[c], vig, pixel + c);
-          break;
+      if (rgb_out) {
+        for (int c = 0; c < 3; ++c) {
+          row[3 * x + (bgr ? 2 - c : c)] = to_dn(radiance_at(x, y, i, c), vig, pixel + c);
         }
-        default: {  // Bayer: which colour this photosite sees
-          int channel;
-          const int xo = x & 1, yo = y & 1;
-          switch (settings.format) {
-            case PixelFormat::kBayerGR8:
-              channel = (xo == yo) ? 1 : (yo == 0 ? 0 : 2);
-              break;
-            case PixelFormat::kBayerGB8:
-              channel = (xo == yo) ? 1 : (yo == 0 ? 2 : 0);
-              break;
-            case PixelFormat::kBayerBG8:
-              channel = (xo != yo) ? 1 : (yo == 0 ? 2 : 0);
-              break;
-            default:
-              channel = (xo != yo) ? 1 : (yo == 0 ? 0 : 2);
-              break;  // RG
-          }
-          row[x] = to_dn(rgb[channel], vig, pixel);
-          break;
-        }
+      } else {  // Mono8: luminance, rendered as such; Bayer: this photosite's colour
+        row[x] = to_dn(radiance_at(x, y, i, channel[x & 1]), vig, pixel);
       }
     }
   }

@@ -22,6 +22,13 @@ namespace fathom {
 // DN = electrons × gain × 255 / full_well, rounded and clipped to 8 bits. Radiance 1 is a white
 // surface under the scene's ambient light.
 struct SensorModel {
+  // How the exposure is integrated along the motion. kPixelMotion renders the frame once at the
+  // exposure centre and averages each pixel's radiance along that pixel's own motion over the
+  // exposure (from the depth it sees and the true poses at the exposure's start and end; K
+  // samples a pixel, K = 1 below 0.5 px of motion). kSubframes renders K whole sub-frames along
+  // the path: exact at occlusion edges too, and K times slower.
+  enum class MotionBlur { kPixelMotion, kSubframes };
+  MotionBlur motion_blur = MotionBlur::kPixelMotion;
   double full_well_e = 10000.0;
   double read_noise_e = 5.0;
   double electrons_per_radiance_us = 2.5;
@@ -37,9 +44,14 @@ struct ExposureSettings {
   PixelFormat format = PixelFormat::kMono8;  // Mono8, BayerRG8 (RGGB), Rgb8 or Bgr8
 };
 
-// Renders one camera of a scene: a bearing per pixel is computed once (the lens model is
-// inverted at construction), then each frame intersects those rays with the scene's pieces
-// (culled per 16×16 tile by bounding cones), samples the mip-mapped textures and applies haze.
+// Renders one camera of a scene. The lens model is inverted once at construction (a bearing
+// per pixel, stored tile by tile) and every 16×16 tile, 128×128 block and the whole image get
+// four bounding planes through the camera centre that contain all their pixel rays. Per frame,
+// each piece is culled against those planes (image, block, tile: a piece whose corners all lie
+// outside one plane cannot be hit by any ray of that tile), the tile's survivors are sorted by
+// their true nearest distance, and a depth pass intersects the tile's rays with one piece at a
+// time (a loop the compiler vectorises) until no piece left can be nearer; a shading pass then
+// samples the mip-mapped texture of each pixel's piece and applies haze.
 // Not thread-safe: use one CameraRenderer per thread (it holds scratch buffers).
 class CameraRenderer {
  public:
@@ -49,8 +61,9 @@ class CameraRenderer {
   CameraRenderer& operator=(const CameraRenderer&) = delete;
 
   const CameraModel& camera() const { return camera_; }
-  // The unit bearing of every pixel (3 floats a pixel; NaN where the lens model has none).
-  const float* bearings() const { return bearings_.data(); }
+  // cos⁴ of each pixel's angle to the optical axis (row-major; NaN where the lens model has no
+  // bearing), for vignetting.
+  const float* cos4() const { return cos4_.data(); }
 
   // Linear RGB radiance (3 floats a pixel, row-major, width×height) seen from
   // `world_from_cam`; `weight` scales it, and `accumulate` adds to `rgb` instead of writing.
@@ -58,39 +71,59 @@ class CameraRenderer {
   // sensor sees; exact for grey tints), about twice as fast.
   void RenderRadiance(const Rigid3d& world_from_cam, float weight, bool accumulate, float* rgb,
                       bool luminance_only = false);
-  // The first scene hit along a camera-frame ray; false when it hits nothing.
+  // The distance (metres along the ray) of every pixel's hit in the last RenderRadiance
+  // (row-major; +inf where the ray hits nothing, 0 where the pixel has no bearing).
+  const float* distances() const { return distances_.data(); }
+  // Motion of every pixel (2 floats a pixel, row-major, in pixels) between two poses of this
+  // camera, `start_from_cam` and `end_from_cam` relative to the pose of the last
+  // RenderRadiance, for the surface each pixel saw there (first order in the motion).
+  void PixelMotion(const Rigid3d& start_from_cam, const Rigid3d& end_from_cam, float* motion);
+  // The first scene hit along a camera-frame ray; false when it hits nothing. Brute force over
+  // every piece (a reference for tests).
   bool CastRay(const Rigid3d& world_from_cam, const Eigen::Vector3d& bearing_cam,
                double* distance_m, int* piece = nullptr) const;
 
  private:
-  struct Tile {  // a bounding cone of the bearings of a block of pixels
-    float axis[3];
-    float half, cos_half, sin_half;  // cos_half > 1: the tile sees nothing
+  // Four planes through the camera centre (inward unit normals) that contain every pixel ray
+  // of a region; `usable` false when the region has pixels without a bearing near its corners.
+  struct Frustum {
+    float normal[4][3];
+    bool usable;
+  };
+  struct Tile {
     int x0, y0, x1, y1;
+    Frustum frustum;
+    float jacobian[2][3];  // d(pixel)/d(point) at the tile centre for a point at distance 1
   };
   struct FramePiece;  // a piece in camera coordinates, ready for the pixel loop
 
   template <int kChannels>
   void RenderTiles(float weight, bool accumulate, float* rgb);
-  void BuildTiles();
+  bool BuildFrustum(int x0, int y0, int x1, int y1, Frustum* frustum) const;
   void PreparePieces(const Rigid3d& world_from_cam);
+  // True when no ray of `frustum` can hit piece `fp` (all its corners are outside one plane).
+  static bool Culled(const Frustum& frustum, const FramePiece& fp);
 
   std::shared_ptr<const Scene> scene_;
   CameraModel camera_;
-  std::vector<float> bearings_;  // 3 per pixel, unit; NaN where the model cannot unproject
-  std::vector<Tile> tiles_;      // fine tiles, row-major
-  std::vector<Tile> coarse_;     // groups of kCoarse×kCoarse fine tiles
+  std::vector<float> bearings_;   // per tile: x[256], y[256], z[256]; NaN where none
+  std::vector<float> cos4_;       // row-major
+  std::vector<float> distances_;  // row-major, from the last RenderRadiance
+  std::vector<Tile> tiles_;       // fine tiles, row-major
+  std::vector<Tile> coarse_;      // blocks of kCoarse×kCoarse fine tiles (x0.. in tile units)
+  Frustum image_frustum_;
   int tiles_x_ = 0, tiles_y_ = 0, coarse_x_ = 0, coarse_y_ = 0;
   float pixel_angle_rad_ = 0.0f;  // angular size of a pixel near the centre
   std::vector<FramePiece> frame_pieces_;
+  std::vector<uint32_t> visible_;
   std::vector<uint32_t> coarse_candidates_;
   std::vector<uint32_t> candidates_;
 };
 
 // Renders both cameras of a rig moving along a scene's path, through the sensor model, with
-// motion blur (the exposure is integrated over K sub-frames along the true motion, K growing
-// with the blur length). Render(0, ...) and Render(1, ...) may run concurrently on two threads;
-// calls for the same camera must not overlap.
+// motion blur (SensorModel::motion_blur: along each pixel's true motion, or K sub-frames, K
+// growing with the blur length). Render(0, ...) and Render(1, ...) may run concurrently on two
+// threads; calls for the same camera must not overlap.
 class RigRenderer {
  public:
   // `width`/`height` 0: the scene's rig size.
@@ -130,6 +163,7 @@ class RigRenderer {
   VirtualRigGeometry geometry_;
   std::array<std::unique_ptr<CameraRenderer>, 2> cameras_;
   std::array<std::vector<float>, 2> radiance_;
+  std::array<std::vector<float>, 2> motion_;  // 2 floats a pixel
 };
 
 }  // namespace fathom
