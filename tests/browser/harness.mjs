@@ -1,8 +1,9 @@
-// Shared by the browser tests and the measurement script: starts fathom-web-standin and
-// Debian's chromium (through playwright-core from ui_web/node_modules).
-import { spawn } from 'node:child_process';
+// Shared by the browser tests and the measurement scripts: starts fathom-web-standin, or
+// fathom-virtual-rig + fathomd, and Debian's chromium (through playwright-core from
+// ui_web/node_modules).
+import { spawn, spawnSync } from 'node:child_process';
 import { createRequire } from 'node:module';
-import { existsSync, mkdtempSync } from 'node:fs';
+import { existsSync, mkdtempSync, openSync, readFileSync, writeFileSync } from 'node:fs';
 import { tmpdir } from 'node:os';
 import { dirname, join } from 'node:path';
 import { fileURLToPath } from 'node:url';
@@ -16,12 +17,24 @@ export const env = {
   uiDir: process.env.FATHOM_UI_DIR || join(root, 'build', 'ui_web'),
   artifacts: process.env.FATHOM_ARTIFACTS || join(root, 'build', 'tests', 'artifacts'),
   chromium: process.env.FATHOM_CHROMIUM || '/usr/bin/chromium',
+  bin: process.env.FATHOM_BIN || join(root, 'build', 'bin'),
 };
 
-// Exits 77 (ctest: skipped) when a part the test needs is absent here.
-export function requireParts() {
-  for (const [what, path] of [['chromium', env.chromium], ['the stand-in', env.standin],
-    ['the built viewer', join(env.uiDir, 'index.html')]]) {
+// Exits 77 (ctest: skipped) when a part the test needs is absent here. `live`: the daemon and
+// the virtual rig instead of the stand-in (those are built by the same tree, so their absence
+// is a build problem, reported as a failure, not a skip).
+export function requireParts({ live = false } = {}) {
+  if (live) {
+    for (const name of ['fathomd', 'fathom', 'fathom-virtual-rig']) {
+      if (!existsSync(join(env.bin, name))) {
+        console.error(`error: ${join(env.bin, name)} is missing (build it first)`);
+        process.exit(1);
+      }
+    }
+  }
+  const parts = [['chromium', env.chromium], ['the built viewer', join(env.uiDir, 'index.html')]];
+  if (!live) parts.push(['the stand-in', env.standin]);
+  for (const [what, path] of parts) {
     if (!existsSync(path)) {
       console.log(`skipped: ${what} (${path}) is missing`);
       process.exit(77);
@@ -91,4 +104,77 @@ export async function until(what, fn, tries = 300, everyMs = 100) {
     await sleep(everyMs);
   }
   throw new Error(`timed out waiting for ${what}`);
+}
+
+// The virtual rig: two GigE Vision cameras on 127.0.0.1/127.0.0.2 rendering `scene`; resolves
+// once it has written its calibration (it serves from then on). Needs 127.0.0.2 on lo; exits
+// the process with 77 when the rig says it cannot bind it (not root, address absent).
+export async function startRig({ dir, scene = 'facade', width = 320, height = 256, rateHz = 8 }) {
+  const calibration = join(dir, 'rig.yaml');
+  const log = join(dir, 'virtual-rig.log');
+  const child = spawn(join(env.bin, 'fathom-virtual-rig'), ['--scene', scene, '--time', 'realtime',
+    '--rate', String(rateHz), '--width', String(width), '--height', String(height),
+    '--calibration-out', calibration], { stdio: ['ignore', openSync(log, 'w'), openSync(log, 'a')] });
+  for (let i = 0; i < 200 && !existsSync(calibration); i++) {
+    if (child.exitCode !== null) break;
+    await sleep(100);
+  }
+  if (!existsSync(calibration)) {
+    const text = readFileSync(log, 'utf8');
+    child.kill('SIGKILL');
+    if (/root|127\.0\.0\.2/.test(text)) {
+      console.log(`skipped: the virtual rig cannot serve here: ${text}`);
+      process.exit(77);
+    }
+    throw new Error(`the virtual rig did not start: ${text}`);
+  }
+  return { child, calibration };
+}
+
+// A fathom.yaml for fathomd on the virtual rig.
+// The default GSD range holds the facade scene at 320×256 (GSD ≈ 10–15 mm), so points are green.
+export function writeDaemonConfig({ dir, calibration, port, width = 320, height = 256, rateHz = 8,
+  captureMode = 'timed', timedRateHz = 2, gsdMm = [5, 25] }) {
+  const path = join(dir, 'fathom.yaml');
+  writeFileSync(path, [
+    'device:', '  name: browser-test', `  data_dir: ${join(dir, 'data')}`,
+    'cameras:', '  backend: aravis', '  left: {id: FATHOM-VR0}', '  right: {id: FATHOM-VR1}',
+    '  pixel_format: BayerRG8', `  width: ${width}`, `  height: ${height}`, `  rate_hz: ${rateHz}`,
+    '  exposure_us: 3000', `  calibration: ${calibration}`,
+    'tracking:', '  features: 500',
+    'survey:', `  gsd_min_mm: ${gsdMm[0]}`, `  gsd_max_mm: ${gsdMm[1]}`, `  capture_mode: ${captureMode}`,
+    `  timed_rate_hz: ${timedRateHz}`,
+    'web:', `  port: ${port}`, '  bind: 127.0.0.1', '',
+  ].join('\n'));
+  return path;
+}
+
+// Starts fathomd and resolves once its web server answers /api/info. The log goes to
+// dir/fathomd.log (appended, so a restart keeps the first run's lines).
+export async function startFathomd({ dir, config, port }) {
+  const log = join(dir, 'fathomd.log');
+  const child = spawn(join(env.bin, 'fathomd'), ['--config', config, '--ui', env.uiDir],
+    { stdio: ['ignore', openSync(log, 'a'), openSync(log, 'a')] });
+  for (let i = 0; i < 300; i++) {
+    if (child.exitCode !== null) {
+      throw new Error(`fathomd exited (${child.exitCode}): ${readFileSync(log, 'utf8')}`);
+    }
+    try {
+      const res = await fetch(`http://127.0.0.1:${port}/api/info`);
+      if (res.ok) return child;
+    } catch {
+      // not listening yet
+    }
+    await sleep(100);
+  }
+  child.kill('SIGKILL');
+  throw new Error(`fathomd did not answer on ${port}: ${readFileSync(log, 'utf8')}`);
+}
+
+export const controlToken = (dir) => readFileSync(join(dir, 'data', 'control_token'), 'utf8').trim();
+
+// `fathom survey check DIR`: {code, output}.
+export function surveyCheck(folder) {
+  const r = spawnSync(join(env.bin, 'fathom'), ['survey', 'check', folder], { encoding: 'utf8' });
+  return { code: r.status, output: `${r.stdout}${r.stderr}` };
 }

@@ -12,7 +12,20 @@ export class Connection {
     this.attempt = 0;
     this.timer = null;
     this.role = 'view';
-    this.stats = { bytesRx: 0, messagesRx: 0, connects: 0, since: performance.now(), latencies: [] };
+    this.stats = { bytesRx: 0, messagesRx: 0, connects: 0, since: performance.now(), latencies: [], triggerLatencies: [] };
+  }
+
+  // Receipt time minus the server's publish time (`latencies`) and minus the frame's trigger
+  // (`triggerLatencies`, when the device stamps it), in ms. Both clocks are the device's and
+  // this phone's: meaningful only where they agree (the tests run both on one machine).
+  noteLatency(msg) {
+    const now = Date.now();
+    const keep = (list, v) => {
+      list.push(v);
+      if (list.length > 4000) list.splice(0, list.length - 4000);
+    };
+    if (typeof msg.t_pub_ms === 'number') keep(this.stats.latencies, now - msg.t_pub_ms);
+    if (msg.t_trigger_ms > 0) keep(this.stats.triggerLatencies, now - msg.t_trigger_ms);
   }
 
   setToken(token) {
@@ -48,11 +61,7 @@ export class Connection {
         } catch (e) {
           return;
         }
-        if (msg.type === 'status' && typeof msg.t_pub_ms === 'number') {
-          const lat = this.stats.latencies;
-          lat.push(Date.now() - msg.t_pub_ms);
-          if (lat.length > 2000) lat.splice(0, lat.length - 2000);
-        }
+        if (msg.type === 'status') this.noteLatency(msg);
         if (msg.type === 'hello') this.role = msg.role;
         if ((msg.type === 'reply' || msg.type === 'error') && this.pending.has(msg.id)) {
           this.pending.get(msg.id)(msg);

@@ -1,17 +1,23 @@
 // How the HUD writes numbers: one place, so the page and the browser tests agree.
 export const fmt = {
+  // One decimal, without a trailing .0 (5, 2.5).
+  number: (x) => String(+x.toFixed(1)),
   gsd: (mm) => (mm > 0 ? `${mm.toFixed(1)} mm` : '–'),
   distance: (m) => (m > 0 ? `${m.toFixed(2)} m` : '–'),
   speed: (v, vmax) => `${v.toFixed(2)} / ${vmax > 0 ? vmax.toFixed(2) : '–'} m/s`,
   exposure: (us, db) => `${us >= 1000 ? (us / 1000).toFixed(1) + ' ms' : Math.round(us) + ' µs'} · ${db.toFixed(1)} dB`,
   confidence: (c) => `${Math.round(100 * c)} %`,
   pairs: (saved, left) => `${saved} saved · ${left} left`,
+  // Free space, and the time it lasts at the current saving rate when the device knows it.
   storage: (bytes, seconds) => {
     const gb = bytes / 1e9;
+    const space = `${gb >= 10 ? gb.toFixed(0) : gb.toFixed(1)} GB`;
+    if (!(seconds > 0)) return space;
     const h = seconds / 3600;
-    return `${gb >= 10 ? gb.toFixed(0) : gb.toFixed(1)} GB · ${h >= 1 ? h.toFixed(1) + ' h' : Math.round(seconds / 60) + ' min'}`;
+    return `${space} · ${h >= 1 ? h.toFixed(1) + ' h' : Math.round(seconds / 60) + ' min'}`;
   },
-  temperature: (c, throttled) => `${c.toFixed(0)} °C${throttled ? ' THROTTLED' : ''}`,
+  // 0 = no sensor (a running CPU is never at 0 °C).
+  temperature: (c, throttled) => `${c > 0 ? c.toFixed(0) : '–'} °C${throttled ? ' THROTTLED' : ''}`,
   fps: (f) => `${f.toFixed(0)} fps`,
-  state: (s) => s.toUpperCase(),
+  state: (s) => s.replace(/_/g, ' ').toUpperCase(),
 };

@@ -2,6 +2,8 @@
 import { fmt } from './format.js';
 
 const CLASS_TEXT = { too_close: 'TOO CLOSE', in_range: 'IN RANGE', too_far: 'TOO FAR', unknown: '' };
+// States in which nothing useful is being recorded: dive mode turns red.
+const BAD_STATES = new Set(['lost', 'relocalising', 'camera_disconnected', 'waiting_for_camera']);
 const SPEED_TEXT = { ok: 'OK', marginal: 'SLOW DOWN', too_fast: 'TOO FAST', unknown: '' };
 
 export class Hud {
@@ -27,7 +29,7 @@ export class Hud {
     this.set('gsd_mm', fmt.gsd(s.gsd_mm), s.gsd_class);
     this.set('gsd_class', CLASS_TEXT[s.gsd_class] || '', s.gsd_class);
     const [gmin, gmax] = s.target_gsd_mm || [0, 0];
-    this.set('target', `target ${gmin.toFixed(1)}–${gmax.toFixed(1)} mm`);
+    this.set('target', `target ${fmt.number(gmin)}–${fmt.number(gmax)} mm`);
     this.set('distance_m', fmt.distance(s.distance_m), s.gsd_class);
     this.set('speed', fmt.speed(s.speed_mps, s.v_max_mps), s.speed_class);
     this.set('speed_class', SPEED_TEXT[s.speed_class] || '', s.speed_class);
@@ -47,7 +49,8 @@ export class Hud {
     this.set('fps', fmt.fps(s.fps));
     this.set('survey', s.survey || '');
     // Dive mode: one colour for the worst condition.
-    const worst = s.state === 'lost' || s.state === 'relocalising' || s.speed_class === 'too_fast' || s.gsd_class === 'too_far' || s.gsd_class === 'too_close'
+    this.set('clock', s.clock_synced === false ? 'clock from phone' : '');
+    const worst = BAD_STATES.has(s.state) || s.speed_class === 'too_fast' || s.gsd_class === 'too_far' || s.gsd_class === 'too_close'
       ? 'bad'
       : s.speed_class === 'marginal' ? 'warn' : 'good';
     this.root.dataset.worst = worst;
