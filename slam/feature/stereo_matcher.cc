@@ -8,24 +8,33 @@
 namespace fathom {
 namespace {
 
-// Sum of absolute differences between two (2w+1)² patches after removing each patch's mean, so
-// that a small brightness difference between the cameras does not bias the fit.
-int PatchSad(const uint8_t* a, const uint8_t* b, int stride, int w, int mean_a, int mean_b) {
+// A window relative to a patch centre: columns [x0, x1], rows [y0, y1].
+struct Window {
+  int x0, x1, y0, y1;
+  int Area() const { return (x1 - x0 + 1) * (y1 - y0 + 1); }
+};
+
+Window Square(int w) { return {-w, w, -w, w}; }
+
+// Sum of absolute differences between two windows after removing each window's mean, so that
+// a small brightness difference between the cameras does not bias the fit.
+int PatchSad(const uint8_t* a, const uint8_t* b, int stride, const Window& win, int mean_a,
+             int mean_b) {
   int sad = 0;
   const int offset = mean_b - mean_a;
-  for (int dy = -w; dy <= w; ++dy) {
+  for (int dy = win.y0; dy <= win.y1; ++dy) {
     const uint8_t* ra = a + dy * stride;
     const uint8_t* rb = b + dy * stride;
-    for (int dx = -w; dx <= w; ++dx) sad += std::abs(ra[dx] - rb[dx] + offset);
+    for (int dx = win.x0; dx <= win.x1; ++dx) sad += std::abs(ra[dx] - rb[dx] + offset);
   }
   return sad;
 }
 
-int PatchSum(const uint8_t* a, int stride, int w) {
+int PatchSum(const uint8_t* a, int stride, const Window& win) {
   int sum = 0;
-  for (int dy = -w; dy <= w; ++dy) {
+  for (int dy = win.y0; dy <= win.y1; ++dy) {
     const uint8_t* ra = a + dy * stride;
-    for (int dx = -w; dx <= w; ++dx) sum += ra[dx];
+    for (int dx = win.x0; dx <= win.x1; ++dx) sum += ra[dx];
   }
   return sum;
 }
@@ -34,21 +43,22 @@ struct SadFit {
   bool ok = false;
   float offset = 0.0f;  // sub-pixel position of the minimum relative to `right`
   int sad = 0;
+  int second_sad = INT_MAX;  // the lowest SAD more than one pixel away from the minimum
 };
 
-// Slides the (2w+1)² patch around `left` over `right` + [−search, search] (same stride) and fits
-// a parabola through the minimum and its neighbours. Fails for a minimum on the search edge or a
+// Slides the window around `left` over `right` + [−search, search] (same stride) and fits a
+// parabola through the minimum and its neighbours. Fails for a minimum on the search edge or a
 // fit that leaves the ±1 pixel bracket.
-SadFit FitSad(const uint8_t* left, const uint8_t* right, int stride, int w, int search,
+SadFit FitSad(const uint8_t* left, const uint8_t* right, int stride, const Window& win, int search,
               int* sad_values) {
   SadFit fit;
-  const int area = (2 * w + 1) * (2 * w + 1);
-  const int mean_l = (PatchSum(left, stride, w) + area / 2) / area;
+  const int area = win.Area();
+  const int mean_l = (PatchSum(left, stride, win) + area / 2) / area;
   int best_sad = INT_MAX, best_inc = 0;
   for (int inc = -search; inc <= search; ++inc) {
     const uint8_t* pr = right + inc;
-    const int mean_r = (PatchSum(pr, stride, w) + area / 2) / area;
-    const int sad = PatchSad(left, pr, stride, w, mean_l, mean_r);
+    const int mean_r = (PatchSum(pr, stride, win) + area / 2) / area;
+    const int sad = PatchSad(left, pr, stride, win, mean_l, mean_r);
     sad_values[inc + search] = sad;
     if (sad < best_sad) {
       best_sad = sad;
@@ -56,6 +66,11 @@ SadFit FitSad(const uint8_t* left, const uint8_t* right, int stride, int w, int 
     }
   }
   if (best_inc == -search || best_inc == search) return fit;
+  for (int inc = -search; inc <= search; ++inc) {
+    if (std::abs(inc - best_inc) > 1) {
+      fit.second_sad = std::min(fit.second_sad, sad_values[inc + search]);
+    }
+  }
   const float d1 = static_cast<float>(sad_values[best_inc + search - 1]);
   const float d2 = static_cast<float>(sad_values[best_inc + search]);
   const float d3 = static_cast<float>(sad_values[best_inc + search + 1]);
@@ -67,6 +82,56 @@ SadFit FitSad(const uint8_t* left, const uint8_t* right, int stride, int w, int 
   fit.offset = static_cast<float>(best_inc) + delta;
   fit.sad = best_sad;
   return fit;
+}
+
+SadFit FitSad(const uint8_t* left, const uint8_t* right, int stride, int w, int search,
+              int* sad_values) {
+  return FitSad(left, right, stride, Square(w), search, sad_values);
+}
+
+// A patch across a depth border (a corner of a nearer object against the background: FAST's
+// favourite) holds two disparities, and the whole-window SAD picks the stronger texture's,
+// often not the centre pixel's. Each half of the window (left, right, top, bottom) is matched
+// alone around the found position; all must agree with it within `tolerance_px`.
+bool HalvesAgree(const cv::Mat& left, const cv::Mat& right, float x_left, float x_right, int y,
+                 int w, float tolerance_px, int* sad_values) {
+  constexpr int kSearch = 2;
+  const int xl = static_cast<int>(std::lround(x_left));
+  const float disparity = x_left - x_right;
+  const int xr = static_cast<int>(std::lround(static_cast<float>(xl) - disparity));
+  if (y - w < 0 || y + w >= left.rows || xl - w < 0 || xl + w >= left.cols ||
+      xr - kSearch - w < 0 || xr + kSearch + w >= right.cols || left.step[0] != right.step[0]) {
+    return false;
+  }
+  const Window halves[4] = {{-w, 0, -w, w}, {0, w, -w, w}, {-w, w, -w, 0}, {-w, w, 0, w}};
+  for (const Window& half : halves) {
+    const SadFit fit = FitSad(left.ptr<uint8_t>(y) + xl, right.ptr<uint8_t>(y) + xr,
+                              static_cast<int>(left.step[0]), half, kSearch, sad_values);
+    if (!fit.ok) return false;
+    const float half_disparity = static_cast<float>(xl) - (static_cast<float>(xr) + fit.offset);
+    if (std::abs(half_disparity - disparity) > tolerance_px) return false;
+  }
+  return true;
+}
+
+// Matches the right patch at `x_right` back into the left image (row `y`, same stride): the
+// disparity found that way must agree with x_left − x_right within `tolerance_px`. Occlusion
+// borders and repeated texture, where the left patch has no true counterpart, fail it.
+bool LeftRightConsistent(const cv::Mat& left, const cv::Mat& right, float x_left, float x_right,
+                         int y, int w, float tolerance_px, int* sad_values) {
+  constexpr int kSearch = 2;
+  const int xr = static_cast<int>(std::lround(x_right));
+  const float disparity = x_left - x_right;
+  const int xl = static_cast<int>(std::lround(static_cast<float>(xr) + disparity));
+  if (y - w < 0 || y + w >= left.rows || xr - w < 0 || xr + w >= right.cols ||
+      xl - kSearch - w < 0 || xl + kSearch + w >= left.cols || left.step[0] != right.step[0]) {
+    return false;
+  }
+  const SadFit back = FitSad(right.ptr<uint8_t>(y) + xr, left.ptr<uint8_t>(y) + xl,
+                             static_cast<int>(left.step[0]), w, kSearch, sad_values);
+  if (!back.ok) return false;
+  const float back_disparity = static_cast<float>(xl) + back.offset - static_cast<float>(xr);
+  return std::abs(back_disparity - disparity) <= tolerance_px;
 }
 
 float Median(std::vector<float>* values) {
@@ -215,6 +280,23 @@ void StereoMatcher::Match(StereoFeatures* frame) {
       }
     }
     const int best_sad = fit.sad;
+    if (options_.distinct_sad_ratio > 0.0f && fit.second_sad != INT_MAX &&
+        static_cast<float>(fit.sad) >
+            options_.distinct_sad_ratio * static_cast<float>(fit.second_sad)) {
+      continue;
+    }
+    if (options_.halves_check_px > 0.0f &&
+        !HalvesAgree(left.pyramid.level(0), right.pyramid.level(0), kl.x, x_right,
+                     static_cast<int>(std::lround(kl.y)), w, options_.halves_check_px,
+                     sad_values)) {
+      continue;
+    }
+    if (options_.lr_check_px > 0.0f &&
+        !LeftRightConsistent(left.pyramid.level(0), right.pyramid.level(0), kl.x, x_right,
+                             static_cast<int>(std::lround(kl.y)), w, options_.lr_check_px,
+                             sad_values)) {
+      continue;
+    }
     const double disparity = kl.x - x_right - geometry_.cx_offset_px;
     if (disparity <= 0.0 || disparity < min_disparity || disparity > max_disparity) continue;
     frame->right_x[i] = x_right;

@@ -163,8 +163,9 @@ void CheckScene(const Scene& scene, double min_share, Quality* ours_out, Quality
   *cv_out = cv_orb;
 }
 
-// Measured (1500 features): aloe 95.4% within 1 px (mean error 0.32 px), cv::ORB 98.0%;
-// motorcycle 91.9% (0.18 px), cv::ORB 84.0%. The bounds leave room for platform differences.
+// Measured (1500 features, x86-64): aloe 98.1% within 1 px (mean error 0.31 px), cv::ORB's
+// features through the same matcher 98.9%; motorcycle 95.9% (0.15 px), cv::ORB 94.4%. The
+// issue's target is 95% on both.
 TEST(MiddleburyTest, AloeAndMotorcycle) {
   Scene aloe, motorcycle;
   ASSERT_TRUE(LoadAloe(&aloe)) << kOpenCvData << "aloeL/R.jpg, aloeGT.png: cannot read "
@@ -172,8 +173,8 @@ TEST(MiddleburyTest, AloeAndMotorcycle) {
   std::string error;
   ASSERT_TRUE(LoadMotorcycle(&motorcycle, &error)) << error;
   Quality ours[2], cv_orb[2];
-  CheckScene(aloe, 0.93, &ours[0], &cv_orb[0]);
-  CheckScene(motorcycle, 0.88, &ours[1], &cv_orb[1]);
+  CheckScene(aloe, 0.95, &ours[0], &cv_orb[0]);
+  CheckScene(motorcycle, 0.95, &ours[1], &cv_orb[1]);
   // Equal or better than cv::ORB's features through the same matcher, over both scenes.
   EXPECT_GE(ours[0].ShareWithin() + ours[1].ShareWithin(),
             cv_orb[0].ShareWithin() + cv_orb[1].ShareWithin());
