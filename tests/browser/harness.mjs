@@ -46,10 +46,17 @@ export function loadPlaywright() {
   return require('playwright-core');
 }
 
-export async function launchBrowser() {
+// `nice`: run chromium at the lowest CPU priority (measurements: real phones render on their
+// own CPUs, so here their software WebGL must not take the cores from the daemon under test).
+export async function launchBrowser({ nice = false } = {}) {
   const { chromium } = loadPlaywright();
+  let executablePath = env.chromium;
+  if (nice) {
+    executablePath = join(tempDir('fathom-nice-chromium'), 'chromium');
+    writeFileSync(executablePath, `#!/bin/sh\nexec nice -n 19 ${env.chromium} "$@"\n`, { mode: 0o755 });
+  }
   return chromium.launch({
-    executablePath: env.chromium,
+    executablePath,
     headless: true,
     args: ['--headless', '--no-sandbox', '--disable-gpu', '--disable-background-networking',
       '--disable-component-update', '--disable-sync', '--no-first-run', '--disable-quic',

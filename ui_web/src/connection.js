@@ -25,7 +25,11 @@ export class Connection {
       if (list.length > 4000) list.splice(0, list.length - 4000);
     };
     if (typeof msg.t_pub_ms === 'number') keep(this.stats.latencies, now - msg.t_pub_ms);
-    if (msg.t_trigger_ms > 0) keep(this.stats.triggerLatencies, now - msg.t_trigger_ms);
+    // Only a status about a new frame: one repeated while the camera is silent is not a sample.
+    if (msg.t_trigger_ms > 0 && msg.t_trigger_ms !== this.lastTriggerMs) {
+      keep(this.stats.triggerLatencies, now - msg.t_trigger_ms);
+    }
+    this.lastTriggerMs = msg.t_trigger_ms;
   }
 
   setToken(token) {
