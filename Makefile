@@ -5,6 +5,11 @@ PRESET ?= default
 BUILD  := build
 JOBS   ?= 2
 
+# ccache: rewrite absolute paths under the checkout to relative ones and leave the build folder
+# out of the hash, so a fresh clone in another folder (CI) reuses what an earlier build cached.
+export CCACHE_BASEDIR  := $(CURDIR)
+export CCACHE_NOHASHDIR := 1
+
 .PHONY: all deps configure build test bench demo format lint clean
 
 all: build
