@@ -193,6 +193,52 @@ test('a page without the token cannot start a survey', async () => {
   await page.context().close();
 });
 
+test('settings from the page reach the daemon: GSD range, overlap, capture and exposure mode', async () => {
+  const page = await newPage({ withToken: true });
+  await until('the control role', () => page.evaluate(() => document.body.dataset.role === 'control'));
+  await until('a status', () => page.evaluate(() => window.fathom.status?.seq > 0));
+  const latest = () => page.evaluate(() => window.fathom.status);
+  await page.click('#btn-settings');
+  await page.waitForSelector('#settings:not([hidden])');
+  assert.equal(await page.inputValue('#gsd-min'), '5.0');  // filled from the status
+  await page.fill('#gsd-min', '6');
+  await page.fill('#gsd-max', '30');
+  await page.click('#apply-gsd');
+  await until('the new GSD range', async () => JSON.stringify((await latest()).target_gsd_mm) === '[6,30]');
+  await page.fill('#overlap', '70');
+  await page.click('#apply-overlap');
+  await until('the new overlap', async () => Math.abs((await latest()).overlap - 0.7) < 1e-6);
+  await page.selectOption('#capture-mode', 'smart');
+  await until('smart capture', async () => (await latest()).capture_mode === 'smart');
+  await page.selectOption('#exposure-mode', 'manual');
+  await page.fill('#exposure-us', '2500');
+  await page.fill('#gain-db', '3');
+  await page.click('#apply-exposure');
+  await until('manual exposure on the frames', async () => {
+    const s = await latest();
+    return s.exposure_mode === 'manual' && Math.round(s.exposure_us) === 2500 && Math.abs(s.gain_db - 3) < 0.05;
+  }, 600);
+  // A value the device refuses comes back as one sentence, and nothing changes.
+  await page.fill('#gsd-min', '40');
+  await page.click('#apply-gsd');
+  await until('the refusal', () => page.evaluate(() => document.querySelector('#toast').dataset.kind === 'error'));
+  assert.match(await page.textContent('#toast'), /min_mm|max_mm/);
+  assert.deepEqual((await latest()).target_gsd_mm, [6, 30]);
+  // Back to what the other tests expect.
+  await page.fill('#gsd-min', '5');
+  await page.fill('#gsd-max', '25');
+  await page.click('#apply-gsd');
+  await page.selectOption('#capture-mode', 'timed');
+  await page.selectOption('#exposure-mode', 'auto');
+  await page.click('#apply-exposure');
+  await until('defaults again', async () => {
+    const s = await latest();
+    return JSON.stringify(s.target_gsd_mm) === '[5,25]' && s.capture_mode === 'timed' && s.exposure_mode === 'auto';
+  });
+  await page.click('#settings-close');
+  await page.context().close();
+});
+
 test('start and stop from the page create a survey folder with saved pairs', async () => {
   const page = await newPage({ withToken: true });
   await until('the control role', () => page.evaluate(() => document.body.dataset.role === 'control'));
@@ -272,6 +318,30 @@ test('screenshots and layout: portrait, landscape and dive mode', async () => {
   assert.equal(dive.text, dive.hud);
   await page.screenshot({ path: join(env.artifacts, 'fathomd-360x740-dive.png') });
   await page.click('#btn-dive');
+  // Free orbit: a drag on the map leaves follow mode; the button brings it back.
+  assert.equal(await page.evaluate(() => window.fathom.view.follow), true);
+  const box = await page.locator('#map').boundingBox();
+  await page.mouse.move(box.x + box.width / 2, box.y + box.height / 2);
+  await page.mouse.down();
+  await page.mouse.move(box.x + box.width / 2 + 80, box.y + box.height / 2 + 20, { steps: 5 });
+  await page.mouse.up();
+  assert.equal(await page.evaluate(() => window.fathom.view.follow), false);
+  assert.equal(await page.getAttribute('#btn-follow', 'data-on'), 'no');
+  await page.click('#btn-follow');
+  assert.equal(await page.evaluate(() => window.fathom.view.follow), true);
+  // Colouring by multiplicity recolours the cloud (the in-range green is gone).
+  await page.click('#btn-settings');
+  await page.selectOption('#colour-mode', 'multiplicity');
+  await page.click('#settings-close');
+  const colours = await page.evaluate(() => {
+    const v = window.fathom.view;
+    const c = v.pointsGeometry.attributes.color.array;
+    let green = 0;
+    for (let i = 0; i < v.count; i++) if (c[3 * i] < 0.2 && c[3 * i + 1] > 0.8 && c[3 * i + 2] < 0.4) green++;
+    return { mode: v.colourMode, green, count: v.count };
+  });
+  assert.equal(colours.mode, 'multiplicity');
+  assert.ok(colours.green < colours.count / 2, JSON.stringify(colours));
   await page.context().close();
   assert.ok(existsSync(join(env.artifacts, 'fathomd-360x740.png')));
 });
