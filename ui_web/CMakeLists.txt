@@ -7,6 +7,7 @@ if(FATHOM_NODE AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/node_modules/esbuild)
     OUTPUT ${FATHOM_UI_DIR}/index.html ${FATHOM_UI_DIR}/main.js
     COMMAND ${FATHOM_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/build.mjs --out ${FATHOM_UI_DIR}
     DEPENDS ${FATHOM_UI_SOURCES} ${CMAKE_CURRENT_SOURCE_DIR}/build.mjs
+            ${CMAKE_CURRENT_SOURCE_DIR}/icon_png.mjs
             ${CMAKE_CURRENT_SOURCE_DIR}/package-lock.json
     COMMENT "Bundling the phone viewer (esbuild) into ${FATHOM_UI_DIR}"
     VERBATIM)

@@ -1,9 +1,10 @@
 // Bundles the phone viewer with esbuild into a static folder fathomd serves (no CDN, no network).
 // Usage: node build.mjs [--out DIR] [--dev]
 import { build } from 'esbuild';
-import { copyFile, mkdir, readdir, rm } from 'node:fs/promises';
+import { copyFile, mkdir, readdir, rm, writeFile } from 'node:fs/promises';
 import { dirname, join, resolve } from 'node:path';
 import { fileURLToPath } from 'node:url';
+import { iconPng } from './icon_png.mjs';
 
 const here = dirname(fileURLToPath(import.meta.url));
 const args = process.argv.slice(2);
@@ -30,4 +31,6 @@ for (const name of await readdir(join(here, 'src'))) {
     await copyFile(join(here, 'src', name), join(out, name));
   }
 }
+// Raster icons for the PWA manifest.
+for (const size of [192, 512]) await writeFile(join(out, `icon-${size}.png`), iconPng(size));
 console.log(`ui_web: bundled into ${out}`);
