@@ -1,6 +1,7 @@
 #include "slam/feature/orb.h"
 
-#include <opencv2/core/hal/intrin.hpp>
+#include "slam/feature/fast.h"
+
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
@@ -20,11 +21,6 @@ constexpr int kPatternRadius = 13;
 constexpr int kBorder = kPatchRadius + 1;
 constexpr int kAngleBins = 30;  // BRIEF steering in 12° steps (as the ORB paper does)
 constexpr int kPerCell = 3;     // corners kept per grid cell
-
-// The 16-pixel Bresenham circle of radius 3, clockwise from the top.
-constexpr int kCircle[16][2] = {{0, -3}, {1, -3},  {2, -2},  {3, -1}, {3, 0},  {3, 1},
-                                {2, 2},  {1, 3},   {0, 3},   {-1, 3}, {-2, 2}, {-3, 1},
-                                {-3, 0}, {-3, -1}, {-2, -2}, {-1, -3}};
 
 struct TestPair {
   int8_t ax, ay, bx, by;
@@ -81,10 +77,7 @@ std::array<int, kPatchRadius + 1> MakeDiscHalfWidths() {
   return umax;
 }
 
-struct Corner {
-  int16_t x, y;
-  uint16_t score;
-};
+using fast::Corner;
 
 // Orders corners by score, then raster position, so selections never depend on sort stability.
 bool StrongerCorner(const Corner& a, const Corner& b) {
@@ -136,7 +129,7 @@ void ImagePyramid::Build(const cv::Mat& image, int num_levels, float scale_facto
 }
 
 struct OrbExtractor::Scratch {
-  std::vector<Corner> corners;  // FAST corners of one pass
+  std::vector<Corner> corners;  // FAST corners of one pass (sized to the most possible)
   std::vector<Corner> cells;    // kPerCell best corners per grid cell
   std::vector<uint8_t> cell_count;
   std::vector<Corner> selected;
@@ -176,139 +169,14 @@ void OrbExtractor::Extract(const cv::Mat& gray, OrbFeatures* features) {
   Describe(features->pyramid, &features->keypoints, &features->descriptors);
 }
 
-namespace {
-
-// FAST-9 on `roi` of `image` (roi at least 3 pixels inside the image) with 3×3 non-maximum
-// suppression inside the roi; appends corners scored by the largest threshold at which they
-// would still be corners (+1, so ≥ 1): min(arc) − centre for a bright arc, centre − max(arc)
-// for a dark one, maximised over the 16 arcs of 9. `score_rows` holds 3 × image.cols zeros on
-// entry and on exit.
-//
-// Sixteen pixels at a time, with nothing but unsigned byte min/max/saturating subtraction
-// (native on SSE2 and NEON): the min over every 9-arc comes from a min tree (pairs, quads,
-// eights, + one), 79 operations per polarity, instead of the per-threshold segment test and
-// a separate score.
-void DetectFast(const cv::Mat& image, const cv::Rect& roi, int threshold,
-                std::vector<uint16_t>* score_rows_buffer, std::vector<int16_t>* candidates_buffer,
-                int row_cap, std::vector<Corner>* corners) {
-  using cv::v_uint8x16;
-  const int stride = static_cast<int>(image.step[0]);
-  const int width = image.cols;
-  uint16_t* score_rows = score_rows_buffer->data();
-  int16_t* candidates = candidates_buffer->data();
-  int count[3] = {0, 0, 0};
-  int offsets[16];
-  for (int k = 0; k < 16; ++k) offsets[k] = kCircle[k][1] * stride + kCircle[k][0];
-  const uint8_t t_u8 = static_cast<uint8_t>(std::clamp(threshold, 1, 254));
-  const v_uint8x16 t = cv::v_setall_u8(t_u8);
-  const v_uint8x16 zero = cv::v_setzero_u8();
-  const int x_begin = roi.x;
-  const int x_end = roi.x + roi.width;
-  const int y_end = roi.y + roi.height;
-  // The last vector of a row starts here so that its 16 lanes (+3 for the circle) stay inside
-  // the image; lanes before `x` that an earlier vector already did are masked out.
-  const int x_last = std::min(x_end, width - 3) - 16;
-
-  auto retire_row = [&](int y) {  // non-maximum suppression of row y, whose neighbours are done
-    const int slot = y % 3;
-    const uint16_t* up = score_rows + ((y + 2) % 3) * width;
-    const uint16_t* mid = score_rows + slot * width;
-    const uint16_t* down = score_rows + ((y + 1) % 3) * width;
-    const int16_t* xs = candidates + slot * row_cap;
-    for (int i = 0; i < count[slot]; ++i) {
-      const int x = xs[i];
-      const uint16_t s = mid[x];
-      // Strict against neighbours earlier in raster order, non-strict against later ones:
-      // exactly one corner of a tied pair survives.
-      if (s > up[x - 1] && s > up[x] && s > up[x + 1] && s > mid[x - 1] && s >= mid[x + 1] &&
-          s >= down[x - 1] && s >= down[x] && s >= down[x + 1]) {
-        corners->push_back({static_cast<int16_t>(x), static_cast<int16_t>(y), s});
-      }
-    }
-  };
-  auto clear_row = [&](int y) {
-    const int slot = y % 3;
-    uint16_t* row = score_rows + slot * width;
-    const int16_t* xs = candidates + slot * row_cap;
-    for (int i = 0; i < count[slot]; ++i) row[xs[i]] = 0;
-    count[slot] = 0;
-  };
-
-  for (int y = roi.y; y < y_end; ++y) {
-    clear_row(y);  // the slot last held row y − 3
-    const int slot = y % 3;
-    uint16_t* score_row = score_rows + slot * width;
-    int16_t* xs = candidates + slot * row_cap;
-    const uint8_t* row = image.ptr<uint8_t>(y);
-    int done_until = x_begin;
-    for (int x0 = x_begin; done_until < x_end; x0 += 16) {
-      const int x = std::min(x0, x_last);
-      const uint8_t* p = row + x;
-      const v_uint8x16 c = cv::v_load(p);
-      const v_uint8x16 hi = c + t;  // saturating
-      const v_uint8x16 lo = c - t;
-      const int lane_from = done_until - x;
-      done_until = x + 16;
-      // A 9-arc holds two neighbouring compass pixels (of 0, 4, 8, 12): one of 0, 8 and one of
-      // 4, 12. Rejects most vectors of flat areas with 4 loads.
-      {
-        const v_uint8x16 p0 = cv::v_load(p + offsets[0]), p4 = cv::v_load(p + offsets[4]);
-        const v_uint8x16 p8 = cv::v_load(p + offsets[8]), p12 = cv::v_load(p + offsets[12]);
-        const v_uint8x16 bright = cv::v_min(cv::v_max(p0, p8), cv::v_max(p4, p12)) - hi;
-        const v_uint8x16 dark = lo - cv::v_max(cv::v_min(p0, p8), cv::v_min(p4, p12));
-        if (cv::v_check_all((bright | dark) == zero)) continue;
-      }
-      v_uint8x16 q[16];
-      for (int k = 0; k < 16; ++k) q[k] = cv::v_load(p + offsets[k]);
-      // min2/max2 over pixels k, k+1; then 4 (k..k+3); then 8 (k..k+7); the arc adds k+8.
-      v_uint8x16 mn2[16], mx2[16];
-      for (int k = 0; k < 16; ++k) {
-        mn2[k] = cv::v_min(q[k], q[(k + 1) & 15]);
-        mx2[k] = cv::v_max(q[k], q[(k + 1) & 15]);
-      }
-      v_uint8x16 mn4[16], mx4[16];
-      for (int k = 0; k < 16; ++k) {
-        mn4[k] = cv::v_min(mn2[k], mn2[(k + 2) & 15]);
-        mx4[k] = cv::v_max(mx2[k], mx2[(k + 2) & 15]);
-      }
-      v_uint8x16 arc_min = zero, arc_max = cv::v_setall_u8(255);
-      for (int k = 0; k < 16; ++k) {
-        const v_uint8x16 q8 = q[(k + 8) & 15];
-        arc_min = cv::v_max(arc_min, cv::v_min(cv::v_min(mn4[k], mn4[(k + 4) & 15]), q8));
-        arc_max = cv::v_min(arc_max, cv::v_max(cv::v_max(mx4[k], mx4[(k + 4) & 15]), q8));
-      }
-      const v_uint8x16 score = cv::v_max(arc_min - c, c - arc_max);  // saturating
-      int bits = cv::v_signmask(score > t) & (0xFFFF << lane_from) & 0xFFFF;
-      if (x + 16 > x_end) bits &= (1 << (x_end - x)) - 1;
-      if (bits == 0) continue;
-      alignas(16) uint8_t scores[16];
-      cv::v_store_aligned(scores, score);
-      while (bits != 0) {
-        const int lane = std::countr_zero(static_cast<unsigned>(bits));
-        bits &= bits - 1;
-        if (count[slot] >= row_cap) break;
-        score_row[x + lane] = scores[lane];
-        xs[count[slot]++] = static_cast<int16_t>(x + lane);
-      }
-    }
-    if (y > roi.y) retire_row(y - 1);
-  }
-  // The last row: its lower neighbour row is outside the roi (and zero once cleared).
-  const int last = y_end - 1;
-  clear_row(last + 1);
-  retire_row(last);
-  clear_row(last);
-  clear_row(last - 1);
-}
-
-}  // namespace
+namespace {}  // namespace
 
 void OrbExtractor::DetectLevel(const cv::Mat& image, int level, float scale,
                                std::vector<Keypoint>* out) {
   Scratch& s = *scratch_;
   const int target = level_targets_[level];
   const cv::Rect inner(kBorder, kBorder, image.cols - 2 * kBorder, image.rows - 2 * kBorder);
-  if (target <= 0 || inner.width < 16 || inner.height < 3) return;
+  if (target <= 0 || image.cols < 40 || inner.width < 16 || inner.height < 3) return;
 
   // About one cell per wanted feature, no smaller than cell_size_px.
   const double area = static_cast<double>(inner.width) * inner.height;
@@ -322,9 +190,19 @@ void OrbExtractor::DetectLevel(const cv::Mat& image, int level, float scale,
   s.score_rows.assign(static_cast<size_t>(3) * image.cols, 0);
   s.row_cap = image.cols;
   s.row_candidates.resize(static_cast<size_t>(3) * s.row_cap);
+  // Suppression leaves no two corners 8-adjacent: at most one per 2×2 block.
+  s.corners.resize(static_cast<size_t>((inner.width + 1) / 2) * ((inner.height + 1) / 2));
+  const fast::Image fast_image{image.data, static_cast<int>(image.step[0]), image.cols, image.rows};
+  int num_corners = 0;
+  auto detect = [&](const cv::Rect& rect, int threshold) {
+    num_corners = fast::Detect(fast_image, fast::Roi{rect.x, rect.y, rect.width, rect.height},
+                               threshold, s.score_rows.data(), s.row_candidates.data(), s.row_cap,
+                               s.corners.data(), static_cast<int>(s.corners.size()));
+  };
 
-  auto add_to_cells = [&](const std::vector<Corner>& corners) {
-    for (const Corner& c : corners) {
+  auto add_to_cells = [&]() {
+    for (int i = 0; i < num_corners; ++i) {
+      const Corner& c = s.corners[i];
       const int ci = ((c.y - kBorder) / cell) * cols + (c.x - kBorder) / cell;
       Corner* slots = &s.cells[static_cast<size_t>(ci) * kPerCell];
       uint8_t& n = s.cell_count[ci];
@@ -348,25 +226,21 @@ void OrbExtractor::DetectLevel(const cv::Mat& image, int level, float scale,
   // threshold rejects most of the image's pixels in the cheap compass test. Cells short of
   // corners are searched again at the normal threshold.
   const int high = options_.high_fast_threshold;
-  s.corners.clear();
   if (high > options_.fast_threshold) {
-    DetectFast(image, inner, high, &s.score_rows, &s.row_candidates, s.row_cap, &s.corners);
-    add_to_cells(s.corners);
+    detect(inner, high);
+    add_to_cells();
     for (int cy = 0; cy < rows; ++cy) {
       for (int cx = 0; cx < cols; ++cx) {
         const int ci = cy * cols + cx;
         if (s.cell_count[ci] >= kPerCell) continue;
         s.cell_count[ci] = 0;
-        s.corners.clear();
-        DetectFast(image, cell_rect(cx, cy), options_.fast_threshold, &s.score_rows,
-                   &s.row_candidates, s.row_cap, &s.corners);
-        add_to_cells(s.corners);
+        detect(cell_rect(cx, cy), options_.fast_threshold);
+        add_to_cells();
       }
     }
   } else {
-    DetectFast(image, inner, options_.fast_threshold, &s.score_rows, &s.row_candidates, s.row_cap,
-               &s.corners);
-    add_to_cells(s.corners);
+    detect(inner, options_.fast_threshold);
+    add_to_cells();
   }
   // Adaptive threshold: cells the normal threshold left empty (low contrast: shade, turbid
   // water) are searched again with the low threshold.
@@ -376,10 +250,8 @@ void OrbExtractor::DetectLevel(const cv::Mat& image, int level, float scale,
         if (s.cell_count[cy * cols + cx] != 0) continue;
         const cv::Rect rect = cell_rect(cx, cy);
         if (rect.width < 1 || rect.height < 1) continue;
-        s.corners.clear();
-        DetectFast(image, rect, options_.min_fast_threshold, &s.score_rows, &s.row_candidates,
-                   s.row_cap, &s.corners);
-        add_to_cells(s.corners);
+        detect(rect, options_.min_fast_threshold);
+        add_to_cells();
       }
     }
   }

@@ -1,5 +1,6 @@
 #include "slam/feature/orb.h"
 
+#include "slam/feature/fast.h"
 #include "slam/feature/stereo_front_end.h"
 
 #include <gtest/gtest.h>
@@ -131,6 +132,36 @@ TEST(OrbExtractorTest, FastScoreIsTheLargestPassingThreshold) {
     EXPECT_EQ(keypoints[i].y, 60 + 100 * (i / 3)) << i;
     EXPECT_EQ(keypoints[i].response, std::abs(contrast[i])) << i;
   }
+}
+
+// The AVX2 kernel (32 pixels a vector) finds exactly the baseline's corners and scores, on a
+// real image, for whole images and for narrow cells that start near the left edge.
+TEST(FastTest, Avx2KernelMatchesBaseline) {
+  if (!fast::avx2::Available()) GTEST_SKIP() << "no AVX2 kernel in this build or on this CPU";
+  const cv::Mat image = LoadGray(kAloe, {1280, 1024});
+  ASSERT_FALSE(image.empty());
+  const fast::Image view{image.data, static_cast<int>(image.step[0]), image.cols, image.rows};
+  std::vector<uint16_t> score_rows(3 * image.cols, 0);
+  std::vector<int16_t> candidates(3 * image.cols);
+  std::vector<fast::Corner> a(image.total() / 4), b(image.total() / 4);
+  const fast::Roi rois[3] = {{16, 16, 1248, 992}, {16, 40, 17, 60}, {1240, 500, 20, 30}};
+  for (const fast::Roi& roi : rois) {
+    for (int threshold : {7, 20, 40}) {
+      const int na =
+          fast::baseline::Detect(view, roi, threshold, score_rows.data(), candidates.data(),
+                                 image.cols, a.data(), static_cast<int>(a.size()));
+      const int nb = fast::avx2::Detect(view, roi, threshold, score_rows.data(), candidates.data(),
+                                        image.cols, b.data(), static_cast<int>(b.size()));
+      ASSERT_EQ(na, nb) << "roi x " << roi.x << " threshold " << threshold;
+      if (roi.width > 1000) EXPECT_GT(na, 1000);
+      for (int i = 0; i < na; ++i) {
+        ASSERT_EQ(a[i].x, b[i].x);
+        ASSERT_EQ(a[i].y, b[i].y);
+        ASSERT_EQ(a[i].score, b[i].score);
+      }
+    }
+  }
+  for (uint16_t v : score_rows) ASSERT_EQ(v, 0);
 }
 
 TEST(OrbExtractorTest, AdaptiveThresholdFindsLowContrastCorners) {

@@ -1,0 +1,47 @@
+// FAST-9 corner detection with non-maximum suppression (internal to slam/feature): one kernel,
+// compiled per instruction set, and a dispatcher that picks the widest the CPU has.
+#pragma once
+
+#include <cstdint>
+
+namespace fathom::fast {
+
+struct Corner {
+  int16_t x, y;
+  uint16_t score;  // the largest threshold at which it is still a corner (≥ 1)
+};
+
+// An 8-bit single-channel image: `height` rows of `width` pixels, `stride` bytes apart.
+struct Image {
+  const uint8_t* data = nullptr;
+  int stride = 0;
+  int width = 0;
+  int height = 0;
+};
+
+// The pixels searched: at least 3 pixels inside an image at least 40 pixels wide (a vector
+// may start left of the roi, never left of x = 3).
+struct Roi {
+  int x = 0, y = 0, width = 0, height = 0;
+};
+
+// FAST-9 at `threshold` (1..254) on `roi` with 3×3 non-maximum suppression inside the roi.
+// Writes up to `capacity` corners in raster order and returns how many. `score_rows`: 3 ×
+// image.width zeros (zeros again on return); `candidates`: room for 3 × row_cap (row_cap ≥ the
+// widest roi). Deterministic, and the same on every instruction set.
+int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_rows,
+           int16_t* candidates, int row_cap, Corner* corners, int capacity);
+
+// The kernels behind Detect, public for tests that compare them.
+namespace baseline {
+int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_rows,
+           int16_t* candidates, int row_cap, Corner* corners, int capacity);
+}
+namespace avx2 {
+// True when this build has the AVX2 kernel and the CPU runs it.
+bool Available();
+int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_rows,
+           int16_t* candidates, int row_cap, Corner* corners, int capacity);
+}  // namespace avx2
+
+}  // namespace fathom::fast

@@ -1,0 +1,136 @@
+// The FAST-9 kernel, written once in OpenCV's width-agnostic universal intrinsics (cv::v_uint8,
+// vx_*) and compiled once per instruction set: fast.cc includes it for the baseline (SSE2,
+// NEON), fast_avx2.cc for AVX2. Not a header: it must be included inside a namespace that
+// differs per instruction set, after <opencv2/core/hal/intrin.hpp>, and nowhere else.
+
+// FAST-9 on `roi` of `image` (roi at least 3 pixels inside the image) with 3×3 non-maximum
+// suppression inside the roi; writes up to `capacity` corners (returns how many), scored by the largest threshold at which they
+// would still be corners (+1, so ≥ 1): min(arc) − centre for a bright arc, centre − max(arc)
+// for a dark one, maximised over the 16 arcs of 9. `score_rows` holds 3 × image.width zeros on
+// entry and on exit; `candidates` has room for 3 × row_cap.
+//
+// A vector of pixels at a time (16 with SSE2 and NEON, 32 with AVX2), with nothing but unsigned
+// byte min/max/saturating subtraction (native everywhere): the min over every 9-arc comes from a min tree (pairs, quads,
+// eights, + one), 79 operations per polarity, instead of the per-threshold segment test and
+// a separate score.
+// The 16-pixel Bresenham circle of radius 3, clockwise from the top.
+constexpr int kCircle[16][2] = {{0, -3}, {1, -3},  {2, -2},  {3, -1}, {3, 0},  {3, 1},
+                                {2, 2},  {1, 3},   {0, 3},   {-1, 3}, {-2, 2}, {-3, 1},
+                                {-3, 0}, {-3, -1}, {-2, -2}, {-1, -3}};
+
+int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_rows,
+           int16_t* candidates, int row_cap, Corner* corners, int capacity) {
+  using cv::v_uint8;
+  constexpr int kLanes = v_uint8::nlanes;
+  const int stride = image.stride;
+  const int width = image.width;
+  int num_corners = 0;
+  int count[3] = {0, 0, 0};
+  int offsets[16];
+  for (int k = 0; k < 16; ++k) offsets[k] = kCircle[k][1] * stride + kCircle[k][0];
+  const uint8_t t_u8 = static_cast<uint8_t>(std::clamp(threshold, 1, 254));
+  const v_uint8 t = cv::vx_setall_u8(t_u8);
+  const v_uint8 zero = cv::vx_setzero_u8();
+  const int x_begin = roi.x;
+  const int x_end = roi.x + roi.width;
+  const int y_end = roi.y + roi.height;
+  // The last vector of a row starts here so that its lanes (+3 for the circle) stay inside the
+  // image; lanes before `x` that an earlier vector already did are masked out.
+  const int x_last = std::min(x_end, width - 3) - kLanes;
+
+  auto retire_row = [&](int y) {  // non-maximum suppression of row y, whose neighbours are done
+    const int slot = y % 3;
+    const uint16_t* up = score_rows + ((y + 2) % 3) * width;
+    const uint16_t* mid = score_rows + slot * width;
+    const uint16_t* down = score_rows + ((y + 1) % 3) * width;
+    const int16_t* xs = candidates + slot * row_cap;
+    for (int i = 0; i < count[slot]; ++i) {
+      const int x = xs[i];
+      const uint16_t s = mid[x];
+      // Strict against neighbours earlier in raster order, non-strict against later ones:
+      // exactly one corner of a tied pair survives.
+      if (s > up[x - 1] && s > up[x] && s > up[x + 1] && s > mid[x - 1] && s >= mid[x + 1] &&
+          s >= down[x - 1] && s >= down[x] && s >= down[x + 1]) {
+        if (num_corners < capacity) {
+          corners[num_corners++] = {static_cast<int16_t>(x), static_cast<int16_t>(y), s};
+        }
+      }
+    }
+  };
+  auto clear_row = [&](int y) {
+    const int slot = y % 3;
+    uint16_t* row = score_rows + slot * width;
+    const int16_t* xs = candidates + slot * row_cap;
+    for (int i = 0; i < count[slot]; ++i) row[xs[i]] = 0;
+    count[slot] = 0;
+  };
+
+  for (int y = roi.y; y < y_end; ++y) {
+    clear_row(y);  // the slot last held row y − 3
+    const int slot = y % 3;
+    uint16_t* score_row = score_rows + slot * width;
+    int16_t* xs = candidates + slot * row_cap;
+    const uint8_t* row = image.data + static_cast<ptrdiff_t>(y) * stride;
+    int done_until = x_begin;
+    for (int x0 = x_begin; done_until < x_end; x0 += kLanes) {
+      const int x = std::max(3, std::min(x0, x_last));
+      const uint8_t* p = row + x;
+      const v_uint8 c = cv::vx_load(p);
+      const v_uint8 hi = c + t;  // saturating
+      const v_uint8 lo = c - t;
+      const int lane_from = done_until - x;
+      done_until = x + kLanes;
+      // A 9-arc holds two neighbouring compass pixels (of 0, 4, 8, 12): one of 0, 8 and one of
+      // 4, 12. Rejects most vectors of flat areas with 4 loads.
+      {
+        const v_uint8 p0 = cv::vx_load(p + offsets[0]), p4 = cv::vx_load(p + offsets[4]);
+        const v_uint8 p8 = cv::vx_load(p + offsets[8]), p12 = cv::vx_load(p + offsets[12]);
+        const v_uint8 bright = cv::v_min(cv::v_max(p0, p8), cv::v_max(p4, p12)) - hi;
+        const v_uint8 dark = lo - cv::v_max(cv::v_min(p0, p8), cv::v_min(p4, p12));
+        if (cv::v_check_all((bright | dark) == zero)) continue;
+      }
+      v_uint8 q[16];
+      for (int k = 0; k < 16; ++k) q[k] = cv::vx_load(p + offsets[k]);
+      // min2/max2 over pixels k, k+1; then 4 (k..k+3); then 8 (k..k+7); the arc adds k+8.
+      v_uint8 mn2[16], mx2[16];
+      for (int k = 0; k < 16; ++k) {
+        mn2[k] = cv::v_min(q[k], q[(k + 1) & 15]);
+        mx2[k] = cv::v_max(q[k], q[(k + 1) & 15]);
+      }
+      v_uint8 mn4[16], mx4[16];
+      for (int k = 0; k < 16; ++k) {
+        mn4[k] = cv::v_min(mn2[k], mn2[(k + 2) & 15]);
+        mx4[k] = cv::v_max(mx2[k], mx2[(k + 2) & 15]);
+      }
+      v_uint8 arc_min = zero, arc_max = cv::vx_setall_u8(255);
+      for (int k = 0; k < 16; ++k) {
+        const v_uint8 q8 = q[(k + 8) & 15];
+        arc_min = cv::v_max(arc_min, cv::v_min(cv::v_min(mn4[k], mn4[(k + 4) & 15]), q8));
+        arc_max = cv::v_min(arc_max, cv::v_max(cv::v_max(mx4[k], mx4[(k + 4) & 15]), q8));
+      }
+      const v_uint8 score = cv::v_max(arc_min - c, c - arc_max);  // saturating
+      uint32_t bits = static_cast<uint32_t>(cv::v_signmask(score > t));
+      bits &= ~0u << lane_from;
+      if (x + kLanes > x_end) bits &= (1u << (x_end - x)) - 1;
+      if (bits == 0) continue;
+      alignas(32) uint8_t scores[kLanes];
+      cv::v_store_aligned(scores, score);
+      while (bits != 0) {
+        const int lane = std::countr_zero(bits);
+        bits &= bits - 1;
+        if (count[slot] >= row_cap) break;
+        score_row[x + lane] = scores[lane];
+        xs[count[slot]++] = static_cast<int16_t>(x + lane);
+      }
+    }
+    if (y > roi.y) retire_row(y - 1);
+  }
+  // The last row: its lower neighbour row is outside the roi (and zero once cleared).
+  const int last = y_end - 1;
+  clear_row(last + 1);
+  retire_row(last);
+  clear_row(last);
+  clear_row(last - 1);
+  return num_corners;
+}
+
