@@ -4,6 +4,9 @@ fathom_module(NAME fathom_drivers_virtual_render
   SOURCES texture.cc camera_path.cc scene.cc rig_model.cc renderer.cc euroc_writer.cc
   DEPS fathom_slam_base fathom_slam_camera opencv_core opencv_imgproc opencv_imgcodecs
   PRIVATE_DEPS yaml-cpp)
+# The renderer reads neither errno nor FP exception flags: without both GCC keeps its pixel
+# loops scalar (square roots, and FP arithmetic under a select). Results do not change.
+set_source_files_properties(renderer.cc PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
 
 fathom_test(NAME camera_path_test SOURCES camera_path_test.cc DEPS fathom_drivers_virtual_render)
 fathom_test(NAME render_geometry_test SOURCES render_geometry_test.cc

@@ -384,7 +384,47 @@ float IntersectTile(const float* __restrict bx, const float* __restrict by,
   return result;
 }
 
+// e^x for x ≤ 0 (haze transmission), to 1e-6 relative, in a form the compiler vectorises:
+// 2^(x·log2 e) split into an integer power (exponent bits) and a polynomial of the fraction.
+inline float ExpNegative(float x) {
+  const float y = std::max(x * 1.44269504f, -126.0f);
+  const int yi = FloorToInt(y);
+  const float f = (y - static_cast<float>(yi)) * 0.69314718f;  // in [0, ln 2)
+  const float p =
+      1.0f +
+      f * (1.0f + f * (0.5f + f * (1.0f / 6 +
+                                   f * (1.0f / 24 +
+                                        f * (1.0f / 120 + f * (1.0f / 720 + f * (1.0f / 5040)))))));
+  const int32_t bits = (yi + 127) << 23;
+  float scale;
+  std::memcpy(&scale, &bits, sizeof scale);
+  return p * scale;
+}
+
 }  // namespace
+
+void CameraRenderer::SurfaceCoordinates(const float* __restrict bx, const float* __restrict by,
+                                        const float* __restrict bz, const FramePiece& fp,
+                                        int32_t id, float texels_per_radian,
+                                        const float* __restrict best_t,
+                                        const int32_t* __restrict best_id, float* __restrict s,
+                                        float* __restrict t, float* __restrict footprint) {
+  const float nx = fp.n[0], ny = fp.n[1], nz = fp.n[2];
+  const float sx = fp.ts[0], sy = fp.ts[1], sz = fp.ts[2], s0 = fp.s0;
+  const float tx = fp.tt[0], ty = fp.tt[1], tz = fp.tt[2], t0 = fp.t0;
+  for (int i = 0; i < kTilePixels; ++i) {
+    const float distance = best_t[i];
+    const float si = distance * (sx * bx[i] + sy * by[i] + sz * bz[i]) + s0;
+    const float ti = distance * (tx * bx[i] + ty * by[i] + tz * bz[i]) + t0;
+    const float cosine = std::fabs(nx * bx[i] + ny * by[i] + nz * bz[i]);
+    const float fi = distance * texels_per_radian / std::sqrt(cosine);
+    const bool mine = best_id[i] == id;
+    const float old_s = s[i], old_t = t[i], old_footprint = footprint[i];
+    s[i] = mine ? si : old_s;
+    t[i] = mine ? ti : old_t;
+    footprint[i] = mine ? fi : old_footprint;
+  }
+}
 
 template <int kChannels>
 void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
@@ -408,6 +448,12 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
   }
   alignas(64) float best_t[kTilePixels];
   alignas(64) int32_t best_id[kTilePixels];
+  alignas(64) float tex_s[kTilePixels];
+  alignas(64) float tex_t[kTilePixels];
+  alignas(64) float footprint[kTilePixels];
+  alignas(64) float transmission[kTilePixels];
+  constexpr int kMaxUsed = 64;
+  uint32_t used[kMaxUsed];
   for (const Tile& coarse : coarse_) {
     coarse_candidates_.clear();
     for (uint32_t i : visible_) {
@@ -426,18 +472,44 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
         const float* by = bx + kTilePixels;
         const float* bz = by + kTilePixels;
         for (int i = 0; i < kTilePixels; ++i) {
-          best_t[i] = std::isfinite(bz[i]) ? inf : 0.0f;
+          best_t[i] = bz[i] == bz[i] ? inf : 0.0f;  // NaN: the pixel has no bearing
           best_id[i] = -1;
         }
         float farthest = inf;
+        int n_used = 0;
         for (uint32_t c : coarse_candidates_) {
           const FramePiece& fp = frame_pieces_[c];
           if (fp.near >= farthest) break;
           if (Culled(tile.frustum, fp)) continue;
+          if (n_used < kMaxUsed) {
+            used[n_used++] = c;
+          } else {  // more pieces than the list holds: list the winners at the end
+            n_used = kMaxUsed + 1;
+          }
           farthest = IntersectTile(bx, by, bz, fp.n, fp.d, fp.ua, fp.a0, fp.va, fp.b0, fp.sum_max,
                                    static_cast<int32_t>(c), best_t, best_id);
         }
-        // Shading.
+        if (n_used > kMaxUsed) {  // rare: list the pieces that won a pixel
+          n_used = 0;
+          for (int i = 0; i < kTilePixels && n_used < kMaxUsed; ++i) {
+            const uint32_t id = static_cast<uint32_t>(best_id[i]);
+            if (best_id[i] >= 0 && std::find(used, used + n_used, id) == used + n_used) {
+              used[n_used++] = id;
+            }
+          }
+        }
+        // Shading: surface coordinates a piece at a time (vectorised), then the texel fetch.
+        for (int u = 0; u < n_used; ++u) {
+          const FramePiece& fp = frame_pieces_[used[u]];
+          SurfaceCoordinates(bx, by, bz, fp, static_cast<int32_t>(used[u]),
+                             pixel_angle_rad_ * fp.inv_texel, best_t, best_id, tex_s, tex_t,
+                             footprint);
+        }
+        if (haze_beta > 0.0f) {
+          for (int i = 0; i < kTilePixels; ++i) {
+            transmission[i] = ExpNegative(-haze_beta * best_t[i]);
+          }
+        }
         for (int y = tile.y0; y < tile.y1; ++y) {
           for (int x = tile.x0; x < tile.x1; ++x) {
             const int i = (y - tile.y0) * kTile + (x - tile.x0);
@@ -450,31 +522,25 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
                 value[k] = best_t[i] > 0.0f ? background[k] : 0.0f;
             } else {
               const FramePiece* best = &frame_pieces_[best_id[i]];
-              const float t = best_t[i];
-              const float p[3] = {t * bx[i], t * by[i], t * bz[i]};
-              const float s = Dot(best->ts, p) + best->s0;
-              const float tc = Dot(best->tt, p) + best->t0;
-              const float b[3] = {bx[i], by[i], bz[i]};
-              // Pixel footprint on the surface in texels (geometric mean of the foreshortened
-              // and the unforeshortened axis) picks the mip level: round(log2(footprint)).
-              const float footprint =
-                  t * pixel_angle_rad_ * best->inv_texel / std::sqrt(std::fabs(Dot(best->n, b)));
+              // The pixel's footprint on the surface in texels (geometric mean of the
+              // foreshortened and the unforeshortened axis) picks the mip level:
+              // round(log2(footprint)).
               int level = 0;
-              if (footprint > 1.41421356f) {
-                level = std::min(FloorLog2(footprint * 1.41421356f), best->texture->levels() - 1);
+              if (footprint[i] > 1.41421356f) {
+                level =
+                    std::min(FloorLog2(footprint[i] * 1.41421356f), best->texture->levels() - 1);
               }
               if (kChannels == 1) {
-                value[0] =
-                    SampleBilinearLuma(*best->texture, level, s, tc) * best->tint_luma * weight;
+                value[0] = SampleBilinearLuma(*best->texture, level, tex_s[i], tex_t[i]) *
+                           best->tint_luma * weight;
               } else {
                 float texel[3];
-                SampleBilinear(*best->texture, level, s, tc, texel);
+                SampleBilinear(*best->texture, level, tex_s[i], tex_t[i], texel);
                 for (int k = 0; k < kChannels; ++k) value[k] = texel[k] * best->tint[k] * weight;
               }
               if (haze_beta > 0.0f) {
-                const float transmission = std::exp(-haze_beta * t);
                 for (int k = 0; k < kChannels; ++k) {
-                  value[k] = value[k] * transmission + haze[k] * (1.0f - transmission);
+                  value[k] = value[k] * transmission[i] + haze[k] * (1.0f - transmission[i]);
                 }
               }
             }

@@ -103,6 +103,12 @@ class CameraRenderer {
   void PreparePieces(const Rigid3d& world_from_cam);
   // True when no ray of `frustum` can hit piece `fp` (all its corners are outside one plane).
   static bool Culled(const Frustum& frustum, const FramePiece& fp);
+  // Texture coordinates and footprint (texels a pixel) of the pixels of a tile whose nearest
+  // hit is piece `id`; the other pixels keep their values.
+  static void SurfaceCoordinates(const float* bx, const float* by, const float* bz,
+                                 const FramePiece& fp, int32_t id, float texels_per_radian,
+                                 const float* best_t, const int32_t* best_id, float* s, float* t,
+                                 float* footprint);
 
   std::shared_ptr<const Scene> scene_;
   CameraModel camera_;
