@@ -79,6 +79,75 @@ std::array<int, kPatchRadius + 1> MakeDiscHalfWidths() {
 
 using fast::Corner;
 
+// The BRIEF tests read a patch of (2·kPatternRadius + 1)² pixels around the keypoint,
+// smoothed by a separable binomial-like kernel (OpenCV's fixed-point Gaussian weights for
+// 3, 5 and 7 taps), rows kPatchStride bytes apart.
+constexpr int kPatchSide = 2 * kPatternRadius + 1;
+constexpr int kPatchStride = 32;
+
+struct SmoothingKernel {
+  int radius;      // taps = 2·radius + 1
+  int weights[7];  // sum 2^shift
+  int shift;
+};
+
+const SmoothingKernel& KernelFor(int blur_kernel) {
+  static const SmoothingKernel kNone{0, {1}, 0};
+  static const SmoothingKernel k3{1, {1, 2, 1}, 2};
+  static const SmoothingKernel k5{2, {1, 4, 6, 4, 1}, 4};
+  static const SmoothingKernel k7{3, {2, 7, 14, 18, 14, 7, 2}, 6};
+  if (blur_kernel >= 7) return k7;
+  if (blur_kernel >= 5) return k5;
+  if (blur_kernel >= 3) return k3;
+  return kNone;
+}
+
+// Smooths the kPatchSide² patch centred on `center` (rows `stride` apart; the kernel's radius
+// more around it must be inside the image, and 8 bytes to the right of it inside the buffer)
+// into `out` (kPatchSide rows of kPatchStride; columns past kPatchSide are don't-care).
+// Horizontal pass rounded to 8 bits, then vertical: 16-bit arithmetic on whole 32-pixel rows
+// with a fixed radius, which the compiler vectorises fully.
+template <int kRadius>
+void SmoothPatchFixed(const uint8_t* center, int stride, const SmoothingKernel& kernel,
+                      uint8_t* out) {
+  constexpr int kRows = kPatchSide + 2 * kRadius;
+  const uint16_t round = static_cast<uint16_t>((1 << kernel.shift) >> 1);
+  const int shift = kernel.shift;
+  uint16_t w[2 * kRadius + 1];
+  for (int k = 0; k <= 2 * kRadius; ++k) w[k] = static_cast<uint16_t>(kernel.weights[k]);
+  uint16_t rows[kRows][kPatchStride];
+  for (int y = 0; y < kRows; ++y) {
+    const uint8_t* src =
+        center + (y - kPatternRadius - kRadius) * stride - kPatternRadius - kRadius;
+    uint16_t acc[kPatchStride] = {};
+    for (int k = 0; k <= 2 * kRadius; ++k) {
+      for (int x = 0; x < kPatchStride; ++x) acc[x] += w[k] * src[x + k];
+    }
+    for (int x = 0; x < kPatchStride; ++x) rows[y][x] = (acc[x] + round) >> shift;
+  }
+  for (int y = 0; y < kPatchSide; ++y) {
+    uint16_t acc[kPatchStride] = {};
+    for (int k = 0; k <= 2 * kRadius; ++k) {
+      for (int x = 0; x < kPatchStride; ++x) acc[x] += w[k] * rows[y + k][x];
+    }
+    uint8_t* dst = out + y * kPatchStride;
+    for (int x = 0; x < kPatchStride; ++x) dst[x] = static_cast<uint8_t>((acc[x] + round) >> shift);
+  }
+}
+
+void SmoothPatch(const uint8_t* center, int stride, const SmoothingKernel& kernel, uint8_t* out) {
+  switch (kernel.radius) {
+    case 3:
+      return SmoothPatchFixed<3>(center, stride, kernel, out);
+    case 2:
+      return SmoothPatchFixed<2>(center, stride, kernel, out);
+    case 1:
+      return SmoothPatchFixed<1>(center, stride, kernel, out);
+    default:
+      return SmoothPatchFixed<0>(center, stride, kernel, out);
+  }
+}
+
 // Orders corners by score, then raster position, so selections never depend on sort stability.
 bool StrongerCorner(const Corner& a, const Corner& b) {
   if (a.score != b.score) return a.score > b.score;
@@ -111,8 +180,9 @@ void ImagePyramid::Build(const cv::Mat& image, int num_levels, float scale_facto
   }
   // All levels stacked in one buffer with a common stride (a BRIEF offset table then serves
   // every level); allocated only when the image size changes.
-  if (buffer_.rows != total_rows || buffer_.cols != sizes[0].width) {
-    buffer_.create(total_rows, sizes[0].width, CV_8UC1);
+  // One spare row: patch filters may read a few bytes past a row's end.
+  if (buffer_.rows != total_rows + 1 || buffer_.cols != sizes[0].width) {
+    buffer_.create(total_rows + 1, sizes[0].width, CV_8UC1);
   }
   levels_.resize(num_levels);
   scales_.resize(num_levels);
@@ -137,9 +207,6 @@ struct OrbExtractor::Scratch {
   std::vector<int16_t> row_candidates;  // 3 rows of candidate x, kRowCap each
   int row_cap = 0;
   int row_count[3] = {0, 0, 0};
-  cv::Mat blurred;  // the pyramid buffer, smoothed level by level
-  std::vector<cv::Mat> blurred_levels;
-  std::vector<uint8_t> level_used;
   int offsets_stride = -1;
   std::vector<int32_t> offsets;  // [bin][512] rotated test point offsets for `offsets_stride`
 };
@@ -301,35 +368,9 @@ void OrbExtractor::Describe(const ImagePyramid& pyramid, std::vector<Keypoint>* 
   descriptors->resize(keypoints->size());
   if (levels == 0 || keypoints->empty()) return;
 
-  // Smoothed copies of the levels in one buffer with the pyramid's stride.
-  const cv::Mat& level0 = pyramid.level(0);
-  int total_rows = 0;
-  for (int l = 0; l < levels; ++l) total_rows += pyramid.level(l).rows;
-  if (s.blurred.rows != total_rows || s.blurred.cols != level0.cols) {
-    s.blurred.create(total_rows, level0.cols, CV_8UC1);
-  }
-  s.blurred_levels.resize(levels);
-  s.level_used.assign(levels, 0);
-  for (const Keypoint& kp : *keypoints) s.level_used[kp.level] = 1;
-  int row = 0;
-  for (int l = 0; l < levels; ++l) {
-    const cv::Mat& src = pyramid.level(l);
-    s.blurred_levels[l] = s.blurred(cv::Rect(0, row, src.cols, src.rows));
-    row += src.rows;
-    if (s.level_used[l] == 0) continue;
-    if (options_.blur_kernel >= 3) {
-      cv::GaussianBlur(src, s.blurred_levels[l],
-                       cv::Size(options_.blur_kernel, options_.blur_kernel), 0.0, 0.0,
-                       cv::BORDER_REFLECT_101 | cv::BORDER_ISOLATED);
-    } else {
-      src.copyTo(s.blurred_levels[l]);
-    }
-  }
-
-  // Rotated test offsets for this stride, per angle bin.
-  const int stride = static_cast<int>(s.blurred.step[0]);
+  // Rotated test offsets in the smoothed patch (stride kPatchStride), per angle bin.
   const auto& pattern = Pattern();
-  if (s.offsets_stride != stride) {
+  if (s.offsets_stride != kPatchStride) {
     s.offsets.resize(static_cast<size_t>(kAngleBins) * 512);
     for (int bin = 0; bin < kAngleBins; ++bin) {
       const double a = 2.0 * std::numbers::pi * bin / kAngleBins;
@@ -340,17 +381,19 @@ void OrbExtractor::Describe(const ImagePyramid& pyramid, std::vector<Keypoint>* 
         const auto rotate = [&](int px, int py) {
           const int rx = static_cast<int>(std::lround(ca * px - sa * py));
           const int ry = static_cast<int>(std::lround(sa * px + ca * py));
-          return ry * stride + rx;
+          assert(std::abs(rx) <= kPatternRadius && std::abs(ry) <= kPatternRadius);
+          return ry * kPatchStride + rx;
         };
         o[2 * i] = rotate(t.ax, t.ay);
         o[2 * i + 1] = rotate(t.bx, t.by);
       }
     }
-    s.offsets_stride = stride;
+    s.offsets_stride = kPatchStride;
   }
+  const SmoothingKernel& kernel = KernelFor(options_.blur_kernel);
 
   static const std::array<int, kPatchRadius + 1> umax = MakeDiscHalfWidths();
-  const int level_stride = static_cast<int>(level0.step[0]);
+  const int level_stride = static_cast<int>(pyramid.level(0).step[0]);
   for (size_t k = 0; k < keypoints->size(); ++k) {
     Keypoint& kp = (*keypoints)[k];
     const float scale = pyramid.scale(kp.level);
@@ -376,11 +419,14 @@ void OrbExtractor::Describe(const ImagePyramid& pyramid, std::vector<Keypoint>* 
     if (angle < 0.0f) angle += 2.0f * std::numbers::pi_v<float>;
     kp.angle_rad = angle;
 
-    // Steered BRIEF on the smoothed level.
+    // Steered BRIEF on the keypoint's patch, smoothed here: 1500 patches of 27×27 are far fewer
+    // pixels than the pyramid, and the smoothing is the same wherever the patch lies.
     int bin = static_cast<int>(std::lround(angle * (kAngleBins / (2.0 * std::numbers::pi))));
     if (bin >= kAngleBins) bin -= kAngleBins;
     const int32_t* o = &s.offsets[static_cast<size_t>(bin) * 512];
-    const uint8_t* b = s.blurred_levels[kp.level].ptr<uint8_t>(ly) + lx;
+    uint8_t patch[kPatchSide * kPatchStride];
+    SmoothPatch(center, level_stride, kernel, patch);
+    const uint8_t* b = patch + kPatternRadius * kPatchStride + kPatternRadius;
     OrbDescriptor& d = (*descriptors)[k];
     for (int j = 0; j < 32; ++j) {
       const int32_t* oj = o + j * 16;
