@@ -1,5 +1,7 @@
 #include "slam/feature/stereo_matcher.h"
 
+#include <opencv2/core/hal/intrin.hpp>
+
 #include <algorithm>
 #include <climits>
 #include <cmath>
@@ -16,12 +18,45 @@ struct Window {
 
 Window Square(int w) { return {-w, w, -w, w}; }
 
+// Windows up to 16 pixels wide are done 16 bytes a row with universal intrinsics (SSE2/NEON;
+// the bytes past the window are loaded and masked off: callers keep 16 bytes from the window's
+// left edge inside the image buffer, which the pyramid's spare row guarantees); wider ones in
+// scalar code.
+struct LaneMask {
+  cv::v_uint16x8 lo, hi;
+};
+
+LaneMask MaskFor(int width) {
+  alignas(16) uint16_t m[16];
+  for (int i = 0; i < 16; ++i) m[i] = i < width ? 0xFFFF : 0;
+  return {cv::v_load_aligned(m), cv::v_load_aligned(m + 8)};
+}
+
 // Sum of absolute differences between two windows after removing each window's mean, so that
 // a small brightness difference between the cameras does not bias the fit.
 int PatchSad(const uint8_t* a, const uint8_t* b, int stride, const Window& win, int mean_a,
              int mean_b) {
-  int sad = 0;
   const int offset = mean_b - mean_a;
+  const int width = win.x1 - win.x0 + 1;
+  if (width <= 16) {
+    const LaneMask mask = MaskFor(width);
+    const cv::v_int16x8 off = cv::v_setall_s16(static_cast<int16_t>(offset));
+    cv::v_uint16x8 acc_lo = cv::v_setzero_u16(), acc_hi = acc_lo;
+    for (int dy = win.y0; dy <= win.y1; ++dy) {
+      cv::v_uint16x8 a_lo, a_hi, b_lo, b_hi;
+      cv::v_expand(cv::v_load(a + dy * stride + win.x0), a_lo, a_hi);
+      cv::v_expand(cv::v_load(b + dy * stride + win.x0), b_lo, b_hi);
+      const cv::v_int16x8 d_lo =
+          cv::v_reinterpret_as_s16(a_lo) - cv::v_reinterpret_as_s16(b_lo) + off;
+      const cv::v_int16x8 d_hi =
+          cv::v_reinterpret_as_s16(a_hi) - cv::v_reinterpret_as_s16(b_hi) + off;
+      acc_lo += cv::v_abs(d_lo) & mask.lo;
+      acc_hi += cv::v_abs(d_hi) & mask.hi;
+    }
+    return static_cast<int>(cv::v_reduce_sum(cv::v_expand_low(acc_lo) + cv::v_expand_high(acc_lo) +
+                                             cv::v_expand_low(acc_hi) + cv::v_expand_high(acc_hi)));
+  }
+  int sad = 0;
   for (int dy = win.y0; dy <= win.y1; ++dy) {
     const uint8_t* ra = a + dy * stride;
     const uint8_t* rb = b + dy * stride;
@@ -31,6 +66,19 @@ int PatchSad(const uint8_t* a, const uint8_t* b, int stride, const Window& win, 
 }
 
 int PatchSum(const uint8_t* a, int stride, const Window& win) {
+  const int width = win.x1 - win.x0 + 1;
+  if (width <= 16) {
+    const LaneMask mask = MaskFor(width);
+    cv::v_uint16x8 acc_lo = cv::v_setzero_u16(), acc_hi = acc_lo;
+    for (int dy = win.y0; dy <= win.y1; ++dy) {
+      cv::v_uint16x8 lo, hi;
+      cv::v_expand(cv::v_load(a + dy * stride + win.x0), lo, hi);
+      acc_lo += lo & mask.lo;
+      acc_hi += hi & mask.hi;
+    }
+    return static_cast<int>(cv::v_reduce_sum(cv::v_expand_low(acc_lo) + cv::v_expand_high(acc_lo) +
+                                             cv::v_expand_low(acc_hi) + cv::v_expand_high(acc_hi)));
+  }
   int sum = 0;
   for (int dy = win.y0; dy <= win.y1; ++dy) {
     const uint8_t* ra = a + dy * stride;
