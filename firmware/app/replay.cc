@@ -10,6 +10,7 @@
 
 #include <opencv2/imgproc.hpp>
 #include <sys/resource.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
@@ -46,6 +47,15 @@ double PeakRssMb() {
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
   return usage.ru_maxrss / 1024.0;  // Linux reports kilobytes
+}
+
+// Resident memory now (not the peak), from /proc/self/statm; 0 when unreadable.
+double CurrentRssMb() {
+  std::ifstream statm("/proc/self/statm");
+  long pages_total = 0, pages_resident = 0;
+  if (!(statm >> pages_total >> pages_resident)) return 0.0;
+  return static_cast<double>(pages_resident) * static_cast<double>(sysconf(_SC_PAGESIZE)) /
+         (1024.0 * 1024.0);
 }
 
 // One pair in flight between the loader and the tracker.
@@ -188,7 +198,11 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
   StereoSlam& slam = pipeline->slam();
 
   TrajectorySink trajectory;
-  std::vector<ReplaySink*> sinks = {&trajectory};
+  std::vector<ReplaySink*> sinks;
+  if (std::none_of(extra_sinks.begin(), extra_sinks.end(),
+                   [](const ReplaySink* sink) { return sink->WritesTrajectoryTum(); })) {
+    sinks.push_back(&trajectory);
+  }
   sinks.insert(sinks.end(), extra_sinks.begin(), extra_sinks.end());
   ReplayContext context;
   context.out_dir = options.out_dir;
@@ -196,12 +210,24 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
   context.rectifier = &rectifier;
   context.width = reader.width();
   context.height = reader.height();
+  context.pipeline = pipeline.get();
+  context.config = &config;
   for (ReplaySink* sink : sinks) {
     if (!sink->Begin(context, error)) return false;
   }
 
-  const size_t total =
+  // One lap of the dataset; looping repeats it with timestamps shifted by whole laps.
+  const size_t lap_frames =
       options.max_frames > 0 ? std::min<size_t>(reader.size(), options.max_frames) : reader.size();
+  const size_t total = options.loop_to_frames > 0 && lap_frames > 0
+                           ? static_cast<size_t>(options.loop_to_frames)
+                           : lap_frames;
+  int64_t lap_ns = 0;
+  if (lap_frames > 1) {
+    const int64_t first = reader.frames()[0].time_ns;
+    const int64_t last = reader.frames()[lap_frames - 1].time_ns;
+    lap_ns = last - first + (last - first) / static_cast<int64_t>(lap_frames - 1);
+  }
   SlotRing ring(4);
   const auto start = Clock::now();
   const int64_t t0_ns = reader.frames().empty() ? 0 : reader.frames()[0].time_ns;
@@ -212,13 +238,14 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
       size_t s;
       if (!ring.TakeFree(&s)) return;
       Slot& slot = ring[s];
+      const size_t frame = i % lap_frames;
       slot.index = static_cast<int64_t>(i);
-      slot.t_ns = reader.frames()[i].time_ns;
+      slot.t_ns = reader.frames()[frame].time_ns + static_cast<int64_t>(i / lap_frames) * lap_ns;
       if (options.realtime) {
         std::this_thread::sleep_until(start + std::chrono::nanoseconds(slot.t_ns - t0_ns));
       }
       const auto a = Clock::now();
-      slot.ok = reader.Read(i, &slot.raw[0], &slot.raw[1], &scratch, &read_error);
+      slot.ok = reader.Read(frame, &slot.raw[0], &slot.raw[1], &scratch, &read_error);
       const auto b = Clock::now();
       if (slot.ok) {
         for (int c = 0; c < 2; ++c) {
@@ -230,7 +257,7 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
           rectifier.Rectify(c, *gray, &slot.rectified[c], RectifiedResolution::kTracking);
         }
       } else {
-        std::cerr << "fathom replay: skipping pair " << i << ": " << read_error << "\n";
+        std::cerr << "fathom replay: skipping pair " << frame << ": " << read_error << "\n";
       }
       slot.decode_ms = static_cast<float>(Ms(a, b));
       slot.rectify_ms = static_cast<float>(Ms(b, Clock::now()));
@@ -242,10 +269,23 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
   std::vector<float> decode_ms, rectify_ms, features_ms, track_ms, frame_ms;
   for (auto* v : {&decode_ms, &rectify_ms, &features_ms, &track_ms, &frame_ms}) v->reserve(total);
   auto last_progress = Clock::now();
+  auto sample_memory = [&] {
+    MemorySample m;
+    m.frame = stats->frames_in;
+    m.rss_mb = CurrentRssMb();
+    std::lock_guard lock(slam.map().mutex());
+    m.keyframes = static_cast<int64_t>(slam.map().NumKeyframes());
+    m.map_points = static_cast<int64_t>(slam.map().NumPoints());
+    stats->memory.push_back(m);
+  };
   size_t s;
   while (ring.TakeReady(&s)) {
     Slot& slot = ring[s];
     ++stats->frames_in;
+    if (options.memory_sample_interval > 0 &&
+        stats->frames_in % options.memory_sample_interval == 0) {
+      sample_memory();
+    }
     if (!slot.ok) {
       ring.PutFree(s);
       continue;
@@ -261,6 +301,8 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
     frame.world_from_cam0 = pipeline->WorldFromCam0(report);
     frame.left = &slot.rectified[0];
     frame.right = &slot.rectified[1];
+    frame.raw_left = &slot.raw[0];
+    frame.raw_right = &slot.raw[1];
     for (ReplaySink* sink : sinks) sink->OnFrame(frame);
     decode_ms.push_back(slot.decode_ms);
     rectify_ms.push_back(slot.rectify_ms);
@@ -271,14 +313,16 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
     if (!options.quiet && Ms(last_progress, Clock::now()) > 1000.0) {
       last_progress = Clock::now();
       const double seconds = Ms(start, last_progress) / 1000.0;
-      std::fprintf(stderr, "fathom replay: %lld/%zu pairs, %.1f pairs/s, %s, lost %lld times\n",
+      std::fprintf(stderr,
+                   "fathom replay: %lld/%zu pairs, %.1f pairs/s, %s, lost %lld times, %.0f MB\n",
                    static_cast<long long>(stats->frames_in), total, stats->frames_in / seconds,
                    TrackingStateName(report.state),
-                   static_cast<long long>(slam.tracker().stats().times_lost));
+                   static_cast<long long>(slam.tracker().stats().times_lost), CurrentRssMb());
     }
   }
   loader.join();
   slam.Finish();
+  sample_memory();
   stats->wall_s = Ms(start, Clock::now()) / 1000.0;
 
   const TrackerStats& ts = slam.tracker().stats();
@@ -351,7 +395,15 @@ std::string ReplayStatsJson(const ReplayStats& s, const ReplayOptions& options) 
   timing("frame_total", s.frame_total);
   timing("mapping_per_keyframe", s.mapping_keyframe);
   timing("local_ba", s.local_ba, true);
-  o << "  }\n}";
+  o << "  },\n  \"loop_to_frames\": " << options.loop_to_frames << ",\n";
+  // [pairs so far, resident MB, keyframes, map points], every memory_sample_interval pairs.
+  o << "  \"memory\": [";
+  for (size_t i = 0; i < s.memory.size(); ++i) {
+    const MemorySample& m = s.memory[i];
+    o << (i == 0 ? "\n    [" : ",\n    [") << m.frame << ", " << m.rss_mb << ", " << m.keyframes
+      << ", " << m.map_points << "]";
+  }
+  o << (s.memory.empty() ? "]\n}" : "\n  ]\n}");
   return o.str();
 }
 

@@ -14,6 +14,9 @@
 
 namespace fathom {
 
+class TrackingPipeline;
+struct FathomConfig;
+
 struct ReplayOptions {
   std::string dataset;      // EuRoC/ASL or KITTI odometry folder
   std::string out_dir;      // trajectory.tum and stats.json go here
@@ -21,6 +24,11 @@ struct ReplayOptions {
   std::string config_path;  // fathom.yaml (tracking settings); "" = defaults
   bool realtime = false;    // pace pairs at the recorded rate
   int max_frames = 0;       // 0 = all
+  // > 0: replay the dataset over and over until this many pairs (a rendered closed path
+  // looped for the memory benchmark); each lap's timestamps are shifted by the lap's duration
+  // (last − first + one frame interval), so they stay increasing.
+  int64_t loop_to_frames = 0;
+  int memory_sample_interval = 500;  // pairs between two points of stats.json's memory curve
   bool quiet = false;       // no progress line
 };
 
@@ -31,6 +39,10 @@ struct ReplayContext {
   const StereoRectifier* rectifier = nullptr;
   int width = 0;  // raw image size
   int height = 0;
+  // The pipeline (features, point positions, the SLAM's map) and fathom.yaml's settings, for
+  // sinks that run guidance and the survey writer; valid until RunReplay returns.
+  TrackingPipeline* pipeline = nullptr;
+  const FathomConfig* config = nullptr;
 };
 
 // One processed pair. Images are the rectified tracking images (valid during the call).
@@ -41,6 +53,9 @@ struct ReplayFrame {
   Rigid3d world_from_cam0;  // cam0's own (unrectified) frame; valid when report->Trusted()
   const cv::Mat* left = nullptr;
   const cv::Mat* right = nullptr;
+  // The decoded dataset images at full resolution (BGR when colour, else grey), unrectified.
+  const cv::Mat* raw_left = nullptr;
+  const cv::Mat* raw_right = nullptr;
 };
 
 // A consumer of the replay's results, called on the pipeline's thread in frame order: the
@@ -51,11 +66,22 @@ class ReplaySink {
   virtual bool Begin(const ReplayContext& context, std::string* error) = 0;
   virtual void OnFrame(const ReplayFrame& frame) = 0;
   virtual bool End(std::string* error) = 0;
+  // True when this sink writes OUT/trajectory.tum itself (the survey writer does: every trusted
+  // frame, cam0 in world), so the built-in trajectory writer stays out of its way.
+  virtual bool WritesTrajectoryTum() const { return false; }
 };
 
 struct StageTiming {
   double median_ms = 0.0;
   double p90_ms = 0.0;
+};
+
+// One point of the memory curve: resident memory and map size after `frame` pairs.
+struct MemorySample {
+  int64_t frame = 0;
+  double rss_mb = 0.0;
+  int64_t keyframes = 0;
+  int64_t map_points = 0;
 };
 
 struct ReplayStats {
@@ -68,6 +94,7 @@ struct ReplayStats {
   double wall_s = 0.0;
   double pairs_per_second = 0.0;
   double peak_rss_mb = 0.0;
+  std::vector<MemorySample> memory;  // every memory_sample_interval pairs, and at the end
   int width = 0, height = 0, tracking_width = 0, tracking_height = 0;
   StageTiming decode, rectify, features, track, frame_total, mapping_keyframe, local_ba;
 };
