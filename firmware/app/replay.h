@@ -29,7 +29,7 @@ struct ReplayOptions {
   // (last − first + one frame interval), so they stay increasing.
   int64_t loop_to_frames = 0;
   int memory_sample_interval = 500;  // pairs between two points of stats.json's memory curve
-  bool quiet = false;       // no progress line
+  bool quiet = false;                // no progress line
 };
 
 // What a sink learns before the first frame.
