@@ -1,5 +1,6 @@
 // Benchmarks of the stereo front end (one core): rectification, pyramid, FAST + selection,
-// descriptors, stereo matching, the whole front end per pair, and cv::ORB as the baseline.
+// descriptors, stereo matching, the whole front end per pair (without and with rectification),
+// and cv::ORB as the baseline.
 #include "slam/camera/rectification.h"
 #include "slam/feature/orb.h"
 #include "slam/feature/stereo_front_end.h"
@@ -60,10 +61,11 @@ void SetLabel(benchmark::State& state, int size_index) {
                  std::to_string(kSizes[size_index].height));
 }
 
-void BM_Rectify(benchmark::State& state) {
-  const int s = static_cast<int>(state.range(0));
+// A pinhole-radtan rig with a small rotation between the cameras, so that both images need a
+// real remap.
+bool MakeRectifier(int size_index, StereoRectifier* rectifier, std::string* error) {
   RigCalibration rig;
-  const cv::Size size = kSizes[s];
+  const cv::Size size = kSizes[size_index];
   const double f = size.width * 0.8;
   for (CameraModel& c : rig.cameras) {
     c = CameraModel::Pinhole(size.width, size.height, f, f, size.width / 2.0, size.height / 2.0);
@@ -72,9 +74,14 @@ void BM_Rectify(benchmark::State& state) {
   rig.cam1_from_cam0 =
       Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(0.01, Eigen::Vector3d::UnitY())),
               Eigen::Vector3d(-0.25, 0.002, 0.001));
+  return StereoRectifier::Create(rig, {}, rectifier, error);
+}
+
+void BM_Rectify(benchmark::State& state) {
+  const int s = static_cast<int>(state.range(0));
   StereoRectifier rectifier;
   std::string error;
-  if (!StereoRectifier::Create(rig, {}, &rectifier, &error)) {
+  if (!MakeRectifier(s, &rectifier, &error)) {
     state.SkipWithError(error.c_str());
     return;
   }
@@ -163,6 +170,30 @@ void BM_FrontEndPair(benchmark::State& state) {
   if (parallel) state.SetLabel(std::to_string(kSizes[s].width) + " two threads");
 }
 
+// Rectification of both raw images and the whole front end, one core: what the tracking
+// thread spends per pair before tracking.
+void BM_RectifyAndFrontEndPair(benchmark::State& state) {
+  const int s = static_cast<int>(state.range(0));
+  StereoRectifier rectifier;
+  std::string error;
+  if (!MakeRectifier(s, &rectifier, &error)) {
+    state.SkipWithError(error.c_str());
+    return;
+  }
+  const Pair& p = Images(s);
+  StereoFrontEnd front_end(Options(s), Geometry(s), {}, false);
+  StereoFeatures frame;
+  cv::Mat rect_l, rect_r;
+  for (auto _ : state) {
+    rectifier.Rectify(0, p.left, &rect_l);
+    rectifier.Rectify(1, p.right, &rect_r);
+    front_end.Process(rect_l, rect_r, &frame);
+    benchmark::DoNotOptimize(frame.right_x.data());
+  }
+  state.counters["features"] = frame.left.size();
+  SetLabel(state, s);
+}
+
 // Baseline: OpenCV's ORB at the same feature count on both images of the pair.
 void BM_CvOrbPair(benchmark::State& state) {
   const int s = static_cast<int>(state.range(0));
@@ -190,6 +221,7 @@ BENCHMARK(BM_FrontEndPair)
     ->Args({0, 1})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
+BENCHMARK(BM_RectifyAndFrontEndPair)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_CvOrbPair)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 }  // namespace
