@@ -5,8 +5,13 @@ fathom_module(NAME fathom_drivers_virtual_render
   DEPS fathom_slam_base fathom_slam_camera opencv_core opencv_imgproc opencv_imgcodecs
   PRIVATE_DEPS yaml-cpp)
 # The renderer reads neither errno nor FP exception flags: without both GCC keeps its pixel
-# loops scalar (square roots, and FP arithmetic under a select). Results do not change.
-set_source_files_properties(renderer.cc PROPERTIES COMPILE_OPTIONS "-fno-math-errno;-fno-trapping-math")
+# loops scalar (square roots, and FP arithmetic under a select). Results do not change. GCC's
+# -O2 cost model also refuses loops of unknown length (image rows): use the -O3 one there.
+set(fathom_renderer_flags -fno-math-errno -fno-trapping-math)
+if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
+  list(APPEND fathom_renderer_flags -fvect-cost-model=dynamic)
+endif()
+set_source_files_properties(renderer.cc PROPERTIES COMPILE_OPTIONS "${fathom_renderer_flags}")
 
 fathom_test(NAME camera_path_test SOURCES camera_path_test.cc DEPS fathom_drivers_virtual_render)
 fathom_test(NAME render_geometry_test SOURCES render_geometry_test.cc

@@ -7,7 +7,6 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
-#include <random>
 
 namespace fathom {
 namespace {
@@ -16,19 +15,6 @@ constexpr int kTile = 16;   // pixels per fine tile side
 constexpr int kCoarse = 8;  // fine tiles per coarse tile side
 constexpr float kNearM = 0.01f;
 constexpr float kPi = 3.14159265358979f;
-
-// 65536 standard-normal samples, drawn once; pixels index them through a hash, which is far
-// cheaper than drawing a Gaussian per pixel and still reproducible from the seed.
-const std::vector<float>& NormalTable() {
-  static const std::vector<float> table = [] {
-    std::vector<float> values(65536);
-    std::mt19937 rng(12345);
-    std::normal_distribution<float> normal(0.0f, 1.0f);
-    for (float& v : values) v = normal(rng);
-    return values;
-  }();
-  return table;
-}
 
 inline uint32_t Hash(uint32_t x) {
   x ^= x >> 16;
@@ -401,6 +387,28 @@ inline float ExpNegative(float x) {
   return p * scale;
 }
 
+// One row through the sensor: electrons, noise, full well, gain, 8 bits (a loop the compiler
+// vectorises). The noise is Gaussian to a good approximation: the sum of the four bytes of a
+// hash of the pixel (Irwin–Hall, σ = 147.8), reproducible from the seed, no table, no branch.
+void SensorRow(const float* __restrict value, const float* __restrict cos4, int w,
+               uint32_t first_pixel, uint32_t seed, float electrons_per_radiance, float vignetting,
+               float read_variance, float noise_scale, float full_well, float dn_per_electron,
+               uint8_t* __restrict out) {
+  for (int x = 0; x < w; ++x) {
+    const float vig = cos4[x] == cos4[x] ? 1.0f - vignetting * (1.0f - cos4[x]) : 0.0f;
+    float e = value[x] * electrons_per_radiance * vig;
+    const float sigma = std::sqrt(std::max(e, 0.0f) + read_variance);
+    const uint32_t bits = Hash((first_pixel + 3u * static_cast<uint32_t>(x)) ^ seed);
+    const int sum = static_cast<int>((bits & 0xffu) + ((bits >> 8) & 0xffu) +
+                                     ((bits >> 16) & 0xffu) + (bits >> 24));
+    const float normal = static_cast<float>(sum - 510) * (1.0f / 147.8f);
+    e += noise_scale * sigma * normal;
+    e = std::min(std::max(e, 0.0f), full_well);
+    const float dn = std::min(e * dn_per_electron + 0.5f, 255.0f);
+    out[x] = static_cast<uint8_t>(static_cast<int>(dn));
+  }
+}
+
 }  // namespace
 
 void CameraRenderer::SurfaceCoordinates(const float* __restrict bx, const float* __restrict by,
@@ -728,38 +736,8 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
   }
   const float* motion = motion_[index].data();
   const float max_x = static_cast<float>(w - 1), max_y = static_cast<float>(h - 1);
-  // Radiance of channel c at pixel (x, y) = i: sharp, or the mean of K samples of the sharp
-  // frame along the pixel's motion, centred on it (K as SubframesForBlur: 0.5 px apart).
-  auto radiance_at = [&](int x, int y, size_t i, int c) -> float {
-    if (blur) {
-      const float mx = motion[2 * i], my = motion[2 * i + 1];
-      const float length2 = mx * mx + my * my;
-      if (length2 >= 0.25f) {
-        const int k_samples = std::min(48, 1 + FloorToInt(2.0f * std::sqrt(length2)));
-        const float step = 1.0f / static_cast<float>(k_samples);
-        float sum = 0.0f;
-        for (int k = 0; k < k_samples; ++k) {
-          const float f = (static_cast<float>(k) + 0.5f) * step - 0.5f;
-          const float sx = std::clamp(static_cast<float>(x) + f * mx, 0.0f, max_x);
-          const float sy = std::clamp(static_cast<float>(y) + f * my, 0.0f, max_y);
-          const int x0 = static_cast<int>(sx), y0 = static_cast<int>(sy);
-          const int x1 = std::min(x0 + 1, w - 1), y1 = std::min(y0 + 1, h - 1);
-          const float ax = sx - static_cast<float>(x0), ay = sy - static_cast<float>(y0);
-          const float p00 = sharp[(static_cast<size_t>(y0) * w + x0) * channels + c];
-          const float p01 = sharp[(static_cast<size_t>(y0) * w + x1) * channels + c];
-          const float p10 = sharp[(static_cast<size_t>(y1) * w + x0) * channels + c];
-          const float p11 = sharp[(static_cast<size_t>(y1) * w + x1) * channels + c];
-          const float top = p00 + ax * (p01 - p00), bottom = p10 + ax * (p11 - p10);
-          sum += top + ay * (bottom - top);
-        }
-        return sum * step;
-      }
-    }
-    return sharp[i * channels + c];
-  };
 
   // Sensor: radiance → electrons → noise → full well → gain → 8 bits.
-  const std::vector<float>& normal = NormalTable();
   const uint32_t seed =
       Hash(static_cast<uint32_t>(noise_seed) ^
            Hash(static_cast<uint32_t>(noise_seed >> 32) + 0x9e3779b9u * (index + 1)));
@@ -771,21 +749,15 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
       static_cast<float>(255.0 / sensor_.full_well_e * std::pow(10.0, settings.gain_db / 20.0) *
                          sensor_.gain_mismatch[index]);
   const float vignetting = static_cast<float>(sensor_.vignetting);
-  const bool noise = sensor_.noise;
-  auto to_dn = [&](float value, float vig, uint32_t pixel) -> uint8_t {
-    float e = value * electrons_per_radiance * vig;
-    if (noise) {
-      const float sigma = std::sqrt(std::max(e, 0.0f) + read_variance);
-      e += sigma * normal[Hash(pixel ^ seed) & 0xffffu];
-    }
-    e = std::clamp(e, 0.0f, full_well);
-    const float dn = e * dn_per_electron + 0.5f;
-    return static_cast<uint8_t>(std::min(dn, 255.0f));
-  };
+  const float noise_scale = sensor_.noise ? 1.0f : 0.0f;
   const float* cos4 = renderer.cos4();
   const bool rgb_out =
       settings.format == PixelFormat::kRgb8 || settings.format == PixelFormat::kBgr8;
   const bool bgr = settings.format == PixelFormat::kBgr8;
+  std::vector<float>& values = row_values_[index];
+  values.resize(static_cast<size_t>(w));
+  std::vector<uint8_t>& dns = row_dn_[index];
+  dns.resize(static_cast<size_t>(w));
   for (int y = 0; y < h; ++y) {
     uint8_t* row = out + static_cast<ptrdiff_t>(y) * stride;
     // The colour each photosite of this row sees, for even and odd x (Bayer), else 0.
@@ -809,16 +781,49 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
         }
       }
     }
-    for (int x = 0; x < w; ++x) {
-      const size_t i = static_cast<size_t>(y) * w + x;
-      const float vig = std::isfinite(cos4[i]) ? 1.0f - vignetting * (1.0f - cos4[i]) : 0.0f;
-      const uint32_t pixel = static_cast<uint32_t>(i) * 3u;
-      if (rgb_out) {
-        for (int c = 0; c < 3; ++c) {
-          row[3 * x + (bgr ? 2 - c : c)] = to_dn(radiance_at(x, y, i, c), vig, pixel + c);
+    const size_t row_start = static_cast<size_t>(y) * w;
+    for (int c = 0; c < (rgb_out ? 3 : 1); ++c) {
+      // 1. The radiance each photosite integrates: sharp, or the mean of K samples of the
+      // sharp frame along the pixel's motion, centred on it, at most 1 px apart (bilinear).
+      float* value = values.data();
+      for (int x = 0; x < w; ++x) {
+        const int ch = rgb_out ? c : channel[x & 1];
+        const size_t i = row_start + x;
+        value[x] = sharp[i * channels + ch];
+        if (!blur) continue;
+        const float mx = motion[2 * i], my = motion[2 * i + 1];
+        const float length2 = mx * mx + my * my;
+        if (!(length2 >= 0.25f)) continue;
+        const int k_samples = std::min(48, 1 + FloorToInt(std::sqrt(length2)));
+        const float step = 1.0f / static_cast<float>(k_samples);
+        float sx = static_cast<float>(x) - 0.5f * (1.0f - step) * mx;
+        float sy = static_cast<float>(y) - 0.5f * (1.0f - step) * my;
+        const float dx = step * mx, dy = step * my;
+        float sum = 0.0f;
+        for (int k = 0; k < k_samples; ++k, sx += dx, sy += dy) {
+          const float cx = std::clamp(sx, 0.0f, max_x), cy = std::clamp(sy, 0.0f, max_y);
+          const int x0 = static_cast<int>(cx), y0 = static_cast<int>(cy);
+          const int x1 = std::min(x0 + 1, w - 1);
+          const size_t down = y0 + 1 < h ? static_cast<size_t>(w) * channels : 0;
+          const float ax = cx - static_cast<float>(x0), ay = cy - static_cast<float>(y0);
+          const float* p0 = &sharp[(static_cast<size_t>(y0) * w + x0) * channels + ch];
+          const float* p1 = p0 + (x1 - x0) * channels;
+          const float top = p0[0] + ax * (p1[0] - p0[0]);
+          const float bottom = p0[down] + ax * (p1[down] - p0[down]);
+          sum += top + ay * (bottom - top);
         }
-      } else {  // Mono8: luminance, rendered as such; Bayer: this photosite's colour
-        row[x] = to_dn(radiance_at(x, y, i, channel[x & 1]), vig, pixel);
+        value[x] = sum * step;
+      }
+      // 2. The sensor.
+      SensorRow(value, cos4 + row_start, w, static_cast<uint32_t>(row_start) * 3u + c, seed,
+                electrons_per_radiance, vignetting, read_variance, noise_scale, full_well,
+                dn_per_electron, dns.data());
+      const uint8_t* dn_row = dns.data();
+      if (rgb_out) {
+        const int offset = bgr ? 2 - c : c;
+        for (int x = 0; x < w; ++x) row[3 * x + offset] = dn_row[x];
+      } else {
+        std::memcpy(row, dn_row, static_cast<size_t>(w));
       }
     }
   }

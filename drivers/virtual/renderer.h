@@ -18,9 +18,9 @@
 namespace fathom {
 
 // A linear sensor: electrons = radiance × electrons_per_radiance_us × exposure × vignetting,
-// plus shot noise (Poisson, drawn as Gaussian) and read noise, clipped at the full well; then
-// DN = electrons × gain × 255 / full_well, rounded and clipped to 8 bits. Radiance 1 is a white
-// surface under the scene's ambient light.
+// plus shot noise (Poisson, drawn as a near-Gaussian from a hash of the pixel) and read noise,
+// clipped at the full well; then DN = electrons × gain × 255 / full_well, rounded and clipped to 8
+// bits. Radiance 1 is a white surface under the scene's ambient light.
 struct SensorModel {
   // How the exposure is integrated along the motion. kPixelMotion renders the frame once at the
   // exposure centre and averages each pixel's radiance along that pixel's own motion over the
@@ -169,7 +169,9 @@ class RigRenderer {
   VirtualRigGeometry geometry_;
   std::array<std::unique_ptr<CameraRenderer>, 2> cameras_;
   std::array<std::vector<float>, 2> radiance_;
-  std::array<std::vector<float>, 2> motion_;  // 2 floats a pixel
+  std::array<std::vector<float>, 2> motion_;      // 2 floats a pixel
+  std::array<std::vector<float>, 2> row_values_;  // scratch: one row of radiance
+  std::array<std::vector<uint8_t>, 2> row_dn_;    // scratch: one row of pixel values
 };
 
 }  // namespace fathom
