@@ -145,5 +145,42 @@ TEST(RadiometryBlurTest, BlurLengthIsSpeedTimesExposureOverGsd) {
       << "sharp spread " << sharp << " px, moving " << moving << " px";
 }
 
+// Blur along each pixel's motion (one render) matches blur by whole sub-frames along the path
+// (K renders): the same edge spread, and nearly the same pixels.
+TEST(RadiometryBlurTest, PixelMotionBlurMatchesSubframeBlur) {
+  cv::Mat stripes(512, 512, CV_8UC1, cv::Scalar(0));
+  for (int x = 0; x < 512; ++x) {
+    if ((x / 64) % 2 == 0) stripes.col(x).setTo(255);
+  }
+  SensorModel sensor;
+  sensor.noise = false;
+  sensor.vignetting = 0.0;
+  SensorModel subframes = sensor;
+  subframes.motion_blur = SensorModel::MotionBlur::kSubframes;
+  RigRenderer fast(WallScene(stripes, 0.1f), sensor);
+  RigRenderer exact(WallScene(stripes, 0.1f), subframes);
+  ExposureSettings settings;
+  settings.exposure_us = 30000;
+  const Image a = fast.Render(0, 8.0, settings, 1);
+  const Image b = exact.Render(0, 8.0, settings, 1);
+  const double spread_a = EdgeSpread(a), spread_b = EdgeSpread(b);
+  EXPECT_NEAR(spread_a, spread_b, 0.1 * spread_b);
+  // Within the blur length of the image border the pixel-motion samples stop at the border
+  // (the sharp frame has nothing beyond it): compare the interior.
+  const cv::Rect interior(8, 8, kWidth - 16, kHeight - 16);
+  cv::Mat difference;
+  cv::absdiff(a.Mat()(interior), b.Mat()(interior), difference);
+  EXPECT_LT(cv::mean(difference)[0], 1.0);
+  // At the stripes' edges the two sample the motion differently (K samples ≤ 1 px apart vs
+  // 0.5 px apart): a tenth of the edge's step at most.
+  double worst = 0.0, dark = 0.0, bright = 0.0;
+  cv::minMaxLoc(difference, nullptr, &worst);
+  cv::minMaxLoc(b.Mat()(interior), &dark, &bright);
+  EXPECT_GT(bright - dark, 100.0);
+  EXPECT_LE(worst, 0.1 * (bright - dark));
+  // And the motion really blurs: the sharp frame at rest has a much narrower edge.
+  EXPECT_GT(spread_a, 1.5 * EdgeSpread(fast.Render(0, 0.0, settings, 1)));
+}
+
 }  // namespace
 }  // namespace fathom

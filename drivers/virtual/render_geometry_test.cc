@@ -248,5 +248,44 @@ TEST(RenderGeometryTest, StereoDisparityMatchesGroundTruthDepth) {
   EXPECT_NEAR(far_disparity, 33.0, 6.0);
 }
 
+// The culled, tiled renderer sees what a brute-force ray cast against every piece sees: the
+// same surface at the same distance, in every built-in scene (so no culling plane ever drops
+// a visible piece, and the early exit never skips a nearer one).
+TEST(RenderGeometryTest, RenderedDistancesMatchABruteForceRayCast) {
+  for (const std::string& name : BuiltinSceneNames()) {
+    auto scene = std::make_shared<Scene>();
+    std::string error;
+    if (!BuiltinScene(name, scene.get(), &error)) GTEST_SKIP() << error;
+    const int width = 320, height = 256;
+    RigRenderer rig(scene, SensorModel(), width, height);
+    const CameraModel camera = rig.Calibration().cameras[0];
+    CameraRenderer renderer(scene, camera);
+    std::vector<float> radiance(static_cast<size_t>(width) * height);
+    for (double t_s : {3.0, 11.0}) {
+      const Rigid3d world_from_cam = rig.WorldFromCam(0, t_s);
+      renderer.RenderRadiance(world_from_cam, 1.0f, false, radiance.data(), true);
+      int checked = 0, hits = 0, disagree = 0;
+      for (int y = 1; y < height; y += 5) {
+        for (int x = 2; x < width; x += 5) {
+          Eigen::Vector3d bearing;
+          ASSERT_TRUE(camera.Unproject(Eigen::Vector2d(x, y), &bearing));
+          double expected = 0.0;
+          const bool hit = renderer.CastRay(world_from_cam, bearing, &expected);
+          const float rendered = renderer.distances()[static_cast<size_t>(y) * width + x];
+          ++checked;
+          if (hit) ++hits;
+          // Rays that graze a shared edge may land on either neighbour (float rounding).
+          const bool same =
+              hit ? std::abs(rendered - expected) < 2e-3 * expected + 1e-4 : std::isinf(rendered);
+          if (!same) ++disagree;
+        }
+      }
+      EXPECT_GT(hits, checked / 2) << name << " at " << t_s << " s";
+      EXPECT_LE(disagree, checked / 500)
+          << name << " at " << t_s << " s: " << disagree << " of " << checked << " rays disagree";
+    }
+  }
+}
+
 }  // namespace
 }  // namespace fathom
