@@ -37,7 +37,7 @@ for size in $sizes; do
     out=$root/out/${scene}_${size}
     "$fathom" render "$scene" --out "$data" --frames "$frames" --width "$w" --height "$h" \
       --if-changed --quiet
-    "$fathom" replay "$data" --out "$out" --quiet
+    "$fathom" replay "$data" --out "$out" --no-survey --quiet
     a=$("$ate" "$data/groundtruth.tum" "$out/trajectory.tum")
     emit "$scene" "$size" "$out" "$a"
     python3 - "$scene" "$size" "$out/stats.json" "$a" <<'PY' | tee -a "$summary_txt"
@@ -52,7 +52,7 @@ PY
   out=$root/out/still_${size}
   "$fathom" render tunnel --out "$data" --frames 300 --width "$w" --height "$h" --rate 100000 \
     --if-changed --quiet
-  "$fathom" replay "$data" --out "$out" --quiet
+  "$fathom" replay "$data" --out "$out" --no-survey --quiet
   still=$(python3 - "$data/groundtruth.tum" "$out/trajectory.tum" <<'PY'
 import json, math, sys
 def load(p):
