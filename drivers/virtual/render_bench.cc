@@ -1,11 +1,15 @@
-// Render time of the virtual rig: one stereo pair at 752×480 and 1280×1024, and the fixtures.
+// Render time of the virtual rig: one stereo pair of every built-in scene at 752×480 and
+// 1280×1024 (Mono8, BayerRG8), and the rendered test fixtures.
 #include "drivers/virtual/euroc_writer.h"
 #include "drivers/virtual/renderer.h"
+#include "drivers/virtual/scene.h"
 
 #include <benchmark/benchmark.h>
 
 #include <algorithm>
 #include <filesystem>
+#include <string>
+#include <utility>
 
 namespace fathom {
 namespace {
@@ -44,46 +48,45 @@ void BM_RenderStereoPair(benchmark::State& state, const std::string& name, int w
   state.counters["subframes"] = subframes / std::max<double>(1.0, state.iterations());
 }
 
-BENCHMARK_CAPTURE(BM_RenderStereoPair, tunnel_752x480, std::string("tunnel"), 752, 480,
-                  PixelFormat::kMono8)
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
-BENCHMARK_CAPTURE(BM_RenderStereoPair, tunnel_1280x1024, std::string("tunnel"), 1280, 1024,
-                  PixelFormat::kMono8)
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
-BENCHMARK_CAPTURE(BM_RenderStereoPair, tunnel_1280x1024_bayer, std::string("tunnel"), 1280, 1024,
-                  PixelFormat::kBayerRG8)
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
-BENCHMARK_CAPTURE(BM_RenderStereoPair, facade_1280x1024, std::string("facade"), 1280, 1024,
-                  PixelFormat::kMono8)
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
-BENCHMARK_CAPTURE(BM_RenderStereoPair, seabed_1280x1024, std::string("seabed"), 1280, 1024,
-                  PixelFormat::kMono8)
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime();
+// Every built-in scene at 752×480 and 1280×1024, Mono8 and BayerRG8, with the default sensor
+// (noise, vignetting, motion blur) and the scene's own exposure.
+const bool kRegistered = [] {
+  for (const std::string& name : BuiltinSceneNames()) {
+    for (const auto& [width, height] : {std::pair{752, 480}, std::pair{1280, 1024}}) {
+      for (PixelFormat format : {PixelFormat::kMono8, PixelFormat::kBayerRG8}) {
+        const std::string label = "BM_RenderStereoPair/" + name + "_" + std::to_string(width) +
+                                  "x" + std::to_string(height) +
+                                  (format == PixelFormat::kMono8 ? "_mono8" : "_bayer");
+        benchmark::RegisterBenchmark(label.c_str(),
+                                     [=](benchmark::State& state) {
+                                       BM_RenderStereoPair(state, name, width, height, format);
+                                     })
+            ->Unit(benchmark::kMillisecond)
+            ->UseRealTime();
+      }
+    }
+  }
+  return true;
+}();
 
-// The test fixtures (tests/fixtures/CMakeLists.txt): the same sizes and frame counts.
-void BM_RenderFixture(benchmark::State& state, const std::string& name, int frames) {
+// The rendered test fixtures (tests/slam/CMakeLists.txt: `fathom render tunnel --frames 150
+// --width 752 --height 480`; tests/fixtures/rendered_datasets.cmake for others): whole
+// datasets, PNG writing included.
+void BM_RenderFixture(benchmark::State& state, const std::string& name, int frames, int width,
+                      int height) {
   const std::string dir = std::filesystem::temp_directory_path() / ("fathom_bench_" + name);
   for (auto _ : state) {
     RenderDatasetOptions options;
     options.out_dir = dir;
     options.frames = frames;
-    options.width = 752;
-    options.height = 480;
+    options.width = width;
+    options.height = height;
     std::string error;
     if (!RenderEurocDataset(name, options, &error)) state.SkipWithError(error.c_str());
   }
   std::filesystem::remove_all(dir);
 }
-BENCHMARK_CAPTURE(BM_RenderFixture, tunnel_60, std::string("tunnel"), 60)
-    ->Unit(benchmark::kMillisecond)
-    ->UseRealTime()
-    ->Iterations(1);
-BENCHMARK_CAPTURE(BM_RenderFixture, seabed_60, std::string("seabed"), 60)
+BENCHMARK_CAPTURE(BM_RenderFixture, slam_tunnel_752x480_150, std::string("tunnel"), 150, 752, 480)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime()
     ->Iterations(1);
