@@ -744,7 +744,14 @@ void DaemonImpl::TrackingLoop() {
       if (report.state == TrackingState::kRelocalized) st.state = "relocalising";
       st.survey = state_machine.survey_open() ? current_survey : "";
     }
-    st.t_trigger_ms = web::UnixMs() - Seconds(Clock::now() - t0) * 1000.0;
+    // Live sources stamp the trigger on CLOCK_MONOTONIC (steady_clock here): its age gives the
+    // trigger in Unix ms, which a phone on this clock can subtract from its receipt time.
+    // Replays stamp dataset time: unknown (0).
+    const double trigger_age_ms =
+        std::chrono::duration<double, std::milli>(Clock::now().time_since_epoch()).count() -
+        frame.trigger_time_ns * 1e-6;
+    st.t_trigger_ms =
+        trigger_age_ms >= 0 && trigger_age_ms < 10000 ? web::UnixMs() - trigger_age_ms : 0;
     bool due_status = false;
     {
       std::lock_guard<std::mutex> lock(stats_mutex);
