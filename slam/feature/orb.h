@@ -18,8 +18,8 @@ struct OrbOptions {
   int num_levels = 8;         // pyramid levels, level 0 the input
   float scale_factor = 1.2f;  // size ratio between consecutive levels
   int fast_threshold = 20;    // the normal FAST threshold
-  // First pass over the whole level (exactness of this shortcut: see DetectLevel); cells that
-  // it leaves with fewer than 3 corners are searched at fast_threshold. ≤ fast_threshold = off.
+  // First pass over the whole level (why this shortcut keeps each cell's best corner: see
+  // DetectLevel); cells it leaves empty are searched at fast_threshold. ≤ fast_threshold = off.
   int high_fast_threshold = 40;
   int min_fast_threshold = 7;  // cells left empty by the first pass are searched again with this
   int cell_size_px = 32;       // grid cell (in level pixels) for the even selection
