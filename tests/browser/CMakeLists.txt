@@ -18,7 +18,7 @@ if(FATHOM_BUILD_TESTS AND FATHOM_NODE AND TARGET fathomd AND TARGET fathom-virtu
            COMMAND ${FATHOM_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/fathomd.test.mjs
            WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
   set_tests_properties(tests/browser/fathomd_viewer_test PROPERTIES
-    SKIP_RETURN_CODE 77 TIMEOUT 240 RESOURCE_LOCK "gige;browser_port_18082"
+    SKIP_RETURN_CODE 77 TIMEOUT 420 RESOURCE_LOCK "gige;browser_port_18082"
     ENVIRONMENT "FATHOM_BIN=$<TARGET_FILE_DIR:fathomd>;FATHOM_UI_DIR=${FATHOM_UI_DIR};FATHOM_ARTIFACTS=${PROJECT_BINARY_DIR}/tests/artifacts;FATHOM_CHROMIUM=${FATHOM_CHROMIUM};FATHOM_BROWSER_LIVE_PORT=18082")
 endif()
 # Figures for the issue note (latency, link use, pairs/s with phones vs none); by hand only:

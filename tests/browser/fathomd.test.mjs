@@ -58,9 +58,17 @@ async function newPage({ viewport = { width: 360, height: 740 }, withToken = fal
 const surveys = () => (existsSync(surveysDir) ? readdirSync(surveysDir) : []);
 const hudText = (page, f) => page.evaluate((f) => document.querySelector(`#hud [data-field="${f}"]`).textContent, f);
 
+// Whatever fails, the rig and the daemon must not outlive the test (a leftover rig would answer
+// on 127.0.0.1/127.0.0.2 for the next GigE Vision test).
+const killChildren = () => {
+  for (const c of [daemon, rig?.child]) if (c && c.exitCode === null) c.kill('SIGKILL');
+};
+process.on('exit', killChildren);
+
 before(async () => {
-  rig = await startRig({ dir });
-  config = writeDaemonConfig({ dir, calibration: rig.calibration, port: PORT });
+  // 5 Hz: on a loaded 2-core machine a faster rig misses its GVCP answers.
+  rig = await startRig({ dir, rateHz: 5 });
+  config = writeDaemonConfig({ dir, calibration: rig.calibration, port: PORT, rateHz: 5 });
   daemon = await startFathomd({ dir, config, port: PORT });
   token = controlToken(dir);
   assert.match(token, /^[0-9a-f]{32}$/);
@@ -86,6 +94,24 @@ test('the page loads from fathomd, connects and shows no console errors', async 
   });
   assert.equal(manifest.type, 'application/manifest+json');
   assert.equal(manifest.body.display, 'standalone');
+  // Home-screen icons: raster 192 and 512 px (what Chrome asks for), each served with its type.
+  const sizes = manifest.body.icons.map((i) => i.sizes);
+  assert.ok(sizes.includes('192x192') && sizes.includes('512x512'), JSON.stringify(sizes));
+  const icons = await page.evaluate(async (list) => Promise.all(list.map(async (i) => {
+    const res = await fetch(i.src);
+    const bytes = new Uint8Array(await res.arrayBuffer());
+    let size = 'any';
+    if (i.type === 'image/png') {
+      const img = await createImageBitmap(new Blob([bytes], { type: 'image/png' }));
+      size = `${img.width}x${img.height}`;
+    }
+    return { status: res.status, type: res.headers.get('content-type'), wanted: i.type, size, sizes: i.sizes };
+  })), manifest.body.icons);
+  for (const i of icons) {
+    assert.equal(i.status, 200);
+    assert.equal(i.type, i.wanted);
+    assert.equal(i.size, i.sizes);
+  }
   const info = await page.evaluate(async () => (await fetch('/api/info')).json());
   assert.equal(info.protocol, 1);
   assert.ok(info.clients >= 1, JSON.stringify(info));
@@ -99,7 +125,8 @@ test('HUD values update and agree with the status fathomd sends', async () => {
   // The rig is tracked: statuses carry a pose and a GSD.
   await until('a tracked status', () => [...page.statuses.values()].some((s) => Array.isArray(s.pose) && s.gsd_mm > 0), 600);
   const seen = new Set();
-  for (let round = 0; round < 5; round++) {
+  // Until three different statuses have been compared (the rate is the rig's, not ours).
+  for (let round = 0; round < 100 && seen.size < 3; round++) {
     const shown = await page.evaluate(() => {
       const el = (f) => document.querySelector(`#hud [data-field="${f}"]`);
       return {
@@ -204,12 +231,12 @@ test('settings from the page reach the daemon: GSD range, overlap, capture and e
   await page.fill('#gsd-min', '6');
   await page.fill('#gsd-max', '30');
   await page.click('#apply-gsd');
-  await until('the new GSD range', async () => JSON.stringify((await latest()).target_gsd_mm) === '[6,30]');
+  await until('the new GSD range', async () => JSON.stringify((await latest()).target_gsd_mm) === '[6,30]', 900);
   await page.fill('#overlap', '70');
   await page.click('#apply-overlap');
-  await until('the new overlap', async () => Math.abs((await latest()).overlap - 0.7) < 1e-6);
+  await until('the new overlap', async () => Math.abs((await latest()).overlap - 0.7) < 1e-6, 900);
   await page.selectOption('#capture-mode', 'smart');
-  await until('smart capture', async () => (await latest()).capture_mode === 'smart');
+  await until('smart capture', async () => (await latest()).capture_mode === 'smart', 900);
   await page.selectOption('#exposure-mode', 'manual');
   await page.fill('#exposure-us', '2500');
   await page.fill('#gain-db', '3');
@@ -234,7 +261,7 @@ test('settings from the page reach the daemon: GSD range, overlap, capture and e
   await until('defaults again', async () => {
     const s = await latest();
     return JSON.stringify(s.target_gsd_mm) === '[5,25]' && s.capture_mode === 'timed' && s.exposure_mode === 'auto';
-  });
+  }, 900);
   await page.click('#settings-close');
   await page.context().close();
 });
@@ -245,7 +272,12 @@ test('start and stop from the page create a survey folder with saved pairs', asy
   assert.equal(await page.evaluate(() => location.search), '');  // the token left the address bar
   await until('tracking', () => page.evaluate(() => Array.isArray(window.fathom.status?.pose)), 600);
   await page.click('#btn-start');
-  await until('surveying', () => page.evaluate(() => window.fathom.status?.state === 'surveying'));
+  // The reply comes back as a toast; the status then names the open survey (its state may say
+  // lost or camera_disconnected instead of surveying while the loaded machine starves the rig).
+  await until('the reply to start', () => page.evaluate(() => !document.querySelector('#toast').hidden));
+  const toast = await page.evaluate(() => ({ kind: document.querySelector('#toast').dataset.kind, text: document.querySelector('#toast').textContent }));
+  assert.equal(toast.kind, 'ok', toast.text);
+  await until('the survey in the status', () => page.evaluate(() => window.fathom.status?.survey), 900);
   assert.equal(await page.textContent('#btn-start'), 'Stop');
   const name = await page.evaluate(() => window.fathom.status.survey);
   assert.match(name, /^[A-Za-z0-9._-]+$/);
@@ -254,7 +286,7 @@ test('start and stop from the page create a survey folder with saved pairs', asy
   assert.match(await hudText(page, 'pairs'), /^\d+ saved/);
   await page.screenshot({ path: join(env.artifacts, 'fathomd-360x740-surveying.png') });
   await page.click('#btn-start');  // now labelled Stop
-  await until('stopped', () => page.evaluate(() => !['surveying', 'paused'].includes(window.fathom.status?.state)));
+  await until('stopped', () => page.evaluate(() => !window.fathom.status?.survey), 600);
   assert.deepEqual(surveys(), [name]);
   const folder = join(surveysDir, name);
   await until('the survey closed', () => {
@@ -352,7 +384,17 @@ test('killing and restarting fathomd: the page reconnects and resyncs', async ()
   const before = await page.evaluate(() => ({ resets: window.fathom.sync.resets, seq: window.fathom.status.seq, count: window.fathom.pointCount }));
   await stop(daemon, 'SIGKILL');
   await until('reconnecting', () => page.evaluate(() => document.body.dataset.link === 'reconnecting'));
-  daemon = await startFathomd({ dir, config, port: PORT });
+  // fathomd exits 1 when it finds no camera at start; like systemd's Restart=on-failure, try
+  // again (the rig may still be answering the killed daemon's last requests).
+  for (let attempt = 1; ; attempt++) {
+    try {
+      daemon = await startFathomd({ dir, config, port: PORT });
+      break;
+    } catch (e) {
+      if (attempt === 3) throw e;
+      await sleep(2000);
+    }
+  }
   await until('reconnected', () => page.evaluate(() => document.body.dataset.link === 'open'));
   // A snapshot (reset flag) first, then diffs until in sync.
   await until('resynced', () => page.evaluate((b) => window.fathom.sync.resets > b.resets && document.body.dataset.synced === 'yes', before), 600);

@@ -10,7 +10,7 @@
 // viewer into build/):
 //   node tests/browser/measure_fathomd.mjs [--bin build/bin] [--ui build/ui_web] [--seconds 30]
 //        [--phones 2] [--width 320] [--height 256] [--rate 10] [--capture overlap|new_points|timed]
-//        [--port 18092] [--no-nice]
+//        [--port 18092] [--rounds 3] [--no-nice]
 // or `cmake --build build --target fathom_measure_web`. The phones' chromium runs at nice 19
 // (--no-nice to turn that off): on a real survey each phone renders on its own CPU, so what the
 // figures should show is what serving them costs the daemon, not this machine's software WebGL. Prints JSON and writes it to
@@ -40,6 +40,7 @@ const height = Number(arg('height', 256));
 const rateHz = Number(arg('rate', 10));
 const captureMode = arg('capture', 'overlap');
 const port = Number(arg('port', 18092));
+const roundsWanted = Number(arg('rounds', 3));
 const base = `http://127.0.0.1:${port}/`;
 
 const pct = (a, p) => {
@@ -84,9 +85,16 @@ async function rates(windowS) {
 
 const rig = await startRig({ dir, width, height, rateHz });
 const config = writeDaemonConfig({ dir, calibration: rig.calibration, port, width, height, rateHz, captureMode });
-let daemon = await startFathomd({ dir, config, port });
+let daemon;
+let browser;
+try {
+  daemon = await startFathomd({ dir, config, port });
+  browser = await launchBrowser({ nice: !process.argv.includes('--no-nice') });
+} catch (e) {
+  await stop(rig.child); // never leave a rig serving on the loopback cameras' addresses
+  throw e;
+}
 const token = controlToken(dir);
-const browser = await launchBrowser({ nice: !process.argv.includes('--no-nice') });
 const summary = {
   machine: `${cpus().length} × ${cpus()[0].model}`,
   rig: `${width}x${height} @ ${rateHz} Hz, capture ${captureMode}`, seconds, phones,
@@ -108,40 +116,59 @@ try {
   await starter.context().close();
   await sleep(2000);
 
-  summary.load_before_none = load();
-  summary.none = await rates(seconds);
-  summary.load_after_none = load();
-
-  const pages = [];
-  for (let i = 0; i < phones; i++) pages.push(await newPhone());
-  await until('in sync', async () => (await Promise.all(pages.map((p) => p.evaluate(() => document.body.dataset.synced === 'yes')))).every(Boolean), 600);
-  const mark = await Promise.all(pages.map((p) => p.evaluate(() => {
-    const s = window.fathom.conn.stats;
-    return { bytes: s.bytesRx, n: s.latencies.length, nt: s.triggerLatencies.length, t: Date.now() };
-  })));
-  summary.load_before_phones = load();
-  summary.with_phones = await rates(seconds);
-  summary.load_after_phones = load();
-  const per = await Promise.all(pages.map((p, i) => p.evaluate((m) => {
-    const s = window.fathom.conn.stats;
-    return {
-      bytes: s.bytesRx - m.bytes, seconds: (Date.now() - m.t) / 1000,
-      latencies: s.latencies.slice(m.n), trigger: s.triggerLatencies.slice(m.nt),
-      points: window.fathom.pointCount, state: window.fathom.status.state,
-    };
-  }, mark[i])));
-  const trig = per.flatMap((r) => r.trigger);
-  const pub = per.flatMap((r) => r.latencies);
+  // Rounds alternate a window without phones and one with them, so a change in the machine's
+  // load hits both sides alike; medians over the rounds.
+  const rounds = [];
+  const trig = [];
+  const pub = [];
+  const link = [];
+  for (let r = 0; r < roundsWanted; r++) {
+    const round = { load_none: load() };
+    round.none = await rates(seconds);
+    const pages = [];
+    for (let i = 0; i < phones; i++) pages.push(await newPhone());
+    await until('in sync', async () => (await Promise.all(pages.map((p) => p.evaluate(() => document.body.dataset.synced === 'yes')))).every(Boolean), 600);
+    const mark = await Promise.all(pages.map((p) => p.evaluate(() => {
+      const s = window.fathom.conn.stats;
+      return { bytes: s.bytesRx, n: s.latencies.length, nt: s.triggerLatencies.length, t: Date.now() };
+    })));
+    round.load_phones = load();
+    round.phones = await rates(seconds);
+    const per = await Promise.all(pages.map((p, i) => p.evaluate((m) => {
+      const s = window.fathom.conn.stats;
+      return {
+        bytes: s.bytesRx - m.bytes, seconds: (Date.now() - m.t) / 1000,
+        latencies: s.latencies.slice(m.n), trigger: s.triggerLatencies.slice(m.nt),
+        points: window.fathom.pointCount, state: window.fathom.status.state,
+      };
+    }, mark[i])));
+    for (const q of per) {
+      trig.push(...q.trigger);
+      pub.push(...q.latencies);
+      link.push((8 * q.bytes) / q.seconds / 1000);
+    }
+    round.link_kbit_s_per_phone = per.map((q) => +((8 * q.bytes) / q.seconds / 1000).toFixed(1));
+    round.points_at_end = per[0].points;
+    round.state_at_end = per[0].state;
+    rounds.push(round);
+    console.error(JSON.stringify(round));
+    for (const p of pages) await p.context().close();
+  }
+  const med = (f) => median(rounds.map(f));
+  summary.rounds = rounds;
+  summary.median = {
+    none: { tracked_fps: med((r) => r.none.tracked_fps), saved_pairs_per_s: med((r) => r.none.saved_pairs_per_s), frame_ms: med((r) => r.none.frame_ms_median) },
+    phones: { tracked_fps: med((r) => r.phones.tracked_fps), saved_pairs_per_s: med((r) => r.phones.saved_pairs_per_s), frame_ms: med((r) => r.phones.frame_ms_median) },
+    link_kbit_s_per_phone: median(link),
+  };
   summary.trigger_to_status_ms = { p50: median(trig), p95: pct(trig, 0.95), max: Math.max(...trig), samples: trig.length };
   summary.publish_to_status_ms = { p50: median(pub), p95: pct(pub, 0.95), samples: pub.length };
-  summary.link_kbit_s_per_phone = per.map((r) => +((8 * r.bytes) / r.seconds / 1000).toFixed(1));
-  summary.points_at_end = per.map((r) => r.points);
-  summary.state_at_end = per.map((r) => r.state);
-  const stopReply = await pages[0].evaluate(() => window.fathom.conn.send('stop'));
+  const last = await newPhone();
+  const stopReply = await last.evaluate(() => window.fathom.conn.send('stop'));
   summary.stop = stopReply.type;
 } finally {
-  await browser.close();
-  await stop(daemon);
+  await browser?.close();
+  if (daemon) await stop(daemon);
   await stop(rig.child);
 }
 mkdirSync(env.artifacts, { recursive: true });

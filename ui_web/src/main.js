@@ -99,7 +99,8 @@ function updateRole() {
   document.body.dataset.role = conn.role;
   $('#role').textContent = conn.role === 'control' ? 'control' : 'view only';
   const s = lastStatus?.state || 'idle';
-  const running = s === 'surveying' || s === 'paused' || s === 'lost' || s === 'relocalising';
+  // A survey is open whenever the status names one, whatever tracking or the camera says.
+  const running = Boolean(lastStatus?.survey) || s === 'surveying' || s === 'paused';
   $('#btn-start').textContent = running ? 'Stop' : 'Start';
   $('#btn-start').dataset.action = running ? 'stop' : 'start';
   $('#btn-pause').textContent = s === 'paused' ? 'Resume' : 'Pause';
