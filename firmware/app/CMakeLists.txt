@@ -17,7 +17,7 @@ fathom_apply_warnings(fathom)
 target_sources(fathom PRIVATE render_command.cc)
 target_link_libraries(fathom PRIVATE fathom_drivers_virtual_render)
 # fathom replay: the whole pipeline offline (replay_command.cc, replay.cc).
-target_sources(fathom PRIVATE replay_command.cc replay.cc)
+target_sources(fathom PRIVATE replay_command.cc replay.cc replay_survey.cc)
 target_link_libraries(fathom PRIVATE fathom_firmware_daemon fathom_slam_track fathom_slam_feature
   fathom_drivers_replay)
 # export colmap|metashape, survey check (engineer G).

@@ -101,6 +101,7 @@ void SurveyWriter::StopSaving(const std::string& what, int err) {
   std::lock_guard<std::mutex> lock(mutex_);
   status_.saving_stopped = true;
   status_.warning = warning;
+  slot_freed_.notify_all();
 }
 
 bool SurveyWriter::WriteFileAtomically(const std::string& rel_path, std::string_view data) {
@@ -237,6 +238,12 @@ bool SurveyWriter::SavePair(const Image& left, const Image& right, const ImageRo
   ++status_.pairs_queued;
   wake_.notify_one();
   return true;
+}
+
+bool SurveyWriter::WaitForPairSlot() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  slot_freed_.wait(lock, [&] { return !open_ || saving_stopped_ || !free_slots_.empty(); });
+  return open_ && !saving_stopped_ && !free_slots_.empty();
 }
 
 void SurveyWriter::SetMapPoints(std::vector<SparsePoint> points) {
@@ -412,6 +419,7 @@ void SurveyWriter::Run() {
       std::lock_guard<std::mutex> lock(mutex_);
       ok ? ++status_.pairs_written : ++status_.pairs_dropped;
       free_slots_.push_back(slot);
+      slot_freed_.notify_all();
     }
     if (trajectory_dirty &&
         (stopping || MonotonicS() - last_fsync_s >= options_.trajectory_fsync_period_s)) {

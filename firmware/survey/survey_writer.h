@@ -87,6 +87,10 @@ class SurveyWriter {
   // these images go to observations.csv. False when dropped (queue full or saving stopped).
   bool SavePair(const Image& left, const Image& right, const ImageRow& row,
                 std::span<const Observation> observations = {});
+  // Blocks until SavePair would find a free slot (or saving stopped / the survey closed). For
+  // offline writers (`fathom replay`) that must not drop pairs; never call it from fathomd's
+  // tracking thread. False when no slot will come (saving stopped or not open).
+  bool WaitForPairSlot();
   // The latest map for sparse.ply (checkpointed periodically and at Close).
   void SetMapPoints(std::vector<SparsePoint> points);
 
@@ -117,6 +121,7 @@ class SurveyWriter {
 
   mutable std::mutex mutex_;
   std::condition_variable wake_;
+  std::condition_variable slot_freed_;  // WaitForPairSlot
   bool stop_ = false;
   std::vector<PairSlot> slots_;
   std::deque<int> free_slots_;  // bounded by pair_slots

@@ -1,0 +1,269 @@
+// SurveySink: `fathom replay`'s survey folder through fathomd's guidance, policy and writer.
+#include "firmware/app/replay_survey.h"
+
+#include "firmware/app/config.h"
+#include "firmware/daemon/tracking_pipeline.h"
+#include "slam/base/image.h"
+
+#include <nlohmann/json.hpp>
+
+#include <algorithm>
+#include <filesystem>
+#include <set>
+
+namespace fathom {
+namespace {
+
+namespace fs = std::filesystem;
+
+// What a replay writes into OUT; ClearPreviousReplay removes these and nothing else.
+const std::set<std::string>& ReplayOutputNames() {
+  static const std::set<std::string> names = {kSurveyJson,    kCalibrationYaml, kTrajectoryCsv,
+                                              kTrajectoryTum, kImagesCsv,       kObservationsCsv,
+                                              kSparsePly,     "stats.json",     "images"};
+  return names;
+}
+
+Image WrapMat(const cv::Mat& mat) {
+  return Image::Wrap(const_cast<uint8_t*>(mat.data), mat.cols, mat.rows,
+                     static_cast<int>(mat.step[0]),
+                     mat.channels() == 3 ? PixelFormat::kBgr8 : PixelFormat::kMono8, nullptr);
+}
+
+}  // namespace
+
+bool ClearPreviousReplay(const std::string& out_dir, std::string* error) {
+  std::error_code ec;
+  if (!fs::exists(out_dir, ec) || fs::is_empty(out_dir, ec)) return true;
+  if (!fs::is_directory(out_dir, ec)) {
+    *error = out_dir + ": exists and is not a folder.";
+    return false;
+  }
+  const fs::path root(out_dir);
+  for (const auto& entry : fs::directory_iterator(root, ec)) {
+    std::string name = entry.path().filename().string();
+    if (name.size() > 4 && name.ends_with(".tmp")) name.resize(name.size() - 4);
+    if (!ReplayOutputNames().count(name)) {
+      *error = out_dir + ": holds " + entry.path().filename().string() +
+               ", which is not a fathom replay's output; choose an empty or new folder.";
+      return false;
+    }
+  }
+  std::string text;
+  if (ReadTextFile((root / kSurveyJson).string(), &text)) {
+    const nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
+    if (!j.is_object() || !j.contains("config") || !j["config"].is_object() ||
+        !j["config"].contains("replay")) {
+      *error = out_dir +
+               ": holds a survey that fathom replay did not write (survey.json has no "
+               "config.replay); it is left alone, choose another folder.";
+      return false;
+    }
+  }
+  for (const auto& entry : fs::directory_iterator(root, ec)) fs::remove_all(entry.path(), ec);
+  if (ec) {
+    *error = out_dir + ": cannot clear the previous replay's output (" + ec.message() + ").";
+    return false;
+  }
+  return true;
+}
+
+SurveySink::SurveySink(const SurveySinkOptions& options) : options_(options) {}
+
+SurveySink::~SurveySink() {
+  if (writer_ && writer_->is_open()) writer_->Close();
+}
+
+bool SurveySink::Begin(const ReplayContext& context, std::string* error) {
+  context_ = context;
+  if (context.pipeline == nullptr || context.config == nullptr) {
+    *error = "the survey sink needs the replay's pipeline and configuration.";
+    return false;
+  }
+  if (!ClearPreviousReplay(context.out_dir, error)) return false;
+  const FathomConfig& config = *context.config;
+  // fathomd's live settings from the same fathom.yaml keys (Daemon::Start).
+  GuidanceConfig g;
+  g.gsd_min_m = config.survey.gsd_min_mm * 1e-3;
+  g.gsd_max_m = config.survey.gsd_max_mm * 1e-3;
+  g.blur_tolerance_px = config.survey.blur_tolerance_px;
+  guidance_.set_config(g);
+  CaptureConfig c;
+  c.mode = config.survey.capture_mode;
+  c.overlap = config.survey.overlap;
+  c.timed_period_ns = static_cast<int64_t>(1e9 / std::max(0.01, config.survey.timed_rate_hz));
+  policy_.set_config(c);
+  if (!config.survey.targets_file.empty()) {
+    std::vector<CaptureTarget> targets;
+    if (!ReadCaptureTargets(config.survey.targets_file, &targets, error)) return false;
+    policy_.SetTargets(std::move(targets));
+  }
+  policy_.Reset();
+  new_points_.Reset();
+  cam0_from_cam1_ = context.rig.cam1_from_cam0.Inverse();
+  exposure_us_ = config.cameras.exposure_us;
+  gain_db_ = config.cameras.gain_db;
+
+  SurveyInfo info;
+  info.rig = context.rig;
+  info.name = fs::path(context.out_dir).filename().string();
+  info.config = nlohmann::json::object();
+  info.config["fathom_yaml"] = ConfigYamlString(config);
+  info.config["replay"] = {{"exposure_us", exposure_us_},
+                           {"gain_db", gain_db_},
+                           {"note", "exposure and gain are the configured values, not measured"}};
+  writer_ = std::make_unique<SurveyWriter>(options_.writer);
+  return writer_->Open(context.out_dir, info, error);
+}
+
+void SurveySink::OnFrame(const ReplayFrame& frame) {
+  ++frames_;
+  const FrameReport& report = *frame.report;
+  TrackingPipeline& pipeline = *context_.pipeline;
+  const RectifiedStereo& rect = pipeline.tracking_camera();
+  const double f = rect.focal_px;
+
+  // Guidance on every stereo-matched point, as fathomd's tracking loop does.
+  const StereoFeatures& features = pipeline.features();
+  points_.clear();
+  for (int i = 0; i < features.left.size(); ++i) {
+    if (!features.HasDepth(i)) continue;
+    points_.push_back(
+        {features.left.keypoints[i].x, features.left.keypoints[i].y, features.depth[i]});
+  }
+  GuidanceInput gin;
+  gin.t_ns = frame.t_ns;
+  gin.world_from_cam0 = frame.world_from_cam0;
+  gin.state = report.state;
+  gin.confidence = report.confidence;
+  gin.points = points_;
+  gin.exposure_us = exposure_us_;
+  gin.gain_db = gain_db_;
+  gin.focal_px = f;
+  gin.width = rect.width;
+  gin.height = rect.height;
+  const GuidanceOutput g = guidance_.Update(gin);
+  if (!report.Trusted()) {
+    guidance_.Reset();
+    return;
+  }
+
+  point_ids_.clear();
+  if (report.points != nullptr) {
+    for (const TrackedPoint& tp : *report.points) {
+      if (tp.id == kNoId || tp.depth_m <= 0.0f) continue;
+      point_ids_.push_back(static_cast<uint64_t>(tp.id));
+      PointStats& s = point_stats_[static_cast<uint64_t>(tp.id)];
+      s.depth_sum_m += tp.depth_m;
+      ++s.depth_count;
+    }
+  }
+
+  CaptureInput cin;
+  cin.t_ns = frame.t_ns;
+  cin.world_from_cam0 = frame.world_from_cam0;
+  cin.guidance = g;
+  cin.width = rect.width;
+  cin.height = rect.height;
+  cin.focal_px = f;
+  cin.new_points = new_points_.Count(point_ids_);
+  bool saved = false;
+  if (policy_.Decide(cin).save && frame.raw_left != nullptr && frame.raw_right != nullptr &&
+      !frame.raw_left->empty() && !frame.raw_right->empty()) {
+    ImageRow row;
+    row.t_ns = frame.t_ns;
+    row.world_from_cam0 = frame.world_from_cam0;
+    row.world_from_cam1 = frame.world_from_cam0 * cam0_from_cam1_;
+    row.median_distance_m = g.median_distance_m;
+    row.median_gsd_m = g.median_gsd_m;
+    row.exposure_us = exposure_us_;
+    row.gain_db = gain_db_;
+    observations_.clear();
+    const RigCalibration& rig = context_.rig;
+    static const std::vector<TrackedPoint> kNone;
+    for (const TrackedPoint& tp : report.points != nullptr ? *report.points : kNone) {
+      Eigen::Vector3d p0;
+      if (tp.id == kNoId || !pipeline.PointInCam0(tp, &p0)) continue;
+      for (int cam = 0; cam < 2; ++cam) {
+        const Eigen::Vector3d p = cam == 0 ? p0 : rig.cam1_from_cam0 * p0;
+        Eigen::Vector2d uv;
+        if (!rig.cameras[cam].Project(p, &uv) || !rig.cameras[cam].InImage(uv)) continue;
+        observations_.push_back({row.t_ns, static_cast<uint64_t>(tp.id), static_cast<uint8_t>(cam),
+                                 static_cast<float>(uv.x()), static_cast<float>(uv.y())});
+      }
+    }
+    // Offline nothing is gained by dropping: wait for the writer instead.
+    if (writer_->WaitForPairSlot()) {
+      saved = writer_->SavePair(WrapMat(*frame.raw_left), WrapMat(*frame.raw_right), row,
+                                observations_);
+    }
+    if (saved) {
+      ++pairs_saved_;
+      new_points_.MarkSaved(point_ids_);
+      for (const uint64_t id : point_ids_) ++point_stats_[id].multiplicity;
+    }
+  }
+
+  TrajectoryRow row;
+  row.t_ns = frame.t_ns;
+  row.world_from_cam0 = frame.world_from_cam0;
+  row.state = report.state;
+  row.confidence = report.confidence;
+  row.median_distance_m = g.median_distance_m;
+  row.median_gsd_m = g.median_gsd_m;
+  row.speed_mps = g.speed_mps;
+  row.v_max_mps = g.v_max_mps;
+  row.exposure_us = exposure_us_;
+  row.gain_db = gain_db_;
+  row.saved = saved;
+  writer_->AddFrame(row);
+}
+
+bool SurveySink::End(std::string* error) {
+  if (!writer_ || !writer_->is_open()) return true;
+  // The final map (local mapping has finished): positions in the world the poses are in.
+  std::vector<SparsePoint> sparse;
+  const double f = context_.pipeline->tracking_camera().focal_px;
+  StereoSlam& slam = context_.pipeline->slam();
+  {
+    std::lock_guard lock(slam.map().mutex());
+    sparse.reserve(slam.map().NumPoints());
+    for (const auto& [id, point] : slam.map().points()) {
+      SparsePoint p;
+      p.id = static_cast<uint64_t>(id);
+      p.position = point->position_world;
+      const auto it = point_stats_.find(p.id);
+      if (it != point_stats_.end() && it->second.depth_count > 0) {
+        p.mean_gsd_m = static_cast<float>(it->second.depth_sum_m / it->second.depth_count / f);
+        p.multiplicity = it->second.multiplicity;
+        p.gsd_class = ClassifyGsd(p.mean_gsd_m, guidance_.config());
+      }
+      sparse.push_back(p);
+    }
+  }
+  std::sort(sparse.begin(), sparse.end(),
+            [](const SparsePoint& a, const SparsePoint& b) { return a.id < b.id; });
+  writer_->SetMapPoints(std::move(sparse));
+  const CapturePolicyCounters& c = policy_.counters();
+  nlohmann::json summary;
+  summary["source"] = "fathom replay";
+  summary["frames_replayed"] = frames_;
+  summary["capture_mode"] = CaptureModeName(policy_.config().mode);
+  summary["held_blurred"] = c.held_blurred;
+  summary["held_low_confidence"] = c.held_low_confidence;
+  writer_->Close(summary);
+  const SurveyWriterStatus status = writer_->status();
+  if (status.saving_stopped) {
+    *error = status.warning + ".";
+    return false;
+  }
+  if (status.pairs_dropped > 0 || status.rows_dropped > 0) {
+    *error = context_.out_dir + ": the survey writer dropped " +
+             std::to_string(status.pairs_dropped) + " pairs and " +
+             std::to_string(status.rows_dropped) + " trajectory rows.";
+    return false;
+  }
+  return true;
+}
+
+}  // namespace fathom
