@@ -55,12 +55,18 @@ const char* CaptureReasonName(CaptureReason reason) {
       return "timed";
     case CaptureReason::kRequested:
       return "requested";
+    case CaptureReason::kTurn:
+      return "turn";
+    case CaptureReason::kStop:
+      return "stop";
   }
   return "none";
 }
 
 void CapturePolicy::Reset() {
   has_saved_ = false;
+  has_previous_ = false;
+  velocity_ = Eigen::Vector3d::Zero();
   counters_ = {};
   for (CaptureTarget& t : targets_) t.taken = false;
 }
@@ -138,6 +144,20 @@ bool CapturePolicy::RuleWants(const CaptureInput& input, CaptureReason* reason) 
         *reason = CaptureReason::kRotation;
         return true;
       }
+      if (std::max(p.translation, p.rotation) < config_.end_min_progress) return false;
+      const GuidanceOutput& g = input.guidance;
+      if (g.has_speed && g.speed_mps < config_.stop_speed_mps) {
+        *reason = CaptureReason::kStop;
+        return true;
+      }
+      const Eigen::Vector3d chord =
+          input.world_from_cam0.translation() - last_saved_world_from_cam0_.translation();
+      const double speed = velocity_.norm();
+      if (speed > config_.stop_speed_mps && chord.norm() > 1e-6 &&
+          velocity_.dot(chord) < std::cos(config_.turn_angle_rad) * speed * chord.norm()) {
+        *reason = CaptureReason::kTurn;
+        return true;
+      }
       return false;
     }
     case CaptureMode::kNewPoints:
@@ -170,6 +190,19 @@ bool CapturePolicy::RuleWants(const CaptureInput& input, CaptureReason* reason) 
 }
 
 CaptureDecision CapturePolicy::Decide(const CaptureInput& input) {
+  // Travel direction, whatever the rule decides.
+  const Eigen::Vector3d position = input.world_from_cam0.translation();
+  const double dt = (input.t_ns - previous_t_ns_) * 1e-9;
+  if (has_previous_ && dt > 0.0 && dt < 0.5) {
+    const double a = 1.0 - std::exp(-dt / 0.25);
+    velocity_ += a * ((position - previous_position_) / dt - velocity_);
+  } else {
+    velocity_ = Eigen::Vector3d::Zero();
+  }
+  has_previous_ = true;
+  previous_t_ns_ = input.t_ns;
+  previous_position_ = position;
+
   CaptureDecision decision;
   CaptureReason reason = CaptureReason::kNone;
   if (!RuleWants(input, &reason)) return decision;
@@ -202,6 +235,16 @@ CaptureDecision CapturePolicy::Decide(const CaptureInput& input) {
     }
   }
   return decision;
+}
+
+int NewPointCounter::Count(std::span<const uint64_t> point_ids) const {
+  int n = 0;
+  for (const uint64_t id : point_ids) n += in_survey_.count(id) == 0;
+  return n;
+}
+
+void NewPointCounter::MarkSaved(std::span<const uint64_t> point_ids) {
+  in_survey_.insert(point_ids.begin(), point_ids.end());
 }
 
 namespace {

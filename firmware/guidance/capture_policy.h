@@ -6,7 +6,9 @@
 #include "slam/base/rigid3.h"
 
 #include <cstdint>
+#include <span>
 #include <string>
+#include <unordered_set>
 #include <vector>
 
 namespace fathom {
@@ -30,6 +32,8 @@ enum class CaptureReason : uint8_t {
   kTarget,
   kTimed,
   kRequested,  // the surveyor asked (mark-a-spot button)
+  kTurn,       // overlap rule: the path turned (a strip's end) after part of a baseline
+  kStop,       // overlap rule: the rig came to rest after part of a baseline
 };
 const char* CaptureReasonName(CaptureReason reason);
 
@@ -41,6 +45,13 @@ struct CaptureConfig {
   double target_distance_m = 0.15;          // kTargets: within this distance...
   double target_angle_rad = 0.26;           // ...and this angle (15°) of a target
   bool save_first = true;                   // the first good frame starts the survey's network
+  // Strip ends (kOverlap): the surface beyond a strip's end is seen only from its last metres,
+  // so a pair is also saved where the path turns (travel direction more than turn_angle_rad
+  // away from the direction from the last saved pose) or stops (speed under stop_speed_mps),
+  // once at least end_min_progress of a baseline has been travelled since the last pair.
+  double end_min_progress = 0.25;
+  double turn_angle_rad = 0.785;  // 45°
+  double stop_speed_mps = 0.02;
 };
 
 // A target of the camera network: a pose of cam0 in the world to be taken.
@@ -58,7 +69,7 @@ struct CaptureInput {
   int width = 0;            // image size, pixels
   int height = 0;
   double focal_px = 0.0;
-  int new_points = 0;      // newly triangulated points not in the map (kNewPoints)
+  int new_points = 0;      // newly triangulated points the survey lacks (NewPointCounter)
   bool requested = false;  // save this one regardless of the rule (still gated)
 };
 
@@ -114,6 +125,31 @@ class CapturePolicy {
   double last_saved_distance_m_ = 0.0;
   std::vector<CaptureTarget> targets_;
   CapturePolicyCounters counters_;
+  // Travel direction for the turn rule: velocity smoothed over ~0.25 s, world frame.
+  bool has_previous_ = false;
+  int64_t previous_t_ns_ = 0;
+  Eigen::Vector3d previous_position_ = Eigen::Vector3d::Zero();
+  Eigen::Vector3d velocity_ = Eigen::Vector3d::Zero();
+};
+
+// The new-points rule's input: of the map points the SLAM triangulated and tracks in this frame,
+// how many no saved pair observes yet. The SLAM adds a point to its map as soon as it is
+// triangulated, so "not yet in the map" is judged against the survey's map: the points the saved
+// pairs hold. Points without a map id (one-frame stereo matches, not yet confirmed by a keyframe)
+// are not counted: they are noise until the SLAM keeps them. Called from the tracking thread;
+// Count allocates nothing, MarkSaved grows the set.
+class NewPointCounter {
+ public:
+  // Points among `point_ids` (this frame's tracked map points) that no saved pair observes.
+  int Count(std::span<const uint64_t> point_ids) const;
+  // A pair was saved: its points are in the survey from now on.
+  void MarkSaved(std::span<const uint64_t> point_ids);
+  // A new survey: no point is in it.
+  void Reset() { in_survey_.clear(); }
+  size_t points_in_survey() const { return in_survey_.size(); }
+
+ private:
+  std::unordered_set<uint64_t> in_survey_;
 };
 
 // Reads a camera network: either a survey's images.csv (columns t_ns, left_tx..left_qw) or a

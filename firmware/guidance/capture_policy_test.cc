@@ -32,6 +32,7 @@ Rigid3d At(double x, double y = 0, double z = 0) {
 TEST(CapturePolicyTest, OverlapBaselineAlongEachImageAxis) {
   CaptureConfig config;
   config.overlap = 0.8;
+  config.end_min_progress = 1.0;  // the baselines alone (this path turns at every step)
   CapturePolicy policy(config);
   ASSERT_TRUE(policy.Decide(Input(0, At(0))).save);  // first
   // Sideways: B = 0.2 · 1000 px · 2 mm = 0.4 m.
@@ -45,6 +46,37 @@ TEST(CapturePolicyTest, OverlapBaselineAlongEachImageAxis) {
   // Along the axis: (1 − o)·Z = 0.4 m.
   EXPECT_FALSE(policy.Decide(Input(5, At(0.41, 0.33, 0.39))).save);
   EXPECT_TRUE(policy.Decide(Input(6, At(0.41, 0.33, 0.41))).save);
+}
+
+// Strip ends: a pair where the path turns or stops after part of a baseline, not before.
+TEST(CapturePolicyTest, PairsAtTurnsAndStopsAfterPartOfABaseline) {
+  CapturePolicy policy;  // overlap 0.8: B = 0.4 m sideways, 0.32 m vertically (Input)
+  int64_t t = 0;
+  const int64_t dt = 50'000'000;  // 20 Hz
+  auto step = [&](double x, double y, double speed) {
+    CaptureInput in = Input(t += dt, At(x, y));
+    in.guidance.has_speed = true;
+    in.guidance.speed_mps = speed;
+    return policy.Decide(in);
+  };
+  ASSERT_TRUE(step(0.0, 0.0, 0.2).save);  // first
+  // Sideways 0.2 m (half a baseline) at 0.2 m/s, then straight down (+y): a turn.
+  double x = 0.0, y = 0.0;
+  for (int k = 0; k < 20; ++k) EXPECT_FALSE(step(x += 0.01, y, 0.2).save) << k;
+  CaptureDecision d;
+  int k = 0;
+  for (; k < 10 && !d.save; ++k) d = step(x, y += 0.01, 0.2);
+  EXPECT_TRUE(d.save);
+  EXPECT_EQ(d.reason, CaptureReason::kTurn);
+  EXPECT_LE(k, 6);  // within 6 cm of the corner
+  // A turn right after a pair (under a quarter of a baseline) saves nothing.
+  for (int j = 0; j < 5; ++j) EXPECT_FALSE(step(x -= 0.01, y, 0.2).save) << j;
+  // Onwards to 0.15 m from the last pair and stop: one pair, then nothing while still.
+  for (int j = 0; j < 10; ++j) step(x -= 0.01, y, 0.2);
+  d = step(x, y, 0.0);
+  EXPECT_TRUE(d.save);
+  EXPECT_EQ(d.reason, CaptureReason::kStop);
+  for (int j = 0; j < 40; ++j) EXPECT_FALSE(step(x, y, 0.0).save) << j;
 }
 
 TEST(CapturePolicyTest, RotationShareOfFov) {
@@ -106,6 +138,47 @@ TEST(CapturePolicyTest, NewPointsRule) {
   EXPECT_FALSE(policy.Decide(in).save);
   in.new_points = 100;
   EXPECT_EQ(policy.Decide(in).reason, CaptureReason::kNewPoints);
+}
+
+// The counter with the rule: a rig slides over a strip of map points (ids = their position in
+// mm, one every 5 mm; the view holds 400 of them); it saves when 150 points are new to the
+// survey, nothing more when standing still, and nothing when it goes back over saved ground.
+TEST(CapturePolicyTest, NewPointCounterCountsPointsNoSavedPairHolds) {
+  NewPointCounter counter;
+  const std::vector<uint64_t> first = {1, 2, 3, 4};
+  EXPECT_EQ(counter.Count(first), 4);
+  counter.MarkSaved(first);
+  EXPECT_EQ(counter.Count(first), 0);
+  const std::vector<uint64_t> later = {3, 4, 5, 6, 7};
+  EXPECT_EQ(counter.Count(later), 3);
+  EXPECT_EQ(counter.points_in_survey(), 4u);
+  counter.Reset();
+  EXPECT_EQ(counter.Count(later), 5);
+
+  CaptureConfig config;
+  config.mode = CaptureMode::kNewPoints;
+  config.new_points_min = 150;
+  CapturePolicy policy(config);
+  counter.Reset();
+  std::vector<uint64_t> view;
+  auto step = [&](int64_t t, int start_mm) {
+    view.clear();
+    for (int i = 0; i < 400; ++i) view.push_back(static_cast<uint64_t>(start_mm + 5 * i));
+    CaptureInput in = Input(t, At(start_mm * 1e-3));
+    in.new_points = counter.Count(view);
+    const bool saved = policy.Decide(in).save;
+    if (saved) counter.MarkSaved(view);
+    return saved;
+  };
+  int saved = 0;
+  int64_t t = 0;
+  for (int x = 0; x <= 2000; x += 10) saved += step(t++, x);  // 2 m forward, 1 cm a frame
+  // 150 new points = 0.75 m of strip: the first pair, then one at 0.75 m and 1.5 m.
+  EXPECT_EQ(saved, 3);
+  for (int k = 0; k < 100; ++k) saved += step(t++, 2000);  // still
+  EXPECT_EQ(saved, 3);
+  for (int x = 2000; x >= 1000; x -= 10) saved += step(t++, x);  // back over saved ground
+  EXPECT_EQ(saved, 3);
 }
 
 TEST(CapturePolicyTest, TargetNetworkFromCsv) {
