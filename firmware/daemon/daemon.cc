@@ -417,6 +417,8 @@ void DaemonImpl::TrackingLoop() {
   ExposureController exposure;
   CapturePolicy policy;
   policy.SetTargets(targets);
+  NewPointCounter new_points;        // the new-points rule's input
+  std::vector<uint64_t> point_ids;  // this frame's tracked map points
   uint64_t seen_version = 0;
   std::unique_ptr<SurveyWriter> writer;
   cv::Mat grey[2], thumb, thumb_bgr;
@@ -482,6 +484,7 @@ void DaemonImpl::TrackingLoop() {
           break;
         }
         policy.Reset();
+        new_points.Reset();
         {
           std::lock_guard<std::mutex> lock(stats_mutex);
           pairs_saved = 0;
@@ -599,7 +602,13 @@ void DaemonImpl::TrackingLoop() {
       cin.width = rect.width;
       cin.height = rect.height;
       cin.focal_px = f;
-      cin.new_points = report.is_keyframe ? report.num_stereo - report.num_inliers : 0;
+      point_ids.clear();
+      if (report.points != nullptr) {
+        for (const TrackedPoint& tp : *report.points) {
+          if (tp.id != kNoId && tp.depth_m > 0.0f) point_ids.push_back(tp.id);
+        }
+      }
+      cin.new_points = new_points.Count(point_ids);
       cin.requested = mark_pending;
       const CaptureDecision d = policy.Decide(cin);
       if (d.save) {
@@ -631,6 +640,7 @@ void DaemonImpl::TrackingLoop() {
         }
         saved = writer->SavePair(frame.left, frame.right, row, observations);
         if (saved) {
+          new_points.MarkSaved(point_ids);
           mark_pending = false;
           std::lock_guard<std::mutex> lock(stats_mutex);
           ++pairs_saved;
