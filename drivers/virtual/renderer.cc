@@ -197,14 +197,14 @@ bool CameraRenderer::BuildFrustum(int x0, int y0, int x1, int y1, Frustum* frust
     corner[k].normalize();
   }
   const Eigen::Vector3d axis = (corner[0] + corner[1] + corner[2] + corner[3]).normalized();
-  // Every pixel ray of the region, to size the margins (pixel centres are the only rays cast).
+  // The rays of the region's outermost pixels, to size the margins. The lens maps the region
+  // continuously and one to one onto the sphere, so the rays of its inner pixels lie inside
+  // the curve its border pixels trace, and a convex cone that holds the border holds them too.
   std::vector<Eigen::Vector3d> rays;
-  const int step = std::max(1, std::min(x1 - x0, y1 - y0) / 64);
+  rays.reserve(2 * static_cast<size_t>(x1 - x0 + y1 - y0));
   for (int y = y0; y < y1; ++y) {
-    // Interior rows far from the edges cannot bound a plane; sample them sparsely.
-    const bool edge_row = y - y0 < 2 || y1 - 1 - y < 2 || (y - y0) % step == 0;
-    for (int x = x0; x < x1; ++x) {
-      if (!edge_row && x - x0 >= 2 && x1 - 1 - x >= 2 && (x - x0) % step != 0) continue;
+    const bool border_row = y == y0 || y == y1 - 1;
+    for (int x = x0; x < x1; x += (border_row || x == x1 - 1) ? 1 : std::max(1, x1 - 1 - x0)) {
       const size_t tile = static_cast<size_t>(y / kTile) * tiles_x_ + x / kTile;
       const float* b = &bearings_[tile * 3 * kTilePixels + (y % kTile) * kTile + x % kTile];
       if (!std::isfinite(b[0])) return false;
