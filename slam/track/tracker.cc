@@ -130,7 +130,8 @@ FrameReport Tracker::Track(const StereoFeatures& features, int64_t t_ns) {
   if (ok) PrepareLastFrame();
   ++frame_count_;
   if (publisher_ != nullptr) publisher_->OnFrame(report);
-  report.points = nullptr;
+  // report.points stays valid until the next Track call (TrackingPipeline documents it so):
+  // fathomd and fathom replay read the tracked points after Process returns.
   return report;
 }
 
