@@ -12,6 +12,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <limits>
 #include <random>
 #include <vector>
@@ -50,11 +51,17 @@ std::vector<int> Views(const std::vector<Rigid3d>& world_from_cams, const Camera
   return views;
 }
 
+// `speed_mps` > 0 replaces the scene's path speed (0.4 m/s); `duration_s` is at 0.4 m/s and
+// scales with it, so the same path is flown.
 SurveyRun RunSurvey(const std::string& name, double overlap, double gsd_max_m, double duration_s,
-                    bool still = false) {
+                    bool still = false, double speed_mps = 0.0) {
   Scene scene;
   std::string error;
   EXPECT_TRUE(BuiltinScene(name, &scene, &error)) << error;
+  if (speed_mps > 0.0) {
+    duration_s *= scene.path.speed_mps / speed_mps;
+    scene.path.speed_mps = speed_mps;
+  }
   CameraPath path;
   EXPECT_TRUE(path.Build(scene.path, &error)) << error;
   const VirtualRigGeometry geometry = MakeRigGeometry(scene.rig);
@@ -138,31 +145,44 @@ SurveyRun RunSurvey(const std::string& name, double overlap, double gsd_max_m, d
     covered_overlap += by_overlap[i] >= 2;
     covered_timed += by_timed[i] >= 2;
   }
+  if (std::getenv("FATHOM_SMART_CAPTURE_DEBUG") != nullptr) {
+    for (size_t i = 0; i < surface.size(); ++i) {
+      if (reach[i] < 2 || by_overlap[i] >= 2) continue;
+      std::printf("missed %s %.2f %.2f %.2f reach %d overlap %d timed %d\n", name.c_str(),
+                  surface[i].x(), surface[i].y(), surface[i].z(), reach[i], by_overlap[i],
+                  by_timed[i]);
+    }
+    for (const Rigid3d& p : overlap_saved) {
+      std::printf("saved %s %.2f %.2f %.2f\n", name.c_str(), p.translation().x(),
+                  p.translation().y(), p.translation().z());
+    }
+  }
   run.reachable_share = double(reachable) / surface.size();
   run.overlap_coverage = reachable ? double(covered_overlap) / reachable : 0.0;
   run.timed_coverage = reachable ? double(covered_timed) / reachable : 0.0;
   return run;
 }
 
-void Report(const char* name, double overlap, const SurveyRun& run) {
+void Report(const char* name, double overlap, const SurveyRun& run, double speed_mps = 0.4) {
   std::printf(
-      "%s, overlap %.0f%%: %d frames; overlap rule %d pairs, timed 1 Hz %d pairs "
+      "%s at %.2f m/s, overlap %.0f%%: %d frames; overlap rule %d pairs, timed 1 Hz %d pairs "
       "(%.1fx fewer); coverage of the reachable surface (%.0f%% of all) %.1f%% vs "
       "%.1f%%\n",
-      name, overlap * 100, run.frames, run.overlap_saved, run.timed_saved,
+      name, speed_mps, overlap * 100, run.frames, run.overlap_saved, run.timed_saved,
       double(run.timed_saved) / std::max(1, run.overlap_saved), run.reachable_share * 100,
       run.overlap_coverage * 100, run.timed_coverage * 100);
 }
 
-// Measured here (20 Hz, 0.4 m/s, target GSD ≤ 4 mm, overlap 80 %): facade 35 pairs vs 62 timed,
-// coverage 95.2 % vs 98.4 %; tunnel 97 vs 95, 91.5 % vs 91.9 %. The goals (≥ 5× fewer,
-// within 2 points) are not both met on these continuous paths: see the sweep for 60–80 %.
+// Measured (20 Hz, the scenes' 0.4 m/s, target GSD ≤ 4 mm, overlap 80 %; docs in
+// firmware/guidance/README.md): facade 36 pairs vs 62 timed, coverage 96.8 % vs 98.4 %; tunnel
+// 97 vs 95, 91.5 % vs 91.9 %. Timed 1 Hz spaces pairs v·1 s apart and the overlap rule B apart,
+// so the ratio is B/v: see the sweep for slower walks.
 TEST(SmartCaptureTest, FacadeOverlapRuleAgainstTimed) {
   // One pass along both strips (≈ 23 m at 0.4 m/s), target GSD ≤ 4 mm (depth ≤ 3.3 m).
   const SurveyRun run = RunSurvey("facade", 0.8, 0.004, 62.0);
   Report("facade", 0.8, run);
   EXPECT_GE(run.timed_saved * 2, 3 * run.overlap_saved);  // ≥ 1.5× fewer
-  EXPECT_GE(run.overlap_coverage, run.timed_coverage - 0.04);
+  EXPECT_GE(run.overlap_coverage, run.timed_coverage - 0.02);
   EXPECT_GT(run.timed_coverage, 0.9);
 }
 
@@ -175,10 +195,24 @@ TEST(SmartCaptureTest, TunnelOverlapRuleAgainstTimed) {
   EXPECT_GT(run.timed_coverage, 0.85);
 }
 
+// A slower walk (0.2 m/s: the slow end of DESIGN.md's walking range, a diver's transect speed):
+// timed 1 Hz saves twice as many pairs, the overlap rule the same. Measured: 37 vs 124 pairs
+// (3.4×), coverage 96.3 % vs 99.1 %: timed capture's denser strip ends gain it 0.7 points, so
+// the gap (2.8 points) is over the 2 here; the overlap rule's own coverage holds.
+TEST(SmartCaptureTest, FacadeAtASlowWalk) {
+  const SurveyRun run = RunSurvey("facade", 0.8, 0.004, 62.0, false, 0.2);
+  Report("facade", 0.8, run, 0.2);
+  EXPECT_GE(run.timed_saved, 3 * run.overlap_saved);  // ≥ 3× fewer
+  EXPECT_GE(run.overlap_coverage, 0.96);
+  EXPECT_GE(run.overlap_coverage, run.timed_coverage - 0.03);
+}
+
 TEST(SmartCaptureTest, DISABLED_Sweep) {
-  for (double o : {0.6, 0.7, 0.8}) {
-    Report("facade", o, RunSurvey("facade", o, 0.004, 62.0));
-    Report("tunnel", o, RunSurvey("tunnel", o, 0.004, 110.0));
+  for (double v : {0.4, 0.2, 0.1}) {
+    for (double o : {0.6, 0.7, 0.8}) {
+      Report("facade", o, RunSurvey("facade", o, 0.004, 62.0, false, v), v);
+      Report("tunnel", o, RunSurvey("tunnel", o, 0.004, 110.0, false, v), v);
+    }
   }
 }
 
