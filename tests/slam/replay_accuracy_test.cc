@@ -73,6 +73,40 @@ TEST(ReplayAccuracyTest, RenderedTunnelIsTrackedEveryFrameWithinTheAteBound) {
   EXPECT_LT(ate.scale_error_percent, 0.5) << AteResultJson(ate);
 }
 
+// --loop-to repeats the dataset (here its first 30 pairs) with each lap's timestamps shifted by
+// the lap's duration, so the written trajectory's time keeps increasing; stats.json counts every
+// pair and ends its memory curve with the last one.
+TEST(ReplayAccuracyTest, LoopedReplayKeepsTimestampsIncreasing) {
+  const fs::path dataset = FATHOM_FIXTURE_DIR;
+  ASSERT_TRUE(fs::exists(dataset / "groundtruth.tum")) << dataset << " is missing";
+  const fs::path out = fs::path(FATHOM_BINARY_DIR) / "tests/slam/replay_loop_out";
+  fs::remove_all(out);
+  std::string output;
+  const int code =
+      RunCommand(std::string(FATHOM_BIN) + " replay " + dataset.string() + " --out " +
+                     out.string() + " --no-survey --max-frames 30 --loop-to 75 --quiet",
+                 &output);
+  ASSERT_EQ(code, 0) << output;
+  const std::string stats = ReadFile(out / "stats.json");
+  EXPECT_EQ(JsonInt(stats, "frames_in"), 75) << stats;
+  EXPECT_EQ(JsonInt(stats, "loop_to_frames"), 75) << stats;
+  EXPECT_NE(stats.find("\"memory\": [\n    [75, "), std::string::npos) << stats;
+
+  std::vector<StampedPose> gt, est;
+  std::string error;
+  ASSERT_TRUE(ReadTumTrajectory((dataset / "groundtruth.tum").string(), &gt, &error)) << error;
+  ASSERT_TRUE(ReadTumTrajectory((out / "trajectory.tum").string(), &est, &error)) << error;
+  ASSERT_GE(gt.size(), 30u);
+  ASSERT_GE(est.size(), 30u) << "the first lap is tracked";
+  for (size_t i = 1; i < est.size(); ++i) {
+    ASSERT_GT(est[i].t_s, est[i - 1].t_s) << "line " << i;
+  }
+  // The last pair is the 15th of the third lap: dataset time of pair 14 plus two laps.
+  const double lap_s = (gt[29].t_s - gt[0].t_s) * 30.0 / 29.0;
+  if (est.size() == 75u) EXPECT_NEAR(est.back().t_s, gt[14].t_s + 2.0 * lap_s, 1e-6);
+  EXPECT_GT(est.back().t_s, gt[29].t_s + lap_s);
+}
+
 TEST(ReplayAccuracyTest, FolderThatIsNotADatasetIsAClearError) {
   const fs::path empty = fs::path(FATHOM_BINARY_DIR) / "tests/slam/not_a_dataset";
   fs::create_directories(empty);
