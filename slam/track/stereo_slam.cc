@@ -21,6 +21,20 @@ FrameReport StereoSlam::Process(const StereoFeatures& features, int64_t t_ns) {
   return report;
 }
 
+void StereoSlam::SaveSnapshot(const MapFileCamera& camera, MapSnapshot* out) {
+  std::lock_guard lock(map_.mutex());
+  SnapshotMap(map_, camera, out);
+}
+
+void StereoSlam::LoadMap(const MapSnapshot& snapshot, const Rigid3d& hint) {
+  mapper_.WaitIdle();
+  {
+    std::lock_guard lock(map_.mutex());
+    RestoreMap(snapshot, &map_);
+  }
+  tracker_.ResetToLoadedMap(hint);
+}
+
 void StereoSlam::Finish() {
   mapper_.WaitIdle();
   mapper_.Stop();

@@ -2,6 +2,7 @@
 #pragma once
 
 #include "slam/map/map.h"
+#include "slam/map/map_io.h"
 #include "slam/track/local_mapper.h"
 #include "slam/track/publisher.h"
 #include "slam/track/tracker.h"
@@ -36,6 +37,12 @@ class StereoSlam {
   void SetInitialPose(const Rigid3d& cam_from_world) { tracker_.SetInitialPose(cam_from_world); }
 
   FrameReport Process(const StereoFeatures& features, int64_t t_ns);
+  // Map files (slam/map/map_io.h), from the tracking thread between two Process calls.
+  // SaveSnapshot copies the map under its lock (no I/O). LoadMap waits for local mapping to go
+  // idle, replaces the map by `snapshot` and makes the tracker relocalise against it from the
+  // next frame, first near `hint` (cam_from_world in the loaded map's world).
+  void SaveSnapshot(const MapFileCamera& camera, MapSnapshot* out);
+  void LoadMap(const MapSnapshot& snapshot, const Rigid3d& hint);
   // Lets local mapping finish what is queued, then stops its thread.
   void Finish();
 

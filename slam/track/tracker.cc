@@ -94,6 +94,7 @@ FrameReport Tracker::Track(const StereoFeatures& features, int64_t t_ns) {
       have_velocity_ = !recovered;
     }
     state_ = recovered ? TrackingState::kRelocalized : TrackingState::kTracking;
+    if (recovered) global_relocalization_ = false;
     last_pose_ = frame_.cam_from_world;
     ++stats_.frames_tracked;
   } else if (state_ != TrackingState::kNotInitialized) {
@@ -133,6 +134,21 @@ FrameReport Tracker::Track(const StereoFeatures& features, int64_t t_ns) {
   // report.points stays valid until the next Track call (TrackingPipeline documents it so):
   // fathomd and fathom replay read the tracked points after Process returns.
   return report;
+}
+
+void Tracker::ResetToLoadedMap(const Rigid3d& hint) {
+  state_ = TrackingState::kLost;
+  have_velocity_ = false;
+  velocity_ = Rigid3d();
+  last_pose_ = hint;
+  reference_kf_ = last_kf_ = kNoId;
+  reference_tracked_ = 0;
+  local_points_.clear();
+  local_keyframes_.clear();
+  nearby_keyframes_.clear();
+  last_frame_.Reset(0);
+  global_relocalization_ = true;
+  global_cursor_ = 0;
 }
 
 bool Tracker::Initialize() {
@@ -358,6 +374,17 @@ bool Tracker::Relocalize() {
       if (std::find(candidates.begin(), candidates.end(), by_distance[i].second) ==
           candidates.end()) {
         candidates.push_back(by_distance[i].second);
+      }
+    }
+    if (global_relocalization_ && by_distance.size() > n) {
+      // After a map load the hint may lie anywhere in that map: sweep it, a few per frame.
+      std::sort(by_distance.begin(), by_distance.end(),
+                [](const auto& a, const auto& b) { return a.second < b.second; });
+      for (int i = 0; i < options_.relocalization_candidates; ++i) {
+        const KeyframeId id = by_distance[global_cursor_++ % by_distance.size()].second;
+        if (std::find(candidates.begin(), candidates.end(), id) == candidates.end()) {
+          candidates.push_back(id);
+        }
       }
     }
   }

@@ -71,6 +71,11 @@ class Tracker {
 
   // One rectified stereo frame's features. Returns the report (also published).
   FrameReport Track(const StereoFeatures& features, int64_t t_ns);
+  // After the map was replaced (a saved map loaded, StereoSlam::LoadMap): forgets the frames
+  // tracked so far and relocalises against the new map from the next frame, first near `hint`
+  // (cam_from_world in the new map's world), and, until that succeeds, sweeping the whole map
+  // a few keyframes per frame.
+  void ResetToLoadedMap(const Rigid3d& hint);
 
   TrackingState state() const { return state_; }
   const TrackerStats& stats() const { return stats_; }
@@ -137,6 +142,8 @@ class Tracker {
   int64_t frame_count_ = 0;
   int64_t last_relocalization_frame_ = -1000;
   int inliers_ = 0;
+  bool global_relocalization_ = false;  // after a map load, until relocalised
+  size_t global_cursor_ = 0;            // next keyframe of the sweep
 
   std::vector<LocalPoint> local_points_;
   std::vector<KeyframeId> local_keyframes_;
