@@ -15,6 +15,7 @@
 #include "firmware/web/web_server.h"
 #include "slam/base/bounded_queue.h"
 #include "slam/camera/rig_io.h"
+#include "slam/map/map_io.h"
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -26,6 +27,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <cstdio>
 #include <ctime>
 #include <filesystem>
 #include <fstream>
@@ -137,10 +139,11 @@ std::string SurveyNameAt(const std::string& device, double unix_s) {
 
 // What the control side (web commands, GPIO) asks the tracking thread to do.
 struct SurveyAction {
-  enum class Kind { kOpen, kClose, kMark } kind = Kind::kOpen;
-  std::string name;   // kOpen: the folder name
+  enum class Kind { kOpen, kClose, kMark, kLoadMap } kind = Kind::kOpen;
+  std::string name;   // kOpen: the folder name; kLoadMap: the map's name
   std::string label;  // kMark
   bool clock_from_phone = false;
+  std::shared_ptr<const MapSnapshot> map;  // kLoadMap: read and checked on the control side
 };
 
 // The settings the surveyor can change while running; versioned so the tracking thread copies
@@ -192,6 +195,8 @@ struct DaemonImpl : public SlamPublisher {
   web::Status last_status;
   bool tracking_ok = false;
   int64_t frames_in = 0, frames_tracked = 0, frames_skipped = 0, times_lost = 0;
+  int64_t relocalizations = 0, maps_loaded = 0;
+  std::string loaded_map;  // name of the last map loaded, "" when none
   int pairs_saved = 0;
   double fps = 0.0;
   TimingWindow t_grey, t_rectify, t_features, t_track, t_guidance, t_frame, t_latency;
@@ -369,12 +374,165 @@ struct DaemonImpl : public SlamPublisher {
         return reply;
       }
       case web::CommandKind::kLoadMap:
+        return LoadMapCommand(c.text);
       case web::CommandKind::kSaveMap:
-        reply.ok = false;
-        reply.message = "map persistence is not available in this version";
-        return reply;
+        return SaveMapCommand(c.text);
     }
     return reply;
+  }
+
+  // ---- map files (web I/O thread: the file is read, checked or written here, so the reply is
+  // the truth; the tracking thread only swaps the checked map in) ----
+  std::string MapsDir() const {
+    return (fs::path(options.config.device.data_dir) / "maps").string();
+  }
+  MapFileCamera TrackingMapCamera() const {
+    const RectifiedStereo& r = pipeline->tracking_camera();
+    MapFileCamera c;
+    c.width = r.width;
+    c.height = r.height;
+    c.fx = c.fy = r.focal_px;
+    c.cx = r.cx[0];
+    c.cy = r.cy;
+    c.baseline_m = r.baseline_m;
+    return c;
+  }
+
+  web::CommandReply SaveMapCommand(const std::string& name) {
+    web::CommandReply reply;
+    reply.ok = false;
+    std::string error;
+    if (!ValidMapName(name, &error)) {
+      reply.message = "save_map: " + error;
+      return reply;
+    }
+    std::error_code ec;
+    fs::create_directories(MapsDir(), ec);
+    if (ec) {
+      reply.message =
+          "save_map: " + MapsDir() + ": cannot create the maps folder (" + ec.message() + ").";
+      return reply;
+    }
+    MapSnapshot snapshot;
+    pipeline->slam().SaveSnapshot(TrackingMapCamera(), &snapshot);  // a copy under the map lock
+    const std::string path = (fs::path(MapsDir()) / (name + ".fmap")).string();
+    if (snapshot.keyframes.empty()) {
+      reply.message = "save_map: there is no map yet (nothing tracked since the start).";
+      return reply;
+    }
+    if (!WriteMapFile(snapshot, path, &error)) {
+      reply.message = "save_map: " + error;
+      return reply;
+    }
+    reply.ok = true;
+    reply.message = "saved";
+    reply.data["map"] = name;
+    reply.data["keyframes"] = snapshot.keyframes.size();
+    reply.data["points"] = snapshot.points.size();
+    reply.data["bytes"] = fs::file_size(path, ec);
+    spdlog::info("fathomd: map saved: {} ({} keyframes, {} points)", path,
+                 snapshot.keyframes.size(), snapshot.points.size());
+    return reply;
+  }
+
+  web::CommandReply LoadMapCommand(const std::string& name) {
+    web::CommandReply reply;
+    reply.ok = false;
+    std::string error;
+    if (!ValidMapName(name, &error)) {
+      reply.message = "load_map: " + error;
+      return reply;
+    }
+    {
+      std::lock_guard<std::mutex> lock(control_mutex);
+      if (state_machine.survey_open()) {
+        reply.message =
+            "load_map: a survey is open; stop it first (a survey keeps one world frame).";
+        return reply;
+      }
+    }
+    const std::string path = (fs::path(MapsDir()) / (name + ".fmap")).string();
+    if (!fs::exists(path)) {
+      reply.message = "load_map: there is no map named \"" + name + "\" (" + path + ").";
+      return reply;
+    }
+    auto snapshot = std::make_shared<MapSnapshot>();
+    if (!ReadMapFile(path, snapshot.get(), &error)) {
+      reply.message = "load_map: " + error;
+      return reply;
+    }
+    const MapFileCamera want = TrackingMapCamera();
+    const MapFileCamera& got = snapshot->camera;
+    auto near = [](double a, double b) {
+      return std::abs(a - b) <= 1e-3 * std::max(1.0, std::abs(b));
+    };
+    if (got.width != want.width || got.height != want.height || !near(got.fx, want.fx) ||
+        !near(got.cx, want.cx) || !near(got.cy, want.cy) ||
+        !near(got.baseline_m, want.baseline_m)) {
+      char buf[320];
+      std::snprintf(buf, sizeof(buf),
+                    "load_map: %s: made with a %dx%d camera (f %.1f px, baseline %.3f m); this rig "
+                    "tracks at %dx%d (f %.1f px, baseline %.3f m).",
+                    path.c_str(), got.width, got.height, got.fx, got.baseline_m, want.width,
+                    want.height, want.fx, want.baseline_m);
+      reply.message = buf;
+      return reply;
+    }
+    SurveyAction a;
+    a.kind = SurveyAction::Kind::kLoadMap;
+    a.name = name;
+    a.map = snapshot;
+    {
+      // Checked again with the push under one lock: a start cannot slip in between, and a
+      // start after this opens its survey after the swap, in the loaded map's frame.
+      std::lock_guard<std::mutex> lock(control_mutex);
+      if (state_machine.survey_open()) {
+        reply.message =
+            "load_map: a survey is open; stop it first (a survey keeps one world frame).";
+        return reply;
+      }
+      actions.Push(a);
+    }
+    reply.ok = true;
+    reply.message = "loaded; relocalising";
+    reply.data["map"] = name;
+    reply.data["keyframes"] = snapshot->keyframes.size();
+    reply.data["points"] = snapshot->points.size();
+    return reply;
+  }
+
+  // Tracking thread: the checked map replaces the live one; the viewers get it afresh.
+  void ApplyLoadedMap(const SurveyAction& a) {
+    Rigid3d hint;
+    {
+      std::lock_guard<std::mutex> lock(mirror_mutex);
+      hint = latest_rect0_from_world;
+    }
+    // Local mapping is idle once LoadMap returns: no update of the old map can follow.
+    pipeline->slam().LoadMap(*a.map, hint);
+    {
+      std::lock_guard<std::mutex> lock(mirror_mutex);
+      mirror.clear();
+    }
+    if (web) web->ClearMap();
+    MapUpdate update;
+    {
+      Map& map = pipeline->slam().map();
+      std::lock_guard lock(map.mutex());
+      for (const auto& [id, p] : map.points()) {
+        update.point_positions.emplace_back(id, p->position_world.cast<float>());
+      }
+      for (const auto& [id, k] : map.keyframes())
+        update.keyframe_poses.emplace_back(id, k->cam_from_world);
+    }
+    OnMapUpdate(update);
+    {
+      std::lock_guard<std::mutex> lock(stats_mutex);
+      ++maps_loaded;
+      loaded_map = a.name;
+    }
+    spdlog::info("fathomd: map loaded: {} ({} keyframes, {} points); relocalising", a.name,
+                 a.map->keyframes.size(), a.map->points.size());
   }
 
   // ---- threads ----
@@ -417,7 +575,7 @@ void DaemonImpl::TrackingLoop() {
   ExposureController exposure;
   CapturePolicy policy;
   policy.SetTargets(targets);
-  NewPointCounter new_points;        // the new-points rule's input
+  NewPointCounter new_points;       // the new-points rule's input
   std::vector<uint64_t> point_ids;  // this frame's tracked map points
   uint64_t seen_version = 0;
   std::unique_ptr<SurveyWriter> writer;
@@ -503,6 +661,9 @@ void DaemonImpl::TrackingLoop() {
       case SurveyAction::Kind::kMark:
         mark_pending = true;
         mark_label = a.label;
+        break;
+      case SurveyAction::Kind::kLoadMap:
+        ApplyLoadedMap(a);
         break;
     }
   };
@@ -692,6 +853,7 @@ void DaemonImpl::TrackingLoop() {
       ++frames_in;
       if (report.Trusted()) ++frames_tracked;
       if (report.state == TrackingState::kLost && tracking_ok) ++times_lost;
+      if (report.state == TrackingState::kRelocalized) ++relocalizations;
       tracking_ok = report.Trusted();
       if (window_s >= 1.0) {
         fps = fps_frames / window_s;
@@ -892,6 +1054,14 @@ nlohmann::json DaemonImpl::ToStatsJson() const {
   j["frames_tracked"] = frames_tracked;
   j["frames_skipped_thermal"] = frames_skipped;
   j["times_lost"] = times_lost;
+  j["relocalizations"] = relocalizations;
+  j["map"] = {{"loaded", loaded_map}, {"loads", maps_loaded}};
+  if (pipeline) {
+    Map& map = pipeline->slam().map();
+    std::lock_guard map_lock(map.mutex());
+    j["map"]["keyframes"] = map.NumKeyframes();
+    j["map"]["points"] = map.NumPoints();
+  }
   j["pairs_saved"] = pairs_saved;
   j["fps"] = fps;
   auto timing = [&](const TimingWindow& w) {
@@ -925,11 +1095,27 @@ nlohmann::json DaemonImpl::ToStatsJson() const {
                  {"peak_rss_bytes", system.peak_rss_bytes}};
   if (web) {
     j["web"]["clients"] = web->ClientCount();
+    const web::WebServerStats ws = web->Stats();
+    j["web"]["stalled_dropped"] = ws.stalled_dropped;
+    j["web"]["statuses_published"] = ws.statuses_published;
+    j["web"]["rate_limited"] = ws.rate_limited;
+    // Per viewer: what it got, what coalesced or was dropped for it, and what waits for it (a
+    // viewer holds at most one write in flight, one status, one thumbnail and max_replies).
     nlohmann::json links = nlohmann::json::array();
     for (const auto& l : web->LinkStats()) {
       links.push_back({{"peer", l.peer},
+                       {"control", l.control},
                        {"bytes_sent", l.bytes_sent},
+                       {"messages_sent", l.messages_sent},
                        {"status_sent", l.status_sent},
+                       {"thumbnails_sent", l.thumbnails_sent},
+                       {"map_frames_sent", l.map_frames_sent},
+                       {"status_coalesced", l.status_coalesced},
+                       {"thumbnails_coalesced", l.thumbnails_coalesced},
+                       {"replies_dropped", l.replies_dropped},
+                       {"queued_replies", l.queued_replies},
+                       {"write_in_flight_s", l.write_in_flight_s},
+                       {"in_sync", l.in_sync},
                        {"resyncs", l.resyncs}});
     }
     j["web"]["links"] = links;

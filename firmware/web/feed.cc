@@ -251,6 +251,7 @@ std::vector<ClientLinkStats> Feed::Stats() const {
   out.reserve(clients_.size());
   for (const auto& [id, c] : clients_) {
     out.push_back(c.stats);
+    out.back().queued_replies = c.replies.size();
     out.back().in_sync = !c.points.reset && c.points.cursor >= points_.head() &&
                          !c.keyframes.reset && c.keyframes.cursor >= keyframes_.head();
   }

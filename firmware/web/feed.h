@@ -37,6 +37,8 @@ struct ClientLinkStats {
   uint64_t status_coalesced = 0;  // statuses replaced by a newer one before they went out
   uint64_t thumbnails_coalesced = 0;
   uint64_t replies_dropped = 0;
+  // Replies waiting for this client now (at most FeedLimits::max_replies).
+  std::size_t queued_replies = 0;
   uint64_t resyncs = 0;          // full snapshots (connection, or fell too far behind)
   bool in_sync = false;          // holds the whole map as of its last frame
   double write_in_flight_s = 0;  // how long the current write has waited (0 = idle)
