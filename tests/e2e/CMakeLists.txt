@@ -5,3 +5,10 @@ if(TARGET tests_e2e_fathomd_e2e_test)
   add_dependencies(tests_e2e_fathomd_e2e_test fathomd fathom fathom-virtual-rig)
   set_tests_properties(tests/e2e/fathomd_e2e_test PROPERTIES RESOURCE_LOCK gige)
 endif()
+# fathomd daemon behaviour on the virtual rig: a stalled viewer, map save/load.
+fathom_test(NAME fathomd_daemon_test SOURCES fathomd_daemon_test.cc
+  DEPS nlohmann_json::nlohmann_json Boost::headers Threads::Threads TIMEOUT 300)
+if(TARGET tests_e2e_fathomd_daemon_test)
+  add_dependencies(tests_e2e_fathomd_daemon_test fathomd fathom fathom-virtual-rig)
+  set_tests_properties(tests/e2e/fathomd_daemon_test PROPERTIES RESOURCE_LOCK gige)
+endif()

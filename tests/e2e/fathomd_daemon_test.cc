@@ -1,0 +1,557 @@
+// fathomd on the virtual rig, daemon behaviour the phone cannot see directly: a viewer that
+// stops reading must not slow tracking or grow memory; a saved map loads back and relocalises.
+#include <boost/asio/connect.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/websocket.hpp>
+#include <gtest/gtest.h>
+#include <nlohmann/json.hpp>
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <algorithm>
+#include <array>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace {
+
+namespace fs = std::filesystem;
+namespace beast = boost::beast;
+namespace websocket = beast::websocket;
+using tcp = boost::asio::ip::tcp;
+using Clock = std::chrono::steady_clock;
+using json = nlohmann::json;
+
+constexpr int kPort = 18520;
+const std::string kBin = std::string(FATHOM_BINARY_DIR) + "/bin/";
+
+pid_t Spawn(const std::vector<std::string>& args, const std::string& log) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    setpgid(0, 0);
+    FILE* out = std::fopen(log.c_str(), "w");
+    if (out != nullptr) {
+      dup2(fileno(out), 1);
+      dup2(fileno(out), 2);
+    }
+    std::vector<char*> argv;
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    execv(argv[0], argv.data());
+    _exit(127);
+  }
+  return pid;
+}
+
+std::optional<int> WaitExit(pid_t pid, std::chrono::seconds timeout) {
+  const auto end = Clock::now() + timeout;
+  do {
+    int status = 0;
+    if (waitpid(pid, &status, WNOHANG) == pid) {
+      return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    }
+    if (timeout.count() > 0) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  } while (Clock::now() < end);
+  return std::nullopt;
+}
+
+std::string ReadFile(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+double NowUnixMs() {
+  return std::chrono::duration<double, std::milli>(
+             std::chrono::system_clock::now().time_since_epoch())
+      .count();
+}
+
+double Percentile(std::vector<double> v, double q) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5))];
+}
+
+// A phone: a WebSocket client on the daemon's /ws. With `receive_buffer` > 0 the socket's
+// receive buffer is made that small before connecting, so a client that stops reading fills
+// the daemon's side quickly.
+class Phone {
+ public:
+  bool Connect(std::chrono::seconds timeout, int receive_buffer = 0) {
+    const auto end = Clock::now() + timeout;
+    while (Clock::now() < end) {
+      try {
+        ws_ = std::make_unique<websocket::stream<tcp::socket>>(io_);
+        tcp::socket& socket = ws_->next_layer();
+        socket.open(tcp::v4());
+        if (receive_buffer > 0) {
+          socket.set_option(boost::asio::socket_base::receive_buffer_size(receive_buffer));
+        }
+        socket.connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"),
+                                     static_cast<uint16_t>(kPort)));
+        ws_->set_option(websocket::stream_base::decorator([](websocket::request_type& req) {
+          req.set(beast::http::field::origin, "http://127.0.0.1:" + std::to_string(kPort));
+        }));
+        ws_->handshake("127.0.0.1:" + std::to_string(kPort), "/ws");
+        return true;
+      } catch (const std::exception&) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(200));
+      }
+    }
+    return false;
+  }
+  void Send(const json& message) { ws_->write(boost::asio::buffer(message.dump())); }
+  std::optional<json> Next() {
+    try {
+      while (true) {
+        beast::flat_buffer buffer;
+        ws_->read(buffer);
+        if (!ws_->got_text()) {
+          // Binary: byte 0 kind (2 = map points), bytes 2..3 flags (bit 0 reset).
+          const auto* b = static_cast<const uint8_t*>(buffer.data().data());
+          if (buffer.size() >= 4 && b[0] == 2 && (b[2] & 1) != 0) ++map_resets_;
+          continue;
+        }
+        return json::parse(beast::buffers_to_string(buffer.data()));
+      }
+    } catch (const std::exception&) {
+      return std::nullopt;
+    }
+  }
+  std::optional<json> NextOfType(const std::string& type, std::chrono::seconds timeout) {
+    const auto end = Clock::now() + timeout;
+    while (Clock::now() < end) {
+      auto m = Next();
+      if (!m) return std::nullopt;
+      if (m->value("type", "") == type) return m;
+    }
+    return std::nullopt;
+  }
+  std::optional<json> Answer(int id, std::chrono::seconds timeout) {
+    const auto end = Clock::now() + timeout;
+    while (Clock::now() < end) {
+      auto m = Next();
+      if (!m) return std::nullopt;
+      const std::string t = m->value("type", "");
+      if ((t == "reply" || t == "error") && m->value("id", -1) == id) return m;
+    }
+    return std::nullopt;
+  }
+  // Map-point frames with the reset flag received so far (a full resync starts with one).
+  int map_resets() const { return map_resets_; }
+  // The local port, to find this client in the daemon's link statistics.
+  int local_port() const { return ws_->next_layer().local_endpoint().port(); }
+
+ private:
+  boost::asio::io_context io_;
+  std::unique_ptr<websocket::stream<tcp::socket>> ws_;
+  int map_resets_ = 0;
+};
+
+std::string Trimmed(std::string s) {
+  while (!s.empty() && (s.back() == '\n' || s.back() == ' ')) s.pop_back();
+  return s;
+}
+
+class FathomdDaemonTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    dir_ = fs::path(FATHOM_BINARY_DIR) / "tests" / "e2e_fathomd_daemon";
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    const std::string calib = (dir_ / "rig.yaml").string();
+    rig_ = Spawn({kBin + "fathom-virtual-rig", "--scene", "facade", "--time", "realtime", "--rate",
+                  "8", "--width", "320", "--height", "256", "--calibration-out", calib},
+                 (dir_ / "virtual-rig.log").string());
+    for (int i = 0; i < 100 && !fs::exists(calib); ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    if (!fs::exists(calib)) {
+      const std::string log = ReadFile(dir_ / "virtual-rig.log");
+      if (log.find("root") != std::string::npos) GTEST_SKIP() << log;
+      FAIL() << "the virtual rig did not start: " << log;
+    }
+    std::ofstream(dir_ / "fathom.yaml")
+        << "device:\n  name: e2e\n  data_dir: " << dir_.string() << "/data\n"
+        << "cameras:\n  backend: aravis\n"
+        << "  left: {id: FATHOM-VR0}\n  right: {id: FATHOM-VR1}\n"
+        << "  pixel_format: BayerRG8\n  width: 320\n  height: 256\n"
+        << "  rate_hz: 8\n  exposure_us: 3000\n"
+        << "  calibration: " << calib << "\n"
+        << "tracking:\n  features: 500\n"
+        << "survey:\n  gsd_min_mm: 1\n  gsd_max_mm: 5\n"
+        << "  capture_mode: timed\n  timed_rate_hz: 2\n"
+        << "web:\n  port: " << kPort << "\n  bind: 127.0.0.1\n";
+  }
+  void TearDown() override {
+    if (daemon_ > 0) {
+      kill(daemon_, SIGKILL);
+      WaitExit(daemon_, std::chrono::seconds(5));
+    }
+    if (rig_ > 0) {
+      kill(rig_, SIGTERM);
+      if (!WaitExit(rig_, std::chrono::seconds(5))) {
+        kill(rig_, SIGKILL);
+        WaitExit(rig_, std::chrono::seconds(5));
+      }
+    }
+  }
+  void StartDaemon() {
+    daemon_ = Spawn({kBin + "fathomd", "--config", (dir_ / "fathom.yaml").string()},
+                    (dir_ / "fathomd.log").string());
+  }
+  std::string DaemonLog() { return ReadFile(dir_ / "fathomd.log"); }
+  fs::path StatsPath() { return dir_ / "data" / "stats.json"; }
+  // The next stats.json the daemon writes (every 5 s) after the current one.
+  std::optional<json> NextStats(Phone* keep_reading) {
+    const std::string before = ReadFile(StatsPath());
+    const auto end = Clock::now() + std::chrono::seconds(30);
+    while (Clock::now() < end) {
+      if (keep_reading != nullptr) {
+        keep_reading->NextOfType("status", std::chrono::seconds(2));
+      } else {
+        std::this_thread::sleep_for(std::chrono::milliseconds(200));
+      }
+      const std::string now = ReadFile(StatsPath());
+      if (!now.empty() && now != before) {
+        try {
+          return json::parse(now);
+        } catch (const std::exception&) {
+        }
+      }
+    }
+    return std::nullopt;
+  }
+  // Starts fathomd and connects `phone` as a control phone (hello with the token sent and
+  // answered). On this shared machine a GVCP register write can time out while the cameras are
+  // opened and fathomd then exits with that error; it is started again (up to 3 times).
+  bool StartAndConnect(Phone* phone, std::optional<int64_t> client_time_ms = std::nullopt) {
+    for (int attempt = 0; attempt < 3; ++attempt) {
+      StartDaemon();
+      const auto end = Clock::now() + std::chrono::seconds(40);
+      bool exited = false;
+      while (Clock::now() < end && !exited) {
+        if (phone->Connect(std::chrono::seconds(1))) return ConnectControl(phone, client_time_ms);
+        exited = WaitExit(daemon_, std::chrono::seconds(0)).has_value();
+      }
+      if (!exited) return false;
+      std::fprintf(stderr, "fathomd exited at start (attempt %d): %s\n", attempt + 1,
+                   DaemonLog().c_str());
+      daemon_ = -1;
+    }
+    return false;
+  }
+  bool ConnectControl(Phone* phone, std::optional<int64_t> client_time_ms = std::nullopt,
+                      bool connected = true) {
+    if (!connected && !phone->Connect(std::chrono::seconds(20))) return false;
+    json hello = {{"type", "hello"},
+                  {"v", 1},
+                  {"id", 0},
+                  {"token", Trimmed(ReadFile(dir_ / "data" / "control_token"))}};
+    if (client_time_ms) hello["client_time_ms"] = *client_time_ms;
+    phone->Send(hello);
+    auto answer = phone->NextOfType("hello", std::chrono::seconds(5));
+    return answer && answer->value("role", "") == "control";
+  }
+
+  fs::path dir_;
+  pid_t rig_ = -1;
+  pid_t daemon_ = -1;
+};
+
+// Tracking latency as the healthy phone sees it: the daemon's last frame time (stage_ms.frame)
+// and trigger-to-arrival of each status.
+struct LatencySample {
+  std::vector<double> frame_ms, trigger_to_status_ms;
+  int statuses = 0;
+  int64_t last_seq = 0;
+  bool seq_increasing = true;
+  void Add(const json& s) {
+    ++statuses;
+    const int64_t seq = s.value("seq", int64_t{0});
+    if (seq <= last_seq) seq_increasing = false;
+    last_seq = seq;
+    if (s.contains("stage_ms") && s["stage_ms"].contains("frame")) {
+      frame_ms.push_back(s["stage_ms"]["frame"].get<double>());
+    }
+    const double t_trigger = s.value("t_trigger_ms", 0.0);
+    if (t_trigger > 0 && s.value("pose", json()).is_array()) {
+      trigger_to_status_ms.push_back(NowUnixMs() - t_trigger);
+    }
+  }
+  std::string Summary() const {
+    char buf[256];
+    std::snprintf(buf, sizeof(buf),
+                  "statuses %d, frame_ms p50 %.2f p90 %.2f, trigger->status p50 %.1f p95 %.1f ms",
+                  statuses, Percentile(frame_ms, 0.5), Percentile(frame_ms, 0.9),
+                  Percentile(trigger_to_status_ms, 0.5), Percentile(trigger_to_status_ms, 0.95));
+    return buf;
+  }
+};
+
+// Collects `frames` frames' worth of statuses (by the daemon's frame time t_s at 8 Hz) into
+// `sample`; false if the status stream stops.
+bool Watch(Phone* phone, int frames, LatencySample* sample) {
+  double first_t = -1;
+  const auto end = Clock::now() + std::chrono::seconds(120);  // safety net only
+  while (Clock::now() < end) {
+    auto s = phone->NextOfType("status", std::chrono::seconds(5));
+    if (!s) return false;
+    sample->Add(*s);
+    const double t = s->value("t_s", 0.0);
+    if (first_t < 0 && t > 0) first_t = t;
+    if (first_t > 0 && (t - first_t) * 8.0 >= frames) return true;
+  }
+  return false;
+}
+
+const json* FindLink(const json& stats, int port) {
+  if (!stats.contains("web") || !stats["web"].contains("links")) return nullptr;
+  const std::string suffix = ":" + std::to_string(port);
+  for (const json& l : stats["web"]["links"]) {
+    const std::string peer = l.value("peer", "");
+    if (peer.size() >= suffix.size() &&
+        peer.compare(peer.size() - suffix.size(), suffix.size(), suffix) == 0) {
+      return &l;
+    }
+  }
+  return nullptr;
+}
+
+TEST_F(FathomdDaemonTest, AViewerThatStopsReadingCostsDropsNotTrackingOrMemory) {
+  Phone healthy;
+  ASSERT_TRUE(StartAndConnect(&healthy)) << DaemonLog();
+
+  // Baseline: tracking runs, one healthy phone.
+  LatencySample before;
+  ASSERT_TRUE(Watch(&healthy, 40, &before)) << DaemonLog();
+  auto stats0 = NextStats(&healthy);
+  ASSERT_TRUE(stats0) << DaemonLog();
+  const int64_t frames0 = stats0->value("frames_in", int64_t{0});
+  const double rss0 = (*stats0)["system"].value("rss_bytes", 0.0);
+  ASSERT_GT(frames0, 0) << stats0->dump();
+  ASSERT_GT(rss0, 0.0) << stats0->dump();
+
+  // A phone that connects, says hello, asks for 30 pongs and never reads its socket again.
+  Phone stalled;
+  ASSERT_TRUE(stalled.Connect(std::chrono::seconds(10), 4096));
+  const int stalled_port = stalled.local_port();
+  stalled.Send({{"type", "hello"}, {"v", 1}, {"id", 0}});
+
+  // Replies to it can only wait in its bounded reply queue once its socket is full.
+  for (int i = 0; i < 30; ++i) stalled.Send({{"type", "ping"}, {"id", 100 + i}, {"t_ms", i}});
+  uint64_t status_sent_at_stall = 0;
+  bool seen_stalled = false;
+  if (auto st = NextStats(&healthy)) {
+    if (const json* link = FindLink(*st, stalled_port)) {
+      seen_stalled = true;
+      status_sent_at_stall = link->value("status_sent", uint64_t{0});
+    }
+  }
+
+  // While it stays stalled: tracking keeps going and the healthy phone keeps its status.
+  LatencySample during;
+  ASSERT_TRUE(Watch(&healthy, 60, &during)) << DaemonLog();
+  auto stats1 = NextStats(&healthy);
+  ASSERT_TRUE(stats1) << DaemonLog();
+  const int64_t frames1 = stats1->value("frames_in", int64_t{0});
+  const double rss1 = (*stats1)["system"].value("rss_bytes", 0.0);
+  EXPECT_GE(frames1 - frames0, 40) << "tracking fell behind while a viewer stalled";
+  EXPECT_GE(during.statuses, 20) << during.Summary();
+  EXPECT_TRUE(during.seq_increasing);
+  // Memory: bounded relative to before the stall (the map grows a little meanwhile).
+  EXPECT_LT(rss1, rss0 * 1.25 + 64e6) << "rss before " << rss0 << ", after " << rss1;
+
+  // The stalled viewer's queue: bounded, its overflow counted; or it was dropped (15 s rule).
+  const json* later = FindLink(*stats1, stalled_port);
+  const uint64_t stalled_dropped = (*stats1)["web"].value("stalled_dropped", uint64_t{0});
+  // Still connected: its reply queue is bounded. (On loopback the kernel's socket buffers take
+  // tens of seconds of this feed before the server's own queue is reached; the server closes
+  // the viewer once its keep-alive ping goes unanswered for 20 s, or its write waited 15 s.)
+  if (later != nullptr) {
+    EXPECT_LE(later->value("queued_replies", 999), 16) << stats1->dump();
+    std::printf("[figures] stalled viewer: status_sent %llu at stall, %llu after; coalesced %llu\n",
+                static_cast<unsigned long long>(status_sent_at_stall),
+                static_cast<unsigned long long>(later->value("status_sent", uint64_t{0})),
+                static_cast<unsigned long long>(later->value("status_coalesced", uint64_t{0})));
+  }
+  std::printf("[figures] stalled viewer listed at stall %d, after %d\n", seen_stalled ? 1 : 0,
+              later != nullptr ? 1 : 0);
+  for (const json& l : (*stats1)["web"]["links"]) {
+    EXPECT_LE(l.value("queued_replies", 999), 16) << l.dump();
+  }
+  // Figures, not assertions: the lead copies them into the issue note.
+  std::printf("[figures] rss before %.1f MB, after stall %.1f MB\n", rss0 / 1e6, rss1 / 1e6);
+  std::printf("[figures] without a stalled viewer: %s\n", before.Summary().c_str());
+  std::printf("[figures] with a stalled viewer:    %s\n", during.Summary().c_str());
+  std::printf("[figures] frames %lld -> %lld, stalled_dropped %llu\n",
+              static_cast<long long>(frames0), static_cast<long long>(frames1),
+              static_cast<unsigned long long>(stalled_dropped));
+  RecordProperty("latency_without_stall", before.Summary());
+  RecordProperty("latency_with_stall", during.Summary());
+}
+
+std::optional<std::array<double, 3>> Position(const json& status) {
+  if (!status.contains("pose") || !status["pose"].is_array()) return std::nullopt;
+  const json& p = status["pose"];
+  return std::array<double, 3>{p[0].get<double>(), p[1].get<double>(), p[2].get<double>()};
+}
+
+double Distance(const std::array<double, 3>& a, const std::array<double, 3>& b) {
+  return std::sqrt((a[0] - b[0]) * (a[0] - b[0]) + (a[1] - b[1]) * (a[1] - b[1]) +
+                   (a[2] - b[2]) * (a[2] - b[2]));
+}
+
+TEST_F(FathomdDaemonTest, SavedMapLoadsBackAndTheRigRelocalisesInIt) {
+  Phone phone;
+  // The phone's clock says 2023-11-14 22:13:20 UTC; the device takes it if its own clock is
+  // not synchronised (a Pi in the field has no real-time clock).
+  constexpr int64_t kPhoneTimeMs = 1700000000000;
+  ASSERT_TRUE(StartAndConnect(&phone, kPhoneTimeMs)) << DaemonLog();
+  int id = 1;
+  auto command = [&](const std::string& cmd, const json& args) {
+    const int this_id = id++;
+    phone.Send({{"type", "cmd"}, {"id", this_id}, {"cmd", cmd}, {"args", args}});
+    auto answer = phone.Answer(this_id, std::chrono::seconds(20));
+    return answer ? *answer : json{{"type", "none"}};
+  };
+  const fs::path maps = dir_ / "data" / "maps";
+
+  // Nothing to load yet; a name that is not there is an error naming it.
+  json r = command("load_map", {{"name", "absent"}});
+  EXPECT_EQ(r.value("type", ""), "error") << r.dump();
+  EXPECT_EQ(r.value("message", ""), "load_map: there is no map named \"absent\" (" +
+                                        (maps / "absent.fmap").string() + ").");
+
+  // Let the rig build a map: a few seconds of tracked statuses.
+  int tracked = 0;
+  std::optional<std::array<double, 3>> first;
+  double t_first = 0;
+  for (int i = 0; i < 400 && tracked < 24; ++i) {
+    auto s = phone.NextOfType("status", std::chrono::seconds(5));
+    ASSERT_TRUE(s) << DaemonLog();
+    auto p = Position(*s);
+    tracked += p.has_value();
+    if (p && !first) {
+      first = p;
+      t_first = s->value("t_s", 0.0);
+    }
+  }
+  ASSERT_GE(tracked, 24) << DaemonLog();
+
+  // A corrupt file is refused with the reason and nothing changes.
+  fs::create_directories(maps);
+  std::ofstream(maps / "bad.fmap") << "FATHOMAP\x01\x00\x00\x00 cut short";
+  r = command("load_map", {{"name", "bad"}});
+  EXPECT_EQ(r.value("type", ""), "error") << r.dump();
+  EXPECT_EQ(r.value("message", ""), "load_map: " + (maps / "bad.fmap").string() +
+                                        ": truncated (the end marker is missing).");
+
+  // While a survey is open a map cannot be loaded.
+  auto status = phone.NextOfType("status", std::chrono::seconds(5));
+  ASSERT_TRUE(status);
+  const bool clock_synced = status->value("clock_synced", true);
+  r = command("start", json::object());
+  ASSERT_EQ(r.value("type", ""), "reply") << r.dump();
+  const std::string survey = r.value("survey", "");
+  const fs::path survey_file = dir_ / "data" / "surveys" / survey / "survey.json";
+  for (int i = 0; i < 50 && !fs::exists(survey_file); ++i) {
+    phone.NextOfType("status", std::chrono::seconds(1));  // the tracking thread opens it
+  }
+  const json survey_json = json::parse(ReadFile(survey_file), nullptr, false);
+  if (!clock_synced) {
+    // Named by the phone's time (a few seconds after its hello), and it says so.
+    EXPECT_EQ(survey.rfind("e2e-20231114-221", 0), 0u) << survey;
+    EXPECT_EQ(r.value("clock", ""), "from phone") << r.dump();
+    EXPECT_EQ(survey_json.value("clock_from_phone", false), true) << survey_json.dump();
+  } else {
+    EXPECT_EQ(survey.rfind("e2e-2023", 0), std::string::npos) << survey;
+    EXPECT_FALSE(r.contains("clock")) << r.dump();
+    EXPECT_EQ(survey_json.value("clock_from_phone", true), false) << survey_json.dump();
+  }
+  r = command("load_map", {{"name", "bad"}});
+  EXPECT_EQ(r.value("type", ""), "error") << r.dump();
+  EXPECT_EQ(r.value("message", ""),
+            "load_map: a survey is open; stop it first (a survey keeps one world frame).");
+  r = command("stop", json::object());
+  ASSERT_EQ(r.value("type", ""), "reply") << r.dump();
+
+  // Save, then load straight back.
+  r = command("save_map", {{"name", "e2e-map"}});
+  ASSERT_EQ(r.value("type", ""), "reply") << r.dump();
+  const int saved_keyframes = r.value("keyframes", 0);
+  const int saved_points = r.value("points", 0);
+  EXPECT_GE(saved_keyframes, 1) << r.dump();
+  EXPECT_GE(saved_points, 100) << r.dump();
+  EXPECT_TRUE(fs::exists(maps / "e2e-map.fmap"));
+  EXPECT_FALSE(fs::exists(maps / "e2e-map.fmap.tmp"));
+
+  // The pose and speed just before the load.
+  std::optional<std::array<double, 3>> before;
+  double t_before = 0;
+  for (int i = 0; i < 100 && !before; ++i) {
+    auto s = phone.NextOfType("status", std::chrono::seconds(5));
+    ASSERT_TRUE(s);
+    if ((before = Position(*s))) t_before = s->value("t_s", 0.0);
+  }
+  ASSERT_TRUE(before && first);
+  const double speed = Distance(*before, *first) / std::max(1e-3, t_before - t_first);
+
+  const int resets_before = phone.map_resets();
+  // Relocalisations before the load (stats.json as last written; it may lag, never lead).
+  const json stats_before = json::parse(ReadFile(StatsPath()), nullptr, false);
+  const int relocalizations_before =
+      stats_before.is_object() ? stats_before.value("relocalizations", 0) : 0;
+  r = command("load_map", {{"name", "e2e-map"}});
+  ASSERT_EQ(r.value("type", ""), "reply") << r.dump();
+  EXPECT_EQ(r.value("keyframes", 0), saved_keyframes);
+  EXPECT_EQ(r.value("points", 0), saved_points);
+
+  // The daemon swaps the map in, says so, and the rig relocalises in it: a trusted pose again,
+  // continuous with the pose before the load (same world frame), and stats.json counts it.
+  std::optional<json> stats;
+  bool relocalised = false;
+  std::optional<std::array<double, 3>> after;
+  double t_after = 0;
+  std::vector<std::string> states;
+  const auto end = Clock::now() + std::chrono::seconds(90);  // safety net only
+  while (Clock::now() < end && !relocalised) {
+    stats = NextStats(&phone);
+    ASSERT_TRUE(stats) << DaemonLog();
+    relocalised = (*stats)["map"].value("loads", 0) == 1 &&
+                  stats->value("relocalizations", 0) > relocalizations_before;
+  }
+  ASSERT_TRUE(relocalised) << "no relocalisation in the loaded map: " << stats->dump() << "\n"
+                           << DaemonLog();
+  EXPECT_EQ((*stats)["map"].value("loaded", ""), "e2e-map");
+  for (int i = 0; i < 100 && !after; ++i) {
+    auto s = phone.NextOfType("status", std::chrono::seconds(5));
+    ASSERT_TRUE(s);
+    states.push_back(s->value("state", ""));
+    if ((after = Position(*s))) t_after = s->value("t_s", 0.0);
+  }
+  ASSERT_TRUE(after) << DaemonLog();
+  const double moved = Distance(*after, *before);
+  const double expected = speed * (t_after - t_before);
+  std::printf(
+      "[figures] map %d keyframes %d points; rig speed %.2f m/s; moved %.2f m in %.1f s "
+      "(expected %.2f m)\n",
+      saved_keyframes, saved_points, speed, moved, t_after - t_before, expected);
+  EXPECT_LT(std::abs(moved - expected), 0.5 + 0.2 * expected)
+      << "the pose after relocalisation is not where the rig went";
+  EXPECT_GE(phone.map_resets(), resets_before + 1) << "the viewer got no full map resync";
+}
+
+}  // namespace
