@@ -153,7 +153,9 @@ TEST(FastTest, Avx2KernelMatchesBaseline) {
       const int nb = fast::avx2::Detect(view, roi, threshold, score_rows.data(), candidates.data(),
                                         image.cols, b.data(), static_cast<int>(b.size()));
       ASSERT_EQ(na, nb) << "roi x " << roi.x << " threshold " << threshold;
-      if (roi.width > 1000) EXPECT_GT(na, 1000);
+      if (roi.width > 1000) {
+        EXPECT_GT(na, 1000);
+      }
       for (int i = 0; i < na; ++i) {
         ASSERT_EQ(a[i].x, b[i].x);
         ASSERT_EQ(a[i].y, b[i].y);

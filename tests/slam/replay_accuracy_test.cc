@@ -103,7 +103,9 @@ TEST(ReplayAccuracyTest, LoopedReplayKeepsTimestampsIncreasing) {
   }
   // The last pair is the 15th of the third lap: dataset time of pair 14 plus two laps.
   const double lap_s = (gt[29].t_s - gt[0].t_s) * 30.0 / 29.0;
-  if (est.size() == 75u) EXPECT_NEAR(est.back().t_s, gt[14].t_s + 2.0 * lap_s, 1e-6);
+  if (est.size() == 75u) {
+    EXPECT_NEAR(est.back().t_s, gt[14].t_s + 2.0 * lap_s, 1e-6);
+  }
   EXPECT_GT(est.back().t_s, gt[29].t_s + lap_s);
 }
 
