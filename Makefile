@@ -1,7 +1,7 @@
 # The two set-up commands are `make demo` and `make test`; the rest are for developers.
 # Everything builds into build/ with the CMake preset "default"; `make PRESET=ci test` treats
 # warnings as errors.
-PRESET ?= default
+PRESET ?= $(if $(CI),ci,default)
 BUILD  := build
 JOBS   ?= 2
 
