@@ -1,6 +1,6 @@
 # The two set-up commands are `make demo` and `make test`; the rest are for developers.
-# Everything builds into build/ with the CMake preset "default"; `make PRESET=ci test` treats
-# warnings as errors.
+# Everything builds into build/ with the CMake preset "default", or "ci" (warnings are errors)
+# when $CI is set, as in .ci/run; `make PRESET=ci test` gives the CI build anywhere.
 PRESET ?= $(if $(CI),ci,default)
 BUILD  := build
 JOBS   ?= 2
