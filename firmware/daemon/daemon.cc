@@ -579,6 +579,7 @@ void DaemonImpl::TrackingLoop() {
   std::vector<uint64_t> point_ids;  // this frame's tracked map points
   uint64_t seen_version = 0;
   std::unique_ptr<SurveyWriter> writer;
+  Clock::time_point writer_opened_at;  // for the survey's average saving rate
   cv::Mat grey[2], thumb, thumb_bgr;
   std::vector<StereoPoint> points;
   std::vector<GsdClass> classes;
@@ -641,6 +642,7 @@ void DaemonImpl::TrackingLoop() {
           writer.reset();
           break;
         }
+        writer_opened_at = Clock::now();
         policy.Reset();
         new_points.Reset();
         {
@@ -903,9 +905,15 @@ void DaemonImpl::TrackingLoop() {
       st.drops = {{"capture_queue", capture_queue.stats().dropped},
                   {"camera", cc.dropped},
                   {"thermal_skip", static_cast<uint64_t>(frames_skipped)}};
+      st.storage_left_s = 0;  // unknown until a survey has written for a while
       if (writer) {
         const SurveyWriterStatus ws = writer->status();
         st.drops.push_back({"writer", ws.pairs_dropped});
+        // Time left at the survey's average saving rate so far (pauses included).
+        const double elapsed_s = Seconds(Clock::now() - writer_opened_at);
+        if (ws.bytes_written > 0 && elapsed_s >= 5.0) {
+          st.storage_left_s = st.storage_free_bytes / (ws.bytes_written / elapsed_s);
+        }
       }
       st.clock_synced = ClockSynchronised();
     }

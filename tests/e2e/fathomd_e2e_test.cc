@@ -245,6 +245,13 @@ TEST_F(FathomdE2eTest, TracksTheVirtualRigAndRunsASurveyFromThePhone) {
   for (int i = 0; i < 150 && CountLines(folder / "images.csv") < 1 + 3; ++i) {
     phone.NextOfType("status", std::chrono::seconds(1));  // keep reading, as a phone does
   }
+  // Once the survey has saved for a while the status tells how long the storage lasts.
+  double storage_left_s = 0;
+  for (int i = 0; i < 100 && !(storage_left_s > 0); ++i) {
+    auto status = phone.NextOfType("status", std::chrono::seconds(1));
+    if (status) storage_left_s = status->value("storage_left_s", 0.0);
+  }
+  EXPECT_GT(storage_left_s, 0.0) << "storage_left_s never filled in during a survey";
   phone.Send({{"type", "cmd"}, {"id", 2}, {"cmd", "stop"}, {"args", json::object()}});
   auto stopped = phone.Answer(2, std::chrono::seconds(5));
   ASSERT_TRUE(stopped);
