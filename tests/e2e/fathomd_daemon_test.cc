@@ -1,5 +1,6 @@
 // fathomd on the virtual rig, daemon behaviour the phone cannot see directly: a viewer that
 // stops reading must not slow tracking or grow memory; a saved map loads back and relocalises.
+#include "e2e_support.h"
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/beast/core.hpp>
@@ -25,52 +26,10 @@
 
 namespace {
 
-namespace fs = std::filesystem;
-namespace beast = boost::beast;
-namespace websocket = beast::websocket;
-using tcp = boost::asio::ip::tcp;
-using Clock = std::chrono::steady_clock;
-using json = nlohmann::json;
+using namespace fathom::e2e;  // NOLINT(google-build-using-namespace): test helpers
 
 constexpr int kPort = 18520;
 const std::string kBin = std::string(FATHOM_BINARY_DIR) + "/bin/";
-
-pid_t Spawn(const std::vector<std::string>& args, const std::string& log) {
-  const pid_t pid = fork();
-  if (pid == 0) {
-    setpgid(0, 0);
-    FILE* out = std::fopen(log.c_str(), "w");
-    if (out != nullptr) {
-      dup2(fileno(out), 1);
-      dup2(fileno(out), 2);
-    }
-    std::vector<char*> argv;
-    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    execv(argv[0], argv.data());
-    _exit(127);
-  }
-  return pid;
-}
-
-std::optional<int> WaitExit(pid_t pid, std::chrono::seconds timeout) {
-  const auto end = Clock::now() + timeout;
-  do {
-    int status = 0;
-    if (waitpid(pid, &status, WNOHANG) == pid) {
-      return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    }
-    if (timeout.count() > 0) std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  } while (Clock::now() < end);
-  return std::nullopt;
-}
-
-std::string ReadFile(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
 
 double NowUnixMs() {
   return std::chrono::duration<double, std::milli>(
@@ -83,82 +42,6 @@ double Percentile(std::vector<double> v, double q) {
   std::sort(v.begin(), v.end());
   return v[std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5))];
 }
-
-// A phone: a WebSocket client on the daemon's /ws. With `receive_buffer` > 0 the socket's
-// receive buffer is made that small before connecting, so a client that stops reading fills
-// the daemon's side quickly.
-class Phone {
- public:
-  bool Connect(std::chrono::seconds timeout, int receive_buffer = 0) {
-    const auto end = Clock::now() + timeout;
-    while (Clock::now() < end) {
-      try {
-        ws_ = std::make_unique<websocket::stream<tcp::socket>>(io_);
-        tcp::socket& socket = ws_->next_layer();
-        socket.open(tcp::v4());
-        if (receive_buffer > 0) {
-          socket.set_option(boost::asio::socket_base::receive_buffer_size(receive_buffer));
-        }
-        socket.connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"),
-                                     static_cast<uint16_t>(kPort)));
-        ws_->set_option(websocket::stream_base::decorator([](websocket::request_type& req) {
-          req.set(beast::http::field::origin, "http://127.0.0.1:" + std::to_string(kPort));
-        }));
-        ws_->handshake("127.0.0.1:" + std::to_string(kPort), "/ws");
-        return true;
-      } catch (const std::exception&) {
-        std::this_thread::sleep_for(std::chrono::milliseconds(200));
-      }
-    }
-    return false;
-  }
-  void Send(const json& message) { ws_->write(boost::asio::buffer(message.dump())); }
-  std::optional<json> Next() {
-    try {
-      while (true) {
-        beast::flat_buffer buffer;
-        ws_->read(buffer);
-        if (!ws_->got_text()) {
-          // Binary: byte 0 kind (2 = map points), bytes 2..3 flags (bit 0 reset).
-          const auto* b = static_cast<const uint8_t*>(buffer.data().data());
-          if (buffer.size() >= 4 && b[0] == 2 && (b[2] & 1) != 0) ++map_resets_;
-          continue;
-        }
-        return json::parse(beast::buffers_to_string(buffer.data()));
-      }
-    } catch (const std::exception&) {
-      return std::nullopt;
-    }
-  }
-  std::optional<json> NextOfType(const std::string& type, std::chrono::seconds timeout) {
-    const auto end = Clock::now() + timeout;
-    while (Clock::now() < end) {
-      auto m = Next();
-      if (!m) return std::nullopt;
-      if (m->value("type", "") == type) return m;
-    }
-    return std::nullopt;
-  }
-  std::optional<json> Answer(int id, std::chrono::seconds timeout) {
-    const auto end = Clock::now() + timeout;
-    while (Clock::now() < end) {
-      auto m = Next();
-      if (!m) return std::nullopt;
-      const std::string t = m->value("type", "");
-      if ((t == "reply" || t == "error") && m->value("id", -1) == id) return m;
-    }
-    return std::nullopt;
-  }
-  // Map-point frames with the reset flag received so far (a full resync starts with one).
-  int map_resets() const { return map_resets_; }
-  // The local port, to find this client in the daemon's link statistics.
-  int local_port() const { return ws_->next_layer().local_endpoint().port(); }
-
- private:
-  boost::asio::io_context io_;
-  std::unique_ptr<websocket::stream<tcp::socket>> ws_;
-  int map_resets_ = 0;
-};
 
 std::string Trimmed(std::string s) {
   while (!s.empty() && (s.back() == '\n' || s.back() == ' ')) s.pop_back();
@@ -331,7 +214,7 @@ const json* FindLink(const json& stats, int port) {
 }
 
 TEST_F(FathomdDaemonTest, AViewerThatStopsReadingCostsDropsNotTrackingOrMemory) {
-  Phone healthy;
+  Phone healthy(kPort);
   ASSERT_TRUE(StartAndConnect(&healthy)) << DaemonLog();
 
   // Baseline: tracking runs, one healthy phone.
@@ -345,7 +228,7 @@ TEST_F(FathomdDaemonTest, AViewerThatStopsReadingCostsDropsNotTrackingOrMemory) 
   ASSERT_GT(rss0, 0.0) << stats0->dump();
 
   // A phone that connects, says hello, asks for 30 pongs and never reads its socket again.
-  Phone stalled;
+  Phone stalled(kPort);
   ASSERT_TRUE(stalled.Connect(std::chrono::seconds(10), 4096));
   const int stalled_port = stalled.local_port();
   stalled.Send({{"type", "hello"}, {"v", 1}, {"id", 0}});
@@ -415,7 +298,7 @@ double Distance(const std::array<double, 3>& a, const std::array<double, 3>& b) 
 }
 
 TEST_F(FathomdDaemonTest, SavedMapLoadsBackAndTheRigRelocalisesInIt) {
-  Phone phone;
+  Phone phone(kPort);
   // The phone's clock says 2023-11-14 22:13:20 UTC; the device takes it if its own clock is
   // not synchronised (a Pi in the field has no real-time clock).
   constexpr int64_t kPhoneTimeMs = 1700000000000;

@@ -1,5 +1,6 @@
 // End to end: fathom-virtual-rig serves two GigE Vision cameras on loopback, fathomd tracks
 // them, and a WebSocket client (the phone's protocol) watches, starts and stops a survey.
+#include "e2e_support.h"
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/beast/core.hpp>
@@ -22,127 +23,10 @@
 
 namespace {
 
-namespace fs = std::filesystem;
-namespace beast = boost::beast;
-namespace websocket = beast::websocket;
-using tcp = boost::asio::ip::tcp;
-using Clock = std::chrono::steady_clock;
-using json = nlohmann::json;
+using namespace fathom::e2e;  // NOLINT(google-build-using-namespace): test helpers
 
 constexpr int kPort = 18490;
 const std::string kBin = std::string(FATHOM_BINARY_DIR) + "/bin/";
-
-pid_t Spawn(const std::vector<std::string>& args, const std::string& log) {
-  const pid_t pid = fork();
-  if (pid == 0) {
-    setpgid(0, 0);
-    FILE* out = std::fopen(log.c_str(), "w");
-    if (out != nullptr) {
-      dup2(fileno(out), 1);
-      dup2(fileno(out), 2);
-    }
-    std::vector<char*> argv;
-    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
-    argv.push_back(nullptr);
-    execv(argv[0], argv.data());
-    _exit(127);
-  }
-  return pid;
-}
-
-// Waits for `pid` up to `timeout`; its exit status, or nothing if it is still running.
-std::optional<int> WaitExit(pid_t pid, std::chrono::seconds timeout) {
-  const auto end = Clock::now() + timeout;
-  while (Clock::now() < end) {
-    int status = 0;
-    if (waitpid(pid, &status, WNOHANG) == pid) {
-      return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-    }
-    std::this_thread::sleep_for(std::chrono::milliseconds(50));
-  }
-  return std::nullopt;
-}
-
-std::string ReadFile(const fs::path& p) {
-  std::ifstream in(p);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-int CountLines(const fs::path& p) {
-  std::ifstream in(p);
-  std::string line;
-  int n = 0;
-  while (std::getline(in, line)) {
-    if (!line.empty() && line[0] != '#') ++n;
-  }
-  return n;
-}
-
-// A phone: a WebSocket client on the daemon's /ws.
-class Phone {
- public:
-  bool Connect(std::chrono::seconds timeout) {
-    const auto end = Clock::now() + timeout;
-    while (Clock::now() < end) {
-      try {
-        ws_ = std::make_unique<websocket::stream<tcp::socket>>(io_);
-        tcp::resolver resolver(io_);
-        boost::asio::connect(ws_->next_layer(),
-                             resolver.resolve("127.0.0.1", std::to_string(kPort)));
-        ws_->set_option(websocket::stream_base::decorator([](websocket::request_type& req) {
-          req.set(beast::http::field::origin, "http://127.0.0.1:" + std::to_string(kPort));
-        }));
-        ws_->handshake("127.0.0.1:" + std::to_string(kPort), "/ws");
-        beast::get_lowest_layer(*ws_).non_blocking(false);
-        return true;
-      } catch (const std::exception&) {
-        std::this_thread::sleep_for(std::chrono::milliseconds(200));
-      }
-    }
-    return false;
-  }
-  void Send(const json& message) { ws_->write(boost::asio::buffer(message.dump())); }
-  // The next text message (binary frames skipped); nothing on error.
-  std::optional<json> Next() {
-    try {
-      while (true) {
-        beast::flat_buffer buffer;
-        ws_->read(buffer);
-        if (!ws_->got_text()) continue;
-        return json::parse(beast::buffers_to_string(buffer.data()));
-      }
-    } catch (const std::exception&) {
-      return std::nullopt;
-    }
-  }
-  // The next message of `type` within `timeout`.
-  std::optional<json> NextOfType(const std::string& type, std::chrono::seconds timeout) {
-    const auto end = Clock::now() + timeout;
-    while (Clock::now() < end) {
-      auto m = Next();
-      if (!m) return std::nullopt;
-      if (m->value("type", "") == type) return m;
-    }
-    return std::nullopt;
-  }
-  // The reply or error to command `id`.
-  std::optional<json> Answer(int id, std::chrono::seconds timeout) {
-    const auto end = Clock::now() + timeout;
-    while (Clock::now() < end) {
-      auto m = Next();
-      if (!m) return std::nullopt;
-      const std::string t = m->value("type", "");
-      if ((t == "reply" || t == "error") && m->value("id", -1) == id) return m;
-    }
-    return std::nullopt;
-  }
-
- private:
-  boost::asio::io_context io_;
-  std::unique_ptr<websocket::stream<tcp::socket>> ws_;
-};
 
 class FathomdE2eTest : public ::testing::Test {
  protected:
@@ -207,7 +91,7 @@ class FathomdE2eTest : public ::testing::Test {
 
 TEST_F(FathomdE2eTest, TracksTheVirtualRigAndRunsASurveyFromThePhone) {
   StartDaemon();
-  Phone phone;
+  Phone phone(kPort);
   ASSERT_TRUE(phone.Connect(std::chrono::seconds(20))) << DaemonLog();
   std::string token = Token();
   while (!token.empty() && (token.back() == '\n' || token.back() == ' ')) token.pop_back();
@@ -285,7 +169,7 @@ TEST_F(FathomdE2eTest, TracksTheVirtualRigAndRunsASurveyFromThePhone) {
 
 TEST_F(FathomdE2eTest, AViewerWithoutTheTokenCannotStartASurvey) {
   StartDaemon();
-  Phone phone;
+  Phone phone(kPort);
   ASSERT_TRUE(phone.Connect(std::chrono::seconds(20))) << DaemonLog();
   phone.Send({{"type", "hello"}, {"v", 1}, {"id", 0}});
   auto hello = phone.NextOfType("hello", std::chrono::seconds(5));

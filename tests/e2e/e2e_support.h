@@ -1,0 +1,163 @@
+// What the fathomd end-to-end tests share: spawning the daemon and the virtual rig, reading
+// their files, and a phone (a WebSocket client speaking the viewer protocol).
+#pragma once
+
+#include <boost/asio/connect.hpp>
+#include <boost/asio/ip/tcp.hpp>
+#include <boost/beast/core.hpp>
+#include <boost/beast/websocket.hpp>
+#include <nlohmann/json.hpp>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <cstdint>
+#include <cstdio>
+#include <filesystem>
+#include <fstream>
+#include <memory>
+#include <optional>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+namespace fathom::e2e {
+
+namespace fs = std::filesystem;
+namespace beast = boost::beast;
+namespace websocket = beast::websocket;
+using tcp = boost::asio::ip::tcp;
+using Clock = std::chrono::steady_clock;
+using json = nlohmann::json;
+
+// Starts `args` (argv[0] a path) in its own process group, stdout and stderr to `log`.
+inline pid_t Spawn(const std::vector<std::string>& args, const std::string& log) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    setpgid(0, 0);
+    FILE* out = std::fopen(log.c_str(), "w");
+    if (out != nullptr) {
+      dup2(fileno(out), 1);
+      dup2(fileno(out), 2);
+    }
+    std::vector<char*> argv;
+    for (const auto& a : args) argv.push_back(const_cast<char*>(a.c_str()));
+    argv.push_back(nullptr);
+    execv(argv[0], argv.data());
+    _exit(127);
+  }
+  return pid;
+}
+
+// Waits for `pid` up to `timeout` (0: just looks); its exit status, or nothing if it still runs.
+inline std::optional<int> WaitExit(pid_t pid, std::chrono::seconds timeout) {
+  const auto end = Clock::now() + timeout;
+  do {
+    int status = 0;
+    if (waitpid(pid, &status, WNOHANG) == pid) {
+      return WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+    }
+    if (timeout.count() > 0) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  } while (Clock::now() < end);
+  return std::nullopt;
+}
+
+inline std::string ReadFile(const fs::path& p) {
+  std::ifstream in(p);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// Lines of a CSV that are neither empty nor comments.
+inline int CountLines(const fs::path& p) {
+  std::ifstream in(p);
+  std::string line;
+  int n = 0;
+  while (std::getline(in, line)) {
+    if (!line.empty() && line[0] != '#') ++n;
+  }
+  return n;
+}
+
+// A phone: a WebSocket client on the daemon's /ws at 127.0.0.1:`port`. With `receive_buffer` > 0
+// the socket's receive buffer is made that small before connecting, so a client that stops reading
+// fills the daemon's side quickly.
+class Phone {
+ public:
+  explicit Phone(int port) : port_(port) {}
+  bool Connect(std::chrono::seconds timeout, int receive_buffer = 0) {
+    const auto end = Clock::now() + timeout;
+    while (Clock::now() < end) {
+      try {
+        ws_ = std::make_unique<websocket::stream<tcp::socket>>(io_);
+        tcp::socket& socket = ws_->next_layer();
+        socket.open(tcp::v4());
+        if (receive_buffer > 0) {
+          socket.set_option(boost::asio::socket_base::receive_buffer_size(receive_buffer));
+        }
+        socket.connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"),
+                                     static_cast<uint16_t>(port_)));
+        ws_->set_option(
+            websocket::stream_base::decorator([port = port_](websocket::request_type& req) {
+              req.set(beast::http::field::origin, "http://127.0.0.1:" + std::to_string(port));
+            }));
+        ws_->handshake("127.0.0.1:" + std::to_string(port_), "/ws");
+        return true;
+      } catch (const std::exception&) {
+        std::this_thread::sleep_for(std::chrono::milliseconds(200));
+      }
+    }
+    return false;
+  }
+  void Send(const json& message) { ws_->write(boost::asio::buffer(message.dump())); }
+  std::optional<json> Next() {
+    try {
+      while (true) {
+        beast::flat_buffer buffer;
+        ws_->read(buffer);
+        if (!ws_->got_text()) {
+          // Binary: byte 0 kind (2 = map points), bytes 2..3 flags (bit 0 reset).
+          const auto* b = static_cast<const uint8_t*>(buffer.data().data());
+          if (buffer.size() >= 4 && b[0] == 2 && (b[2] & 1) != 0) ++map_resets_;
+          continue;
+        }
+        return json::parse(beast::buffers_to_string(buffer.data()));
+      }
+    } catch (const std::exception&) {
+      return std::nullopt;
+    }
+  }
+  std::optional<json> NextOfType(const std::string& type, std::chrono::seconds timeout) {
+    const auto end = Clock::now() + timeout;
+    while (Clock::now() < end) {
+      auto m = Next();
+      if (!m) return std::nullopt;
+      if (m->value("type", "") == type) return m;
+    }
+    return std::nullopt;
+  }
+  std::optional<json> Answer(int id, std::chrono::seconds timeout) {
+    const auto end = Clock::now() + timeout;
+    while (Clock::now() < end) {
+      auto m = Next();
+      if (!m) return std::nullopt;
+      const std::string t = m->value("type", "");
+      if ((t == "reply" || t == "error") && m->value("id", -1) == id) return m;
+    }
+    return std::nullopt;
+  }
+  // Map-point frames with the reset flag received so far (a full resync starts with one).
+  int map_resets() const { return map_resets_; }
+  // The local port, to find this client in the daemon's link statistics.
+  int local_port() const { return ws_->next_layer().local_endpoint().port(); }
+
+ private:
+  boost::asio::io_context io_;
+  std::unique_ptr<websocket::stream<tcp::socket>> ws_;
+  int map_resets_ = 0;
+  int port_;
+};
+
+}  // namespace fathom::e2e
