@@ -34,7 +34,9 @@ bool RenderEurocDataset(const std::string& scene_name_or_path, const RenderDatas
   settings.exposure_us = options.exposure_us > 0 ? options.exposure_us : scene->rig.exposure_us;
   settings.gain_db = options.gain_db;
   settings.format = options.format;
-  RigRenderer renderer(scene, SensorModel(), options.width, options.height);
+  SensorModel sensor;
+  if (options.subframe_blur) sensor.motion_blur = SensorModel::MotionBlur::kSubframes;
+  RigRenderer renderer(scene, sensor, options.width, options.height);
 
   namespace fs = std::filesystem;
   const fs::path root(options.out_dir);

@@ -21,6 +21,8 @@ struct RenderDatasetOptions {
   PixelFormat format = PixelFormat::kMono8;  // Mono8 or BayerRG8 (a raw mosaic PNG)
   uint64_t seed = 1;
   int threads = 2;  // one per camera at most
+  // Motion blur from K whole sub-frames (exact, slower) instead of along each pixel's motion.
+  bool subframe_blur = false;
 };
 
 // Writes OUT/mav0/cam{0,1}/{data.csv,data/<t_ns>.png,sensor.yaml} (T_BS: body = cam0), OUT/rig.yaml

@@ -31,7 +31,8 @@ std::string Stamp(const RenderArgs& a) {
     << " height=" << a.options.height << " rate=" << a.options.rate_hz
     << " exposure=" << a.options.exposure_us << " gain=" << a.options.gain_db
     << " start=" << a.options.start_time_s << " format=" << a.format << " seed=" << a.options.seed
-    << " renderer=1";
+    << " blur=" << (a.options.subframe_blur ? "subframes" : "pixel")
+    << " renderer=2";  // bump when the renderer's pixels change
   return s.str();
 }
 
@@ -102,6 +103,8 @@ void RegisterRenderCommands(CLI::App& app) {
   render->add_option("--seed", args->options.seed, "Noise seed")->capture_default_str();
   render->add_option("--threads", args->options.threads, "Render threads (1 or 2)")
       ->capture_default_str();
+  render->add_flag("--subframe-blur", args->options.subframe_blur,
+                   "Motion blur from whole sub-frames (exact, slower) instead of per-pixel motion");
   render->add_flag("--if-changed", args->if_changed,
                    "Do nothing when OUT was rendered with the same arguments (test fixtures)");
   render->add_flag("--quiet", args->quiet, "Print errors only");
