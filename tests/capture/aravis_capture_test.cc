@@ -257,8 +257,8 @@ TEST_F(AravisCaptureTest, CamerasFoundByUserIdAndHeldFramesAreNeverOverwritten) 
   while (got < kPairs) {
     StereoFrame frame;
     status = source->NextPair(milliseconds(2000), &frame);
-    ASSERT_TRUE(status.ok()) << CaptureErrorName(status.code) << " " << status.message
-                             << " after " << got << " pairs";
+    ASSERT_TRUE(status.ok()) << CaptureErrorName(status.code) << " " << status.message << " after "
+                             << got << " pairs";
     FakeFrameStamp left, right;
     ASSERT_TRUE(ReadFakeFrameStamp(frame.left, &left));
     ASSERT_TRUE(ReadFakeFrameStamp(frame.right, &right));
