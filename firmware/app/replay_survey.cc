@@ -179,18 +179,8 @@ void SurveySink::OnFrame(const ReplayFrame& frame) {
     row.exposure_us = exposure_us_;
     row.gain_db = gain_db_;
     observations_.clear();
-    const RigCalibration& rig = context_.rig;
-    static const std::vector<TrackedPoint> kNone;
-    for (const TrackedPoint& tp : report.points != nullptr ? *report.points : kNone) {
-      Eigen::Vector3d p0;
-      if (tp.id == kNoId || !pipeline.PointInCam0(tp, &p0)) continue;
-      for (int cam = 0; cam < 2; ++cam) {
-        const Eigen::Vector3d p = cam == 0 ? p0 : rig.cam1_from_cam0 * p0;
-        Eigen::Vector2d uv;
-        if (!rig.cameras[cam].Project(p, &uv) || !rig.cameras[cam].InImage(uv)) continue;
-        observations_.push_back({row.t_ns, static_cast<uint64_t>(tp.id), static_cast<uint8_t>(cam),
-                                 static_cast<float>(uv.x()), static_cast<float>(uv.y())});
-      }
+    if (report.points != nullptr) {
+      pipeline.AppendObservations(*report.points, row.t_ns, &observations_);
     }
     // Offline nothing is gained by dropping: wait for the writer instead.
     if (writer_->WaitForPairSlot()) {

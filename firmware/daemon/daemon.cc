@@ -785,18 +785,10 @@ void DaemonImpl::TrackingLoop() {
         row.gain_db = frame.gain_db;
         observations.clear();
         if (report.points != nullptr) {
+          pipeline->AppendObservations(*report.points, row.t_ns, &observations);
           std::lock_guard<std::mutex> lock(mirror_mutex);
           for (const TrackedPoint& tp : *report.points) {
-            Eigen::Vector3d p0;
-            if (tp.id == kNoId || !pipeline->PointInCam0(tp, &p0)) continue;
-            for (int cam = 0; cam < 2; ++cam) {
-              const Eigen::Vector3d p = cam == 0 ? p0 : rig.cam1_from_cam0 * p0;
-              Eigen::Vector2d uv;
-              if (!rig.cameras[cam].Project(p, &uv) || !rig.cameras[cam].InImage(uv)) continue;
-              observations.push_back({row.t_ns, static_cast<uint64_t>(tp.id),
-                                      static_cast<uint8_t>(cam), static_cast<float>(uv.x()),
-                                      static_cast<float>(uv.y())});
-            }
+            if (tp.id == kNoId || tp.depth_m <= 0.0f) continue;  // as AppendObservations
             auto it = mirror.find(tp.id);
             if (it != mirror.end()) ++it->second.multiplicity;
           }

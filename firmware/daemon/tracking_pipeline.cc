@@ -102,4 +102,22 @@ bool TrackingPipeline::PointInCam0(const TrackedPoint& point, Eigen::Vector3d* p
   return true;
 }
 
+void TrackingPipeline::AppendObservations(const std::vector<TrackedPoint>& points, int64_t t_ns,
+                                          std::vector<Observation>* out) const {
+  const RigCalibration& calibration = rig();
+  for (const TrackedPoint& tp : points) {
+    Eigen::Vector3d p0;
+    if (tp.id == kNoId || !PointInCam0(tp, &p0)) continue;
+    for (int cam = 0; cam < 2; ++cam) {
+      const Eigen::Vector3d p = cam == 0 ? p0 : calibration.cam1_from_cam0 * p0;
+      Eigen::Vector2d uv;
+      if (!calibration.cameras[cam].Project(p, &uv) || !calibration.cameras[cam].InImage(uv)) {
+        continue;
+      }
+      out->push_back({t_ns, static_cast<uint64_t>(tp.id), static_cast<uint8_t>(cam),
+                      static_cast<float>(uv.x()), static_cast<float>(uv.y())});
+    }
+  }
+}
+
 }  // namespace fathom

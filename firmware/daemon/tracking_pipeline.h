@@ -5,12 +5,14 @@
 #include "slam/camera/rectification.h"
 #include "slam/camera/rig.h"
 #include "slam/feature/stereo_front_end.h"
+#include "firmware/survey/survey_format.h"
 #include "slam/track/stereo_slam.h"
 
 #include <opencv2/core/mat.hpp>
 
 #include <memory>
 #include <string>
+#include <vector>
 
 namespace fathom {
 
@@ -59,6 +61,10 @@ class TrackingPipeline {
   }
   // A tracked point of the last frame in cam0's own frame (metres); false without depth.
   bool PointInCam0(const TrackedPoint& point, Eigen::Vector3d* p_cam0) const;
+  // Appends where the tracked points with a map id and depth fall in the two raw (unrectified)
+  // cameras' images of the pair taken at `t_ns`: the survey's observations of a saved pair.
+  void AppendObservations(const std::vector<TrackedPoint>& points, int64_t t_ns,
+                          std::vector<Observation>* out) const;
 
   const StereoRectifier& rectifier() const { return rectifier_; }
   const RectifiedStereo& tracking_camera() const {
