@@ -1,11 +1,11 @@
 // TrackingPipeline: grey images → rectification → ORB stereo front end → SLAM, for one rig.
 #pragma once
 
+#include "firmware/survey/survey_format.h"
 #include "slam/base/rigid3.h"
 #include "slam/camera/rectification.h"
 #include "slam/camera/rig.h"
 #include "slam/feature/stereo_front_end.h"
-#include "firmware/survey/survey_format.h"
 #include "slam/track/stereo_slam.h"
 
 #include <opencv2/core/mat.hpp>
