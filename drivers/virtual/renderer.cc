@@ -33,19 +33,31 @@ inline int FloorToInt(float x) {
 
 inline float Dot(const float* a, const float* b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 
-// Bilinear sample of one mip level with wrap-around; s, t in level-0 texels.
-inline void SampleBilinear(const Texture& texture, int level, float s, float t, float* rgb) {
+// The four texels (indices into mip `level`, with wrap-around) and the fractions of a bilinear
+// sample at s, t in level-0 texels.
+struct BilinearTaps {
+  int a, b, c, d;  // (x0, y0), (x1, y0), (x0, y1), (x1, y1)
+  float ax, ay;
+};
+inline BilinearTaps TapsAt(const Texture& texture, int level, float s, float t) {
   const int log2 = texture.log2_size() - level;
   const int mask = (1 << log2) - 1;
   const float scale = 1.0f / static_cast<float>(1 << level);
   const float sl = s * scale - 0.5f, tl = t * scale - 0.5f;
   const int is = FloorToInt(sl), it = FloorToInt(tl);
-  const float ax = sl - static_cast<float>(is), ay = tl - static_cast<float>(it);
   const int x0 = is & mask, y0 = it & mask;
   const int x1 = (x0 + 1) & mask, y1 = (y0 + 1) & mask;
+  return {(y0 << log2) + x0, (y0 << log2) + x1,           (y1 << log2) + x0,
+          (y1 << log2) + x1, sl - static_cast<float>(is), tl - static_cast<float>(it)};
+}
+
+// Bilinear sample of one mip level with wrap-around; s, t in level-0 texels.
+inline void SampleBilinear(const Texture& texture, int level, float s, float t, float* rgb) {
+  const BilinearTaps k = TapsAt(texture, level, s, t);
+  const float ax = k.ax, ay = k.ay;
   const uint32_t* texels = texture.level(level);
-  const uint32_t a = texels[(y0 << log2) + x0], b = texels[(y0 << log2) + x1];
-  const uint32_t c = texels[(y1 << log2) + x0], d = texels[(y1 << log2) + x1];
+  const uint32_t a = texels[k.a], b = texels[k.b];
+  const uint32_t c = texels[k.c], d = texels[k.d];
   const float wa = (1 - ax) * (1 - ay), wb = ax * (1 - ay), wc = (1 - ax) * ay, wd = ax * ay;
   for (int ch = 0; ch < 3; ++ch) {
     const int shift = 8 * ch;
@@ -70,19 +82,12 @@ inline int FloorLog2(float x) {
 
 // Bilinear sample of the luminance of one mip level (see SampleBilinear).
 inline float SampleBilinearLuma(const Texture& texture, int level, float s, float t) {
-  const int log2 = texture.log2_size() - level;
-  const int mask = (1 << log2) - 1;
-  const float scale = 1.0f / static_cast<float>(1 << level);
-  const float sl = s * scale - 0.5f, tl = t * scale - 0.5f;
-  const int is = FloorToInt(sl), it = FloorToInt(tl);
-  const float ax = sl - static_cast<float>(is), ay = tl - static_cast<float>(it);
-  const int x0 = is & mask, y0 = it & mask;
-  const int x1 = (x0 + 1) & mask, y1 = (y0 + 1) & mask;
+  const BilinearTaps k = TapsAt(texture, level, s, t);
   const uint8_t* texels = texture.luma(level);
-  const float a = texels[(y0 << log2) + x0], b = texels[(y0 << log2) + x1];
-  const float c = texels[(y1 << log2) + x0], d = texels[(y1 << log2) + x1];
-  const float top = a + ax * (b - a), bottom = c + ax * (d - c);
-  return top + ay * (bottom - top);
+  const float a = texels[k.a], b = texels[k.b];
+  const float c = texels[k.c], d = texels[k.d];
+  const float top = a + k.ax * (b - a), bottom = c + k.ax * (d - c);
+  return top + k.ay * (bottom - top);
 }
 
 }  // namespace
