@@ -8,7 +8,7 @@ import { existsSync, mkdirSync, readdirSync, readFileSync, rmSync } from 'node:f
 import { join } from 'node:path';
 import {
   env, requireParts, launchBrowser, startRig, writeDaemonConfig, startFathomd, controlToken,
-  surveyCheck, stop, sleep, until,
+  surveyCheck, stop, sleep, until, openPhonePage,
 } from './harness.mjs';
 import { fmt } from '../../ui_web/src/format.js';
 
@@ -32,27 +32,8 @@ const log = () => (existsSync(join(dir, 'fathomd.log')) ? readFileSync(join(dir,
 
 // deviceScaleFactor 1 except for the screenshots: WebGL is software-rendered here, and four times
 // the pixels is CPU the daemon under test does not get.
-async function newPage({ viewport = { width: 360, height: 740 }, withToken = false, scale = 1 } = {}) {
-  const context = await browser.newContext({ viewport, hasTouch: true, isMobile: true, deviceScaleFactor: scale });
-  const page = await context.newPage();
-  page.on('console', (m) => {
-    // A refused connection while fathomd is down is expected during the restart test.
-    if (m.type() === 'error' && !/ERR_CONNECTION_REFUSED|WebSocket connection/.test(m.text())) {
-      consoleErrors.push(m.text());
-    }
-  });
-  page.on('pageerror', (e) => consoleErrors.push(String(e)));
-  // Every status the daemon sends this page, by seq, straight off the WebSocket.
-  page.statuses = new Map();
-  page.on('websocket', (ws) => {
-    ws.on('framereceived', (f) => {
-      if (typeof f.payload !== 'string') return;
-      const m = JSON.parse(f.payload);
-      if (m.type === 'status') page.statuses.set(m.seq, m);
-    });
-  });
-  await page.goto(withToken ? `${BASE}?token=${token}` : BASE);
-  return page;
+function newPage({ viewport = { width: 360, height: 740 }, withToken = false, scale = 1 } = {}) {
+  return openPhonePage(browser, withToken ? `${BASE}?token=${token}` : BASE, { viewport, scale, consoleErrors });
 }
 
 const surveys = () => (existsSync(surveysDir) ? readdirSync(surveysDir) : []);

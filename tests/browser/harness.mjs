@@ -185,3 +185,28 @@ export function surveyCheck(folder) {
   const r = spawnSync(join(env.bin, 'fathom'), ['survey', 'check', folder], { encoding: 'utf8' });
   return { code: r.status, output: `${r.stdout}${r.stderr}` };
 }
+
+// A phone page on `url`: touch, mobile, `viewport`, device scale `scale`. Console errors and page
+// errors go to `consoleErrors` (a refused connection while the server is down is expected in
+// the restart tests); `page.statuses` collects every status the page receives, by seq, straight
+// off the WebSocket.
+export async function openPhonePage(browser, url, { viewport, scale, consoleErrors }) {
+  const context = await browser.newContext({ viewport, hasTouch: true, isMobile: true, deviceScaleFactor: scale });
+  const page = await context.newPage();
+  page.on('console', (m) => {
+    if (m.type() === 'error' && !/ERR_CONNECTION_REFUSED|WebSocket connection/.test(m.text())) {
+      consoleErrors.push(m.text());
+    }
+  });
+  page.on('pageerror', (e) => consoleErrors.push(String(e)));
+  page.statuses = new Map();
+  page.on('websocket', (ws) => {
+    ws.on('framereceived', (f) => {
+      if (typeof f.payload !== 'string') return;
+      const m = JSON.parse(f.payload);
+      if (m.type === 'status') page.statuses.set(m.seq, m);
+    });
+  });
+  await page.goto(url);
+  return page;
+}

@@ -6,7 +6,7 @@ import assert from 'node:assert/strict';
 import { existsSync, mkdirSync, readdirSync, readFileSync } from 'node:fs';
 import { join } from 'node:path';
 import {
-  env, requireParts, launchBrowser, startStandin, stop, tempDir, sleep, until,
+  env, requireParts, launchBrowser, startStandin, stop, tempDir, sleep, until, openPhonePage,
 } from './harness.mjs';
 import { fmt } from '../../ui_web/src/format.js';
 
@@ -22,27 +22,8 @@ let standin;
 let browser;
 const consoleErrors = [];
 
-async function newPage({ viewport = { width: 360, height: 740 }, token = null } = {}) {
-  const context = await browser.newContext({ viewport, hasTouch: true, isMobile: true, deviceScaleFactor: 2 });
-  const page = await context.newPage();
-  page.on('console', (m) => {
-    // A refused connection while the server is down is expected during the restart test.
-    if (m.type() === 'error' && !/ERR_CONNECTION_REFUSED|WebSocket connection/.test(m.text())) {
-      consoleErrors.push(m.text());
-    }
-  });
-  page.on('pageerror', (e) => consoleErrors.push(String(e)));
-  // Every status the page receives, by seq, straight off the WebSocket.
-  page.statuses = new Map();
-  page.on('websocket', (ws) => {
-    ws.on('framereceived', (f) => {
-      if (typeof f.payload !== 'string') return;
-      const m = JSON.parse(f.payload);
-      if (m.type === 'status') page.statuses.set(m.seq, m);
-    });
-  });
-  await page.goto(token ? `${BASE}?token=${token}` : BASE);
-  return page;
+function newPage({ viewport = { width: 360, height: 740 }, token = null } = {}) {
+  return openPhonePage(browser, token ? `${BASE}?token=${token}` : BASE, { viewport, scale: 2, consoleErrors });
 }
 
 const surveys = () => readdirSync(surveysDir).filter((n) => n.startsWith('survey-'));
