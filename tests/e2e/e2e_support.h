@@ -6,7 +6,9 @@
 #include <boost/asio/ip/tcp.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/websocket.hpp>
+#include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
+#include <signal.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -20,6 +22,7 @@
 #include <sstream>
 #include <string>
 #include <thread>
+#include <utility>
 #include <vector>
 
 namespace fathom::e2e {
@@ -157,6 +160,71 @@ class Phone {
   boost::asio::io_context io_;
   std::unique_ptr<websocket::stream<tcp::socket>> ws_;
   int map_resets_ = 0;
+  int port_;
+};
+
+inline const std::string kBin = std::string(FATHOM_BINARY_DIR) + "/bin/";
+
+// A virtual rig (facade, 320×256, 8 Hz, realtime) on 127.0.0.1/.2 and a fathom.yaml for a fathomd
+// on it (web on 127.0.0.1:`port`, timed capture at 2 Hz), in FATHOM_BINARY_DIR/tests/`folder`.
+// StartDaemon() starts fathomd; TearDown stops both.
+class RigAndDaemonTest : public ::testing::Test {
+ protected:
+  RigAndDaemonTest(std::string folder, int port) : folder_(std::move(folder)), port_(port) {}
+
+  void SetUp() override {
+    dir_ = fs::path(FATHOM_BINARY_DIR) / "tests" / folder_;
+    fs::remove_all(dir_);
+    fs::create_directories(dir_);
+    const std::string calib = (dir_ / "rig.yaml").string();
+    rig_ = Spawn({kBin + "fathom-virtual-rig", "--scene", "facade", "--time", "realtime", "--rate",
+                  "8", "--width", "320", "--height", "256", "--calibration-out", calib},
+                 (dir_ / "virtual-rig.log").string());
+    for (int i = 0; i < 100 && !fs::exists(calib); ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    if (!fs::exists(calib)) {
+      const std::string log = ReadFile(dir_ / "virtual-rig.log");
+      if (log.find("root") != std::string::npos) GTEST_SKIP() << log;
+      FAIL() << "the virtual rig did not start: " << log;
+    }
+    std::ofstream(dir_ / "fathom.yaml")
+        << "device:\n  name: e2e\n  data_dir: " << dir_.string() << "/data\n"
+        << "cameras:\n  backend: aravis\n"
+        << "  left: {id: FATHOM-VR0}\n  right: {id: FATHOM-VR1}\n"
+        << "  pixel_format: BayerRG8\n  width: 320\n  height: 256\n"
+        << "  rate_hz: 8\n  exposure_us: 3000\n"
+        << "  calibration: " << calib << "\n"
+        << "tracking:\n  features: 500\n"
+        << "survey:\n  gsd_min_mm: 1\n  gsd_max_mm: 5\n"
+        << "  capture_mode: timed\n  timed_rate_hz: 2\n"
+        << "web:\n  port: " << port_ << "\n  bind: 127.0.0.1\n";
+  }
+  void TearDown() override {
+    if (daemon_ > 0) {
+      kill(daemon_, SIGKILL);
+      WaitExit(daemon_, std::chrono::seconds(5));
+    }
+    if (rig_ > 0) {
+      kill(rig_, SIGTERM);
+      if (!WaitExit(rig_, std::chrono::seconds(5))) {
+        kill(rig_, SIGKILL);
+        WaitExit(rig_, std::chrono::seconds(5));
+      }
+    }
+  }
+  void StartDaemon() {
+    daemon_ = Spawn({kBin + "fathomd", "--config", (dir_ / "fathom.yaml").string()},
+                    (dir_ / "fathomd.log").string());
+  }
+  std::string DaemonLog() { return ReadFile(dir_ / "fathomd.log"); }
+
+  fs::path dir_;
+  pid_t rig_ = -1;
+  pid_t daemon_ = -1;
+
+ private:
+  std::string folder_;
   int port_;
 };
 

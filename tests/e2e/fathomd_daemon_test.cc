@@ -29,7 +29,6 @@ namespace {
 using namespace fathom::e2e;  // NOLINT(google-build-using-namespace): test helpers
 
 constexpr int kPort = 18520;
-const std::string kBin = std::string(FATHOM_BINARY_DIR) + "/bin/";
 
 double NowUnixMs() {
   return std::chrono::duration<double, std::milli>(
@@ -48,54 +47,9 @@ std::string Trimmed(std::string s) {
   return s;
 }
 
-class FathomdDaemonTest : public ::testing::Test {
+class FathomdDaemonTest : public RigAndDaemonTest {
  protected:
-  void SetUp() override {
-    dir_ = fs::path(FATHOM_BINARY_DIR) / "tests" / "e2e_fathomd_daemon";
-    fs::remove_all(dir_);
-    fs::create_directories(dir_);
-    const std::string calib = (dir_ / "rig.yaml").string();
-    rig_ = Spawn({kBin + "fathom-virtual-rig", "--scene", "facade", "--time", "realtime", "--rate",
-                  "8", "--width", "320", "--height", "256", "--calibration-out", calib},
-                 (dir_ / "virtual-rig.log").string());
-    for (int i = 0; i < 100 && !fs::exists(calib); ++i) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    }
-    if (!fs::exists(calib)) {
-      const std::string log = ReadFile(dir_ / "virtual-rig.log");
-      if (log.find("root") != std::string::npos) GTEST_SKIP() << log;
-      FAIL() << "the virtual rig did not start: " << log;
-    }
-    std::ofstream(dir_ / "fathom.yaml")
-        << "device:\n  name: e2e\n  data_dir: " << dir_.string() << "/data\n"
-        << "cameras:\n  backend: aravis\n"
-        << "  left: {id: FATHOM-VR0}\n  right: {id: FATHOM-VR1}\n"
-        << "  pixel_format: BayerRG8\n  width: 320\n  height: 256\n"
-        << "  rate_hz: 8\n  exposure_us: 3000\n"
-        << "  calibration: " << calib << "\n"
-        << "tracking:\n  features: 500\n"
-        << "survey:\n  gsd_min_mm: 1\n  gsd_max_mm: 5\n"
-        << "  capture_mode: timed\n  timed_rate_hz: 2\n"
-        << "web:\n  port: " << kPort << "\n  bind: 127.0.0.1\n";
-  }
-  void TearDown() override {
-    if (daemon_ > 0) {
-      kill(daemon_, SIGKILL);
-      WaitExit(daemon_, std::chrono::seconds(5));
-    }
-    if (rig_ > 0) {
-      kill(rig_, SIGTERM);
-      if (!WaitExit(rig_, std::chrono::seconds(5))) {
-        kill(rig_, SIGKILL);
-        WaitExit(rig_, std::chrono::seconds(5));
-      }
-    }
-  }
-  void StartDaemon() {
-    daemon_ = Spawn({kBin + "fathomd", "--config", (dir_ / "fathom.yaml").string()},
-                    (dir_ / "fathomd.log").string());
-  }
-  std::string DaemonLog() { return ReadFile(dir_ / "fathomd.log"); }
+  FathomdDaemonTest() : RigAndDaemonTest("e2e_fathomd_daemon", kPort) {}
   fs::path StatsPath() { return dir_ / "data" / "stats.json"; }
   // The next stats.json the daemon writes (every 5 s) after the current one.
   std::optional<json> NextStats(Phone* keep_reading) {
@@ -148,10 +102,6 @@ class FathomdDaemonTest : public ::testing::Test {
     auto answer = phone->NextOfType("hello", std::chrono::seconds(5));
     return answer && answer->value("role", "") == "control";
   }
-
-  fs::path dir_;
-  pid_t rig_ = -1;
-  pid_t daemon_ = -1;
 };
 
 // Tracking latency as the healthy phone sees it: the daemon's last frame time (stage_ms.frame)
