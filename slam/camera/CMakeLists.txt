@@ -7,3 +7,6 @@ fathom_test(NAME rig_io_test SOURCES rig_io_test.cc DEPS fathom_slam_camera)
 fathom_test(NAME rectification_test SOURCES rectification_test.cc
   DEPS fathom_slam_camera opencv_imgproc)
 fathom_test(NAME calibration_test SOURCES calibration_test.cc DEPS fathom_slam_camera)
+# The grey remap kernel (StereoRectifier::RemapGrey) is on the tracking thread's hot path.
+set_source_files_properties(rectification.cc PROPERTIES
+  COMPILE_OPTIONS $<$<NOT:$<CONFIG:Debug>>:-O3>)

@@ -1,11 +1,14 @@
 #include "slam/camera/rectification.h"
 
+#include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numbers>
+#include <utility>
 
 namespace fathom {
 namespace {
@@ -162,6 +165,8 @@ bool StereoRectifier::Create(const RigCalibration& rig, const RectificationOptio
         }
       }
       cv::convertMaps(map_x, map_y, maps[i][0], maps[i][1], CV_16SC2);
+      (res == 0 ? r.runs_full_ : r.runs_tracking_)[i] =
+          FindInteriorRuns(maps[i][0], camera.width, camera.height);
     }
   }
   *rectifier = std::move(r);
@@ -174,10 +179,134 @@ bool StereoRectifier::Rectify(int i, const cv::Mat& raw, cv::Mat* rectified,
   if (raw.cols != camera.width || raw.rows != camera.height || raw.depth() != CV_8U) {
     return false;
   }
-  const cv::Mat(&maps)[2][2] = resolution == RectifiedResolution::kFull ? map_full_ : map_tracking_;
+  const bool full = resolution == RectifiedResolution::kFull;
+  const cv::Mat(&maps)[2][2] = full ? map_full_ : map_tracking_;
+  if (raw.type() == CV_8UC1) {
+    RemapGrey(raw, maps[i][0], maps[i][1], (full ? runs_full_ : runs_tracking_)[i], rectified);
+    return true;
+  }
   cv::remap(raw, *rectified, maps[i][0], maps[i][1], cv::INTER_LINEAR, cv::BORDER_CONSTANT,
             cv::Scalar::all(0));
   return true;
+}
+
+std::vector<StereoRectifier::InteriorRun> StereoRectifier::FindInteriorRuns(const cv::Mat& xy,
+                                                                            int raw_width,
+                                                                            int raw_height) {
+  std::vector<InteriorRun> runs;
+  for (int v = 0; v < xy.rows; ++v) {
+    const int16_t* m = xy.ptr<int16_t>(v);
+    int begin = -1;
+    for (int u = 0; u <= xy.cols; ++u) {
+      const bool inside = u < xy.cols && m[2 * u] >= 0 && m[2 * u] + 1 < raw_width &&
+                          m[2 * u + 1] >= 0 && m[2 * u + 1] + 1 < raw_height;
+      if (inside && begin < 0) begin = u;
+      if (!inside && begin >= 0) {
+        runs.push_back({v, begin, u});
+        begin = -1;
+      }
+    }
+  }
+  return runs;
+}
+
+// Bilinear remap of a grey image through cv::convertMaps' fixed-point tables (integer tap xy,
+// fraction index fy·32 + fx), with the same arithmetic as cv::remap: the four weights are
+// (32 − fx)(32 − fy), fx(32 − fy), (32 − fx)fy and fx·fy, exact, so the weighted sum
+// rounded by 2^10 gives cv::remap's pixels bit for bit (taps outside the image count as 0,
+// BORDER_CONSTANT). Inside the interior runs, 8 pixels at a time with universal intrinsics:
+// the taps are gathered as byte pairs (left, right neighbour) of the two rows, and both
+// interpolation steps are a multiply-add of 16-bit pairs (v_dotprod). A rectification map
+// is smooth, but its taps are not a fixed stride apart, so the gather stays scalar.
+void StereoRectifier::RemapGrey(const cv::Mat& raw, const cv::Mat& xy, const cv::Mat& fraction,
+                                const std::vector<InteriorRun>& runs, cv::Mat* out) {
+  out->create(xy.rows, xy.cols, CV_8UC1);
+  const uint8_t* src = raw.data;
+  const ptrdiff_t stride = static_cast<ptrdiff_t>(raw.step[0]);
+  const int istride = static_cast<int>(stride);  // images are far smaller than 2 GB
+  const int w = raw.cols, h = raw.rows;
+  auto checked = [&](const int16_t* m, const uint16_t* f, uint8_t* d, int from, int to) {
+    for (int u = from; u < to; ++u) {
+      const int x = m[2 * u], y = m[2 * u + 1];
+      const int fx = f[u] & 31, fy = f[u] >> 5;
+      auto tap = [&](int tx, int ty) -> int {
+        return tx >= 0 && tx < w && ty >= 0 && ty < h ? src[ty * stride + tx] : 0;
+      };
+      const int top = tap(x, y) * (32 - fx) + tap(x + 1, y) * fx;
+      const int bottom = tap(x, y + 1) * (32 - fx) + tap(x + 1, y + 1) * fx;
+      d[u] = static_cast<uint8_t>((top * (32 - fy) + bottom * fy + 512) >> 10);
+    }
+  };
+  size_t next_run = 0;
+  for (int v = 0; v < xy.rows; ++v) {
+    const int16_t* m = xy.ptr<int16_t>(v);
+    const uint16_t* f = fraction.ptr<uint16_t>(v);
+    uint8_t* d = out->ptr<uint8_t>(v);
+    int u = 0;
+    for (; next_run < runs.size() && runs[next_run].row == v; ++next_run) {
+      const InteriorRun& run = runs[next_run];
+      checked(m, f, d, u, run.begin);
+      u = run.begin;
+#if CV_SIMD128
+      const cv::v_uint16x8 mask5 = cv::v_setall_u16(31), k32 = cv::v_setall_u16(32);
+      const cv::v_int32x4 round = cv::v_setall_s32(512);
+      for (; u + 8 <= run.end; u += 8) {
+        // Tap pairs packed four to a 64-bit word in general registers (a vector built
+        // through memory would stall on store forwarding).
+        uint64_t top_words[2], bottom_words[2];
+        auto taps = [&](int j, int k) {  // pixel j's pairs, shifted into lane k of a word
+          const uint8_t* p = src + (m[2 * j + 1] * istride + m[2 * j]);
+          uint16_t t, b;
+          std::memcpy(&t, p, 2);
+          std::memcpy(&b, p + istride, 2);
+          return std::pair<uint64_t, uint64_t>(static_cast<uint64_t>(t) << (16 * k),
+                                               static_cast<uint64_t>(b) << (16 * k));
+        };
+        for (int half = 0; half < 2; ++half) {  // written out: constant shifts
+          const int j = u + 4 * half;
+          const auto [t0, b0] = taps(j, 0);
+          const auto [t1, b1] = taps(j + 1, 1);
+          const auto [t2, b2] = taps(j + 2, 2);
+          const auto [t3, b3] = taps(j + 3, 3);
+          top_words[half] = t0 | t1 | t2 | t3;
+          bottom_words[half] = b0 | b1 | b2 | b3;
+        }
+        const cv::v_uint8x16 top_pairs =
+            cv::v_reinterpret_as_u8(cv::v_uint64x2(top_words[0], top_words[1]));
+        const cv::v_uint8x16 bottom_pairs =
+            cv::v_reinterpret_as_u8(cv::v_uint64x2(bottom_words[0], bottom_words[1]));
+        const cv::v_uint16x8 idx = cv::v_load(f + u);
+        const cv::v_uint16x8 fx = idx & mask5, fy = idx >> 5;
+        cv::v_uint16x8 wx0, wx1, wy0, wy1;  // (32 − f, f) pairs for pixels 0-3 and 4-7
+        cv::v_zip(k32 - fx, fx, wx0, wx1);
+        cv::v_zip(k32 - fy, fy, wy0, wy1);
+        cv::v_uint16x8 t0, t1, b0, b1;  // (left, right) tap pairs as 16-bit lanes
+        cv::v_expand(top_pairs, t0, t1);
+        cv::v_expand(bottom_pairs, b0, b1);
+        using cv::v_reinterpret_as_s16;
+        const cv::v_int16x8 top = cv::v_pack(
+            cv::v_dotprod(v_reinterpret_as_s16(t0), v_reinterpret_as_s16(wx0)),
+            cv::v_dotprod(v_reinterpret_as_s16(t1), v_reinterpret_as_s16(wx1)));
+        const cv::v_int16x8 bottom = cv::v_pack(
+            cv::v_dotprod(v_reinterpret_as_s16(b0), v_reinterpret_as_s16(wx0)),
+            cv::v_dotprod(v_reinterpret_as_s16(b1), v_reinterpret_as_s16(wx1)));
+        cv::v_int16x8 z0, z1;
+        cv::v_zip(top, bottom, z0, z1);
+        const cv::v_int32x4 s0 = (cv::v_dotprod(z0, v_reinterpret_as_s16(wy0)) + round) >> 10;
+        const cv::v_int32x4 s1 = (cv::v_dotprod(z1, v_reinterpret_as_s16(wy1)) + round) >> 10;
+        cv::v_pack_u_store(d + u, cv::v_pack(s0, s1));
+      }
+#endif
+      for (; u < run.end; ++u) {
+        const uint8_t* p = src + m[2 * u + 1] * stride + m[2 * u];
+        const int fx = f[u] & 31, fy = f[u] >> 5;
+        const int top = p[0] * (32 - fx) + p[1] * fx;
+        const int bottom = p[stride] * (32 - fx) + p[stride + 1] * fx;
+        d[u] = static_cast<uint8_t>((top * (32 - fy) + bottom * fy + 512) >> 10);
+      }
+    }
+    checked(m, f, d, u, xy.cols);
+  }
 }
 
 bool StereoRectifier::RectifyPoint(int i, const Eigen::Vector2d& raw_pixel,

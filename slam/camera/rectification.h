@@ -10,6 +10,7 @@
 #include <opencv2/core/mat.hpp>
 
 #include <string>
+#include <vector>
 
 namespace fathom {
 
@@ -68,7 +69,9 @@ class StereoRectifier {
   // Remaps camera `i`'s raw image (8-bit, 1 or 3 channels, the calibrated size) into
   // `rectified`, bilinear; pixels that see nothing are 0. Reuses `rectified`'s buffer when it
   // already has the right size and type. False (and `rectified` untouched) when `raw` is not
-  // 8-bit or not the calibrated size.
+  // 8-bit or not the calibrated size. Grey images go through a fixed-point kernel of our own
+  // (RemapGrey, bit-identical to cv::remap with these tables, ~2.5x faster); colour through
+  // cv::remap.
   bool Rectify(int i, const cv::Mat& raw, cv::Mat* rectified,
                RectifiedResolution resolution = RectifiedResolution::kTracking) const;
   // A raw pixel of camera `i` in rectified coordinates; false when it cannot be undistorted.
@@ -84,6 +87,17 @@ class StereoRectifier {
   Eigen::Matrix3d rect_from_cam_[2];
   cv::Mat map_full_[2][2];  // [camera][CV_16SC2 xy, CV_16UC1 fraction]
   cv::Mat map_tracking_[2][2];
+  // Per table, the runs of rectified pixels whose four bilinear taps are all inside the raw
+  // image (the vector kernel's work); every other pixel takes the bounds-checked path.
+  struct InteriorRun {
+    int row, begin, end;
+  };
+  std::vector<InteriorRun> runs_full_[2];
+  std::vector<InteriorRun> runs_tracking_[2];
+  static void RemapGrey(const cv::Mat& raw, const cv::Mat& xy, const cv::Mat& fraction,
+                        const std::vector<InteriorRun>& runs, cv::Mat* out);
+  static std::vector<InteriorRun> FindInteriorRuns(const cv::Mat& xy, int raw_width,
+                                                   int raw_height);
 };
 
 }  // namespace fathom

@@ -135,6 +135,41 @@ TEST(StereoRectifierTest, RemapTablesAgreeWithRectifyPoint) {
   }
 }
 
+// The grey kernel (RemapGrey) against cv::remap on the same tables, which the colour path
+// still uses: bit-identical on noise (where any tap or weight mistake shows), with a raw image
+// whose rows are padded (stride ≠ width), on rigs whose rectified images have black regions.
+TEST(StereoRectifierTest, GreyRemapMatchesCvRemapBitForBit) {
+  cv::Mat padded(1024, 1280 + 24, CV_8UC1);
+  cv::randu(padded, cv::Scalar(0), cv::Scalar(256));
+  const cv::Mat raw = padded(cv::Rect(8, 0, 1280, 1024));
+  ASSERT_NE(raw.step[0], static_cast<size_t>(raw.cols));
+  cv::Mat colour;
+  cv::merge(std::vector<cv::Mat>{raw, raw, raw}, colour);
+  for (double convergence : {0.0, 22.0}) {
+    for (CameraModelType type : {CameraModelType::kPinholeRadtan, CameraModelType::kFisheyeKb4}) {
+      StereoRectifier rectifier;
+      RectificationOptions options;
+      options.tracking_scale = 0.6;
+      options.fisheye_hfov_deg = 120.0;
+      ASSERT_TRUE(StereoRectifier::Create(MakeRig(type, convergence), options, &rectifier,
+                                          nullptr));
+      for (int cam = 0; cam < 2; ++cam) {
+        for (RectifiedResolution res :
+             {RectifiedResolution::kFull, RectifiedResolution::kTracking}) {
+          cv::Mat grey_out, colour_out, channels[3];
+          ASSERT_TRUE(rectifier.Rectify(cam, raw, &grey_out, res));
+          ASSERT_TRUE(rectifier.Rectify(cam, colour, &colour_out, res));
+          cv::split(colour_out, channels);
+          ASSERT_EQ(grey_out.size(), channels[0].size());
+          EXPECT_EQ(cv::norm(grey_out, channels[0], cv::NORM_INF), 0.0)
+              << "cam " << cam << " convergence " << convergence;
+          EXPECT_GT(cv::countNonZero(grey_out), grey_out.total() / 2);
+        }
+      }
+    }
+  }
+}
+
 TEST(StereoRectifierTest, OutputSizeAndWrongInput) {
   const RigCalibration rig = MakeRig(CameraModelType::kPinholeRadtan, 0.0);
   RectificationOptions options;
