@@ -284,12 +284,12 @@ void StereoRectifier::RemapGrey(const cv::Mat& raw, const cv::Mat& xy, const cv:
         cv::v_expand(top_pairs, t0, t1);
         cv::v_expand(bottom_pairs, b0, b1);
         using cv::v_reinterpret_as_s16;
-        const cv::v_int16x8 top = cv::v_pack(
-            cv::v_dotprod(v_reinterpret_as_s16(t0), v_reinterpret_as_s16(wx0)),
-            cv::v_dotprod(v_reinterpret_as_s16(t1), v_reinterpret_as_s16(wx1)));
-        const cv::v_int16x8 bottom = cv::v_pack(
-            cv::v_dotprod(v_reinterpret_as_s16(b0), v_reinterpret_as_s16(wx0)),
-            cv::v_dotprod(v_reinterpret_as_s16(b1), v_reinterpret_as_s16(wx1)));
+        const cv::v_int16x8 top =
+            cv::v_pack(cv::v_dotprod(v_reinterpret_as_s16(t0), v_reinterpret_as_s16(wx0)),
+                       cv::v_dotprod(v_reinterpret_as_s16(t1), v_reinterpret_as_s16(wx1)));
+        const cv::v_int16x8 bottom =
+            cv::v_pack(cv::v_dotprod(v_reinterpret_as_s16(b0), v_reinterpret_as_s16(wx0)),
+                       cv::v_dotprod(v_reinterpret_as_s16(b1), v_reinterpret_as_s16(wx1)));
         cv::v_int16x8 z0, z1;
         cv::v_zip(top, bottom, z0, z1);
         const cv::v_int32x4 s0 = (cv::v_dotprod(z0, v_reinterpret_as_s16(wy0)) + round) >> 10;

@@ -151,8 +151,8 @@ TEST(StereoRectifierTest, GreyRemapMatchesCvRemapBitForBit) {
       RectificationOptions options;
       options.tracking_scale = 0.6;
       options.fisheye_hfov_deg = 120.0;
-      ASSERT_TRUE(StereoRectifier::Create(MakeRig(type, convergence), options, &rectifier,
-                                          nullptr));
+      ASSERT_TRUE(
+          StereoRectifier::Create(MakeRig(type, convergence), options, &rectifier, nullptr));
       for (int cam = 0; cam < 2; ++cam) {
         for (RectifiedResolution res :
              {RectifiedResolution::kFull, RectifiedResolution::kTracking}) {

@@ -7,6 +7,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
 
+#include <algorithm>
 #include <cmath>
 #include <numbers>
 #include <string>
@@ -131,6 +132,73 @@ TEST(OrbExtractorTest, FastScoreIsTheLargestPassingThreshold) {
     EXPECT_EQ(keypoints[i].x, 60 + 100 * (i % 3)) << i;
     EXPECT_EQ(keypoints[i].y, 60 + 100 * (i / 3)) << i;
     EXPECT_EQ(keypoints[i].response, std::abs(contrast[i])) << i;
+  }
+}
+
+// Both kernels against FAST-9 written out pixel by pixel (score from its definition, 3×3
+// suppression with the kernel's tie rule) on a real image: the cheap pretests (compass, even
+// points) may only ever reject pixels that are not corners.
+TEST(FastTest, KernelsMatchAPlainReference) {
+  const cv::Mat image = LoadGray(kAloe, {640, 512});
+  ASSERT_FALSE(image.empty());
+  constexpr int kCircle[16][2] = {{0, -3}, {1, -3},  {2, -2},  {3, -1}, {3, 0},  {3, 1},
+                                  {2, 2},  {1, 3},   {0, 3},   {-1, 3}, {-2, 2}, {-3, 1},
+                                  {-3, 0}, {-3, -1}, {-2, -2}, {-1, -3}};
+  const fast::Roi roi{16, 16, 600, 470};
+  cv::Mat score(image.size(), CV_32SC1, cv::Scalar(0));
+  for (int y = roi.y; y < roi.y + roi.height; ++y) {
+    for (int x = roi.x; x < roi.x + roi.width; ++x) {
+      const int c = image.at<uint8_t>(y, x);
+      int best = 0;
+      for (int k = 0; k < 16; ++k) {
+        int mn = 255, mx = 0;
+        for (int j = 0; j < 9; ++j) {
+          const int v =
+              image.at<uint8_t>(y + kCircle[(k + j) % 16][1], x + kCircle[(k + j) % 16][0]);
+          mn = std::min(mn, v);
+          mx = std::max(mx, v);
+        }
+        best = std::max({best, mn - c, c - mx});
+      }
+      score.at<int>(y, x) = best;
+    }
+  }
+  const fast::Image view{image.data, static_cast<int>(image.step[0]), image.cols, image.rows};
+  std::vector<uint16_t> score_rows(3 * image.cols, 0);
+  std::vector<int16_t> candidates(3 * image.cols);
+  std::vector<fast::Corner> found(image.total() / 4);
+  for (int threshold : {7, 20, 40, 60}) {
+    std::vector<fast::Corner> expected;
+    auto s = [&](int x, int y) {  // candidates only, inside the roi
+      const bool inside =
+          x >= roi.x && x < roi.x + roi.width && y >= roi.y && y < roi.y + roi.height;
+      const int v = inside ? score.at<int>(y, x) : 0;
+      return v > threshold ? v : 0;
+    };
+    for (int y = roi.y; y < roi.y + roi.height; ++y) {
+      for (int x = roi.x; x < roi.x + roi.width; ++x) {
+        const int v = s(x, y);
+        if (v > 0 && v > s(x - 1, y - 1) && v > s(x, y - 1) && v > s(x + 1, y - 1) &&
+            v > s(x - 1, y) && v >= s(x + 1, y) && v >= s(x - 1, y + 1) && v >= s(x, y + 1) &&
+            v >= s(x + 1, y + 1)) {
+          expected.push_back(
+              {static_cast<int16_t>(x), static_cast<int16_t>(y), static_cast<uint16_t>(v)});
+        }
+      }
+    }
+    EXPECT_GT(expected.size(), 20u) << threshold;
+    for (int kernel = 0; kernel < 2; ++kernel) {
+      if (kernel == 1 && !fast::avx2::Available()) continue;
+      const int n = (kernel == 0 ? fast::baseline::Detect : fast::avx2::Detect)(
+          view, roi, threshold, score_rows.data(), candidates.data(), image.cols, found.data(),
+          static_cast<int>(found.size()));
+      ASSERT_EQ(n, static_cast<int>(expected.size())) << "threshold " << threshold;
+      for (int i = 0; i < n; ++i) {
+        ASSERT_EQ(found[i].x, expected[i].x) << i;
+        ASSERT_EQ(found[i].y, expected[i].y) << i;
+        ASSERT_EQ(found[i].score, expected[i].score) << i;
+      }
+    }
   }
 }
 

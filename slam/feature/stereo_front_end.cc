@@ -1,5 +1,9 @@
 #include "slam/feature/stereo_front_end.h"
 
+#ifdef __linux__
+#include <pthread.h>
+#endif
+
 namespace fathom {
 
 StereoFrontEnd::StereoFrontEnd(const OrbOptions& orb_options, const StereoGeometry& geometry,
@@ -22,6 +26,10 @@ StereoFrontEnd::~StereoFrontEnd() {
 }
 
 void StereoFrontEnd::WorkerLoop() {
+#ifdef __linux__
+  // Named for per-thread CPU accounting (fathom replay's stats.json, top -H).
+  pthread_setname_np(pthread_self(), "fathom-orb-r");
+#endif
   std::unique_lock<std::mutex> lock(mutex_);
   while (true) {
     cv_.wait(lock, [this] { return stop_ || job_pending_; });
