@@ -37,6 +37,7 @@ void RegisterExportCommands(CLI::App& app) {
     std::string survey, out;
     bool no_images = false, no_database = false;
     int min_shared = 15;
+    double max_error_px = ColmapExportOptions().reintersect_max_error_px;
   };
   auto colmap_args = std::make_shared<ColmapArgs>();
   CLI::App* colmap = export_cmd->add_subcommand(
@@ -47,12 +48,16 @@ void RegisterExportCommands(CLI::App& app) {
   colmap->add_flag("--no-database", colmap_args->no_database, "Do not write OUT/database.db");
   colmap->add_option("--min-shared", colmap_args->min_shared,
                      "Tie points two images must share to get a match entry");
+  colmap->add_option("--max-error", colmap_args->max_error_px,
+                     "Re-intersect each point in the exported poses and leave out observations "
+                     "further than this (px) from it; 0 writes the map's positions as they are");
   colmap->callback([colmap_args] {
     const Survey survey = ReadOrExit(colmap_args->survey);
     ColmapExportOptions options;
     options.link_images = !colmap_args->no_images;
     options.write_database = !colmap_args->no_database;
     options.min_shared_points = colmap_args->min_shared;
+    options.reintersect_max_error_px = colmap_args->max_error_px;
     ColmapExportStats stats;
     std::string error;
     if (!ExportColmap(survey, colmap_args->out, options, &stats, &error)) {
@@ -60,8 +65,10 @@ void RegisterExportCommands(CLI::App& app) {
       Exit(1);
     }
     std::cout << "COLMAP project " << colmap_args->out << ": " << stats.images << " images, "
-              << stats.points << " points, " << stats.observations << " observations, "
-              << stats.image_pairs << " matched image pairs, mean reprojection error "
+              << stats.points << " points, " << stats.observations << " observations ("
+              << stats.observations_filtered << " left out, over "
+              << options.reintersect_max_error_px << " px), " << stats.image_pairs
+              << " matched image pairs, mean reprojection error "
               << stats.mean_reprojection_error_px << " px\n";
   });
 

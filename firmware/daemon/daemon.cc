@@ -786,16 +786,18 @@ void DaemonImpl::TrackingLoop() {
         observations.clear();
         if (report.points != nullptr) {
           pipeline->AppendObservations(*report.points, row.t_ns, &observations);
-          std::lock_guard<std::mutex> lock(mirror_mutex);
-          for (const TrackedPoint& tp : *report.points) {
-            if (tp.id == kNoId || tp.depth_m <= 0.0f) continue;  // as AppendObservations
-            auto it = mirror.find(tp.id);
-            if (it != mirror.end()) ++it->second.multiplicity;
-          }
         }
         saved = writer->SavePair(frame.left, frame.right, row, observations);
         if (saved) {
           new_points.MarkSaved(point_ids);
+          {
+            // Multiplicity: the saved pairs observing a point (sparse.ply), as fathom replay.
+            std::lock_guard<std::mutex> lock(mirror_mutex);
+            for (const uint64_t id : point_ids) {
+              auto it = mirror.find(static_cast<PointId>(id));
+              if (it != mirror.end()) ++it->second.multiplicity;
+            }
+          }
           mark_pending = false;
           std::lock_guard<std::mutex> lock(stats_mutex);
           ++pairs_saved;

@@ -1,6 +1,8 @@
 #include "firmware/daemon/tracking_pipeline.h"
 
+#include <bit>
 #include <chrono>
+#include <unordered_map>
 
 namespace fathom {
 namespace {
@@ -102,20 +104,43 @@ bool TrackingPipeline::PointInCam0(const TrackedPoint& point, Eigen::Vector3d* p
   return true;
 }
 
+bool TrackingPipeline::RawPixel(int cam, double u_rect, double v_rect, Eigen::Vector2d* raw) const {
+  const RectifiedStereo& rect = tracking_camera();
+  const Eigen::Vector3d ray_rect((u_rect - rect.cx[cam]) / rect.focal_px,
+                                 (v_rect - rect.cy) / rect.focal_px, 1.0);
+  const CameraModel& camera = rig().cameras[cam];
+  return camera.Project(rectifier_.RectFromCam(cam).transpose() * ray_rect, raw) &&
+         camera.InImage(*raw);
+}
+
 void TrackingPipeline::AppendObservations(const std::vector<TrackedPoint>& points, int64_t t_ns,
                                           std::vector<Observation>* out) const {
-  const RigCalibration& calibration = rig();
+  // The tracked points are the last frame's left keypoints that matched a map point; find each
+  // one's keypoint (same position) for its stereo match in the right image.
+  const std::vector<Keypoint>& keypoints = features_.left.keypoints;
+  auto key = [](float x, float y) {
+    return (static_cast<uint64_t>(std::bit_cast<uint32_t>(x)) << 32) | std::bit_cast<uint32_t>(y);
+  };
+  std::unordered_map<uint64_t, int> index;
+  index.reserve(keypoints.size());
+  for (int i = 0; i < static_cast<int>(keypoints.size()); ++i) {
+    index.emplace(key(keypoints[i].x, keypoints[i].y), i);
+  }
   for (const TrackedPoint& tp : points) {
-    Eigen::Vector3d p0;
-    if (tp.id == kNoId || !PointInCam0(tp, &p0)) continue;
-    for (int cam = 0; cam < 2; ++cam) {
-      const Eigen::Vector3d p = cam == 0 ? p0 : calibration.cam1_from_cam0 * p0;
-      Eigen::Vector2d uv;
-      if (!calibration.cameras[cam].Project(p, &uv) || !calibration.cameras[cam].InImage(uv)) {
-        continue;
-      }
-      out->push_back({t_ns, static_cast<uint64_t>(tp.id), static_cast<uint8_t>(cam),
-                      static_cast<float>(uv.x()), static_cast<float>(uv.y())});
+    if (tp.id == kNoId) continue;
+    const auto it = index.find(key(tp.u, tp.v));
+    if (it == index.end()) continue;
+    const int i = it->second;
+    Eigen::Vector2d uv;
+    if (RawPixel(0, tp.u, tp.v, &uv)) {
+      out->push_back({t_ns, static_cast<uint64_t>(tp.id), 0, static_cast<float>(uv.x()),
+                      static_cast<float>(uv.y())});
+    }
+    // The right keypoint: its sub-pixel x on the same rectified row.
+    if (i < static_cast<int>(features_.right_x.size()) && features_.right_x[i] >= 0.0f &&
+        RawPixel(1, features_.right_x[i], tp.v, &uv)) {
+      out->push_back({t_ns, static_cast<uint64_t>(tp.id), 1, static_cast<float>(uv.x()),
+                      static_cast<float>(uv.y())});
     }
   }
 }

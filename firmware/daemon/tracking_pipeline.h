@@ -61,8 +61,11 @@ class TrackingPipeline {
   }
   // A tracked point of the last frame in cam0's own frame (metres); false without depth.
   bool PointInCam0(const TrackedPoint& point, Eigen::Vector3d* p_cam0) const;
-  // Appends where the tracked points with a map id and depth fall in the two raw (unrectified)
-  // cameras' images of the pair taken at `t_ns`: the survey's observations of a saved pair.
+  // Appends the measured image positions of the last frame's tracked points with a map id, in
+  // the two raw (unrectified, distorted) cameras' pixels of the pair taken at `t_ns`: the left
+  // keypoint, and the right keypoint it was stereo-matched to when it was (the survey's
+  // observations of a saved pair; what COLMAP triangulates from). `points` must be the last
+  // Process call's report's points.
   void AppendObservations(const std::vector<TrackedPoint>& points, int64_t t_ns,
                           std::vector<Observation>* out) const;
 
@@ -81,6 +84,9 @@ class TrackingPipeline {
 
  private:
   TrackingPipeline() = default;
+  // A tracking-resolution rectified pixel of camera `cam` in that camera's raw image; false
+  // when it falls outside it.
+  bool RawPixel(int cam, double u_rect, double v_rect, Eigen::Vector2d* raw) const;
 
   StereoRectifier rectifier_;
   Rigid3d cam0_from_rect0_;

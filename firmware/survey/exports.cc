@@ -76,6 +76,51 @@ struct ExportImage {
   std::vector<Point2D> points;
 };
 
+// A map point's position refined to its track in the fixed poses: Gauss–Newton on the
+// reprojection error (COLMAP pixels), then the observations further than `max_error_px` are
+// dropped and the rest refined again. False when fewer than two observations remain or the
+// point cannot be imaged by one of them.
+bool Reintersect(const std::array<CameraModel, 2>& cameras, const std::vector<ExportImage>& images,
+                 double max_error_px, Eigen::Vector3d* position,
+                 std::vector<std::pair<uint32_t, uint32_t>>* track) {
+  auto residual = [&](const std::pair<uint32_t, uint32_t>& element, const Eigen::Vector3d& x,
+                      Eigen::Vector2d* r, Eigen::Matrix<double, 2, 3>* jacobian) {
+    const ExportImage& im = images[element.first - 1];
+    const ExportImage::Point2D& obs = im.points[element.second];
+    Eigen::Vector2d px;
+    Eigen::Matrix<double, 2, 3> d_px_d_cam;
+    if (!cameras[im.camera].Project(im.cam_from_world * x, &px, &d_px_d_cam)) return false;
+    *r = px + Eigen::Vector2d(0.5, 0.5) - Eigen::Vector2d(obs.x, obs.y);
+    if (jacobian) *jacobian = d_px_d_cam * im.cam_from_world.RotationMatrix();
+    return true;
+  };
+  for (int round = 0; round < 2; ++round) {
+    for (int iteration = 0; iteration < 10; ++iteration) {
+      Eigen::Matrix3d h = Eigen::Matrix3d::Zero();
+      Eigen::Vector3d g = Eigen::Vector3d::Zero();
+      for (const auto& element : *track) {
+        Eigen::Vector2d r;
+        Eigen::Matrix<double, 2, 3> j;
+        if (!residual(element, *position, &r, &j)) return false;
+        h += j.transpose() * j;
+        g += j.transpose() * r;
+      }
+      const Eigen::Vector3d step = h.ldlt().solve(-g);
+      if (!step.allFinite()) return false;
+      *position += step;
+      if (step.norm() < 1e-9 * (1.0 + position->norm())) break;
+    }
+    const size_t before = track->size();
+    std::erase_if(*track, [&](const std::pair<uint32_t, uint32_t>& element) {
+      Eigen::Vector2d r;
+      return !residual(element, *position, &r, nullptr) || r.norm() > max_error_px;
+    });
+    if (track->size() < 2) return false;
+    if (track->size() == before) break;
+  }
+  return true;
+}
+
 bool Exec(sqlite3* db, const char* sql, std::string* error) {
   char* message = nullptr;
   if (sqlite3_exec(db, sql, nullptr, nullptr, &message) != SQLITE_OK) {
@@ -280,8 +325,17 @@ bool ExportColmap(const Survey& survey, const std::string& out_dir,
     image.points.push_back({obs.u + 0.5, obs.v + 0.5, 0});
   }
   std::vector<char> exported(survey.points.size(), 0);
+  std::vector<Eigen::Vector3d> positions(survey.points.size());
   for (size_t i = 0; i < tracks.size(); ++i) {
+    positions[i] = survey.points[i].position;
     if (tracks[i].size() < 2) continue;
+    if (options.reintersect_max_error_px > 0.0) {
+      const size_t observed = tracks[i].size();
+      const bool ok = Reintersect(survey.rig.cameras, images, options.reintersect_max_error_px,
+                                  &positions[i], &tracks[i]);
+      stats->observations_filtered += static_cast<int>(observed - (ok ? tracks[i].size() : 0));
+      if (!ok) continue;
+    }
     exported[i] = 1;
     for (const auto& [image_id, idx] : tracks[i]) {
       images[image_id - 1].points[idx].point3d_id = survey.points[i].id + 1;
@@ -320,11 +374,12 @@ bool ExportColmap(const Survey& survey, const std::string& out_dir,
     for (size_t i = 0; i < survey.points.size(); ++i) {
       if (!exported[i]) continue;
       const SparsePoint& p = survey.points[i];
+      const Eigen::Vector3d& position = positions[i];
       double point_error = 0.0;
       for (const auto& [image_id, idx] : tracks[i]) {
         const ExportImage& im = images[image_id - 1];
         Eigen::Vector2d px;
-        if (!survey.rig.cameras[im.camera].Project(im.cam_from_world * p.position, &px)) continue;
+        if (!survey.rig.cameras[im.camera].Project(im.cam_from_world * position, &px)) continue;
         point_error +=
             (px + Eigen::Vector2d(0.5, 0.5) - Eigen::Vector2d(im.points[idx].x, im.points[idx].y))
                 .norm();
@@ -335,8 +390,7 @@ bool ExportColmap(const Survey& survey, const std::string& out_dir,
       uint8_t rgb[3];
       GsdClassColour(p.gsd_class, rgb);
       std::snprintf(buffer, sizeof(buffer), "%" PRIu64 " %.10g %.10g %.10g %u %u %u %.6g", p.id + 1,
-                    p.position.x(), p.position.y(), p.position.z(), rgb[0], rgb[1], rgb[2],
-                    point_error);
+                    position.x(), position.y(), position.z(), rgb[0], rgb[1], rgb[2], point_error);
       out << buffer;
       for (const auto& [image_id, idx] : tracks[i]) out << " " << image_id << " " << idx;
       out << "\n";

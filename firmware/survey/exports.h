@@ -13,6 +13,10 @@ struct ColmapExportOptions {
   bool link_images = true;     // hard-link (or copy) the images into DIR/images
   bool write_database = true;  // DIR/database.db with keypoints and matches (SQLite)
   int min_shared_points = 15;  // image pairs sharing fewer tie points get no match entry
+  // Each point is re-intersected from its observations in the exported (fixed) poses, starting
+  // at the map's position, and observations further than this from its reprojection are left
+  // out of its track (COLMAP's own filter_max_reproj_error); 0: the map positions as they are.
+  double reintersect_max_error_px = 4.0;
 };
 
 struct ColmapExportStats {
@@ -20,6 +24,7 @@ struct ColmapExportStats {
   int images = 0;
   int points = 0;                           // points3D with a track of at least two images
   int observations = 0;                     // track elements
+  int observations_filtered = 0;            // left out by the re-intersection's error filter
   int image_pairs = 0;                      // pairs written to the database
   double mean_reprojection_error_px = 0.0;  // of the exported points in the exported poses
 };
@@ -28,7 +33,8 @@ struct ColmapExportStats {
 //   sparse/0/cameras.txt   camera 1 = left, 2 = right (PINHOLE, OPENCV, FULL_OPENCV or
 //                          OPENCV_FISHEYE after the calibration's model)
 //   sparse/0/images.txt    left image k has id 2k+1, right 2k+2; qvec/tvec are cam_from_world
-//   sparse/0/points3D.txt  the survey's map points with their tracks (observations.csv)
+//   sparse/0/points3D.txt  the survey's map points with their tracks (observations.csv),
+//                          re-intersected in the exported poses (ColmapExportOptions)
 //   images/left/<t_ns>.png, images/right/<t_ns>.png  (names in images.txt: left/<t_ns>.png)
 //   database.db            the same cameras, images, keypoints (the POINTS2D) and matches
 // Pixel coordinates follow COLMAP (the top-left pixel's centre is 0.5, 0.5). False with one

@@ -155,12 +155,32 @@ TEST_F(ReplaySurveyTest, SurveyCheckPassesAndColmapReadsTheExport) {
   EXPECT_EQ(static_cast<int>(Grab(output, "Images")), images) << output;
   EXPECT_EQ(static_cast<int>(Grab(output, "Registered images")), images) << output;
   EXPECT_GT(Grab(output, "Points"), 100) << output;
-  EXPECT_GE(Grab(output, "Mean reprojection error"), 0.0) << output;
-  // Measured 1.20 px here (752x480 tunnel, 7 pairs): the observations are the tracked points'
-  // per-frame stereo positions projected, not refined keypoints, so they disagree with the
-  // map points by about a pixel; the issue's < 1 px holds on the synthetic survey
-  // (colmap_export_test), not yet on a replayed one.
-  EXPECT_LT(Grab(output, "Mean reprojection error"), 1.5) << output;
+  // The observations are the measured keypoints (left and its stereo match in the right) in
+  // the raw images, the points re-intersected in the exported poses: 0.45 px here (752x480
+  // tunnel, 7 pairs; 1.2 px when the observations were the points' per-frame projections).
+  EXPECT_GT(Grab(output, "Mean reprojection error"), 0.0) << output;
+  EXPECT_LT(Grab(output, "Mean reprojection error"), 1.0) << output;
+
+  // COLMAP's own triangulation from the exported poses and the database's matches (0.70 px).
+  const fs::path triangulated = *root_ / "colmap_triangulated";
+  fs::create_directories(triangulated);
+  ASSERT_EQ(
+      RunCommand(std::string("QT_QPA_PLATFORM=offscreen ") + kColmap +
+                     " point_triangulator --database_path " + (colmap / "database.db").string() +
+                     " --image_path " + (colmap / "images").string() + " --input_path " +
+                     (colmap / "sparse/0").string() + " --output_path " + triangulated.string() +
+                     " --clear_points 1",
+                 &output),
+      0)
+      << output;
+  RunCommand(std::string("QT_QPA_PLATFORM=offscreen ") + kColmap + " model_analyzer --path " +
+                 triangulated.string(),
+             &output);
+  std::printf("colmap model_analyzer after point_triangulator:\n%s\n", output.c_str());
+  EXPECT_EQ(static_cast<int>(Grab(output, "Registered images")), images) << output;
+  EXPECT_GT(Grab(output, "Points"), 100) << output;
+  EXPECT_GT(Grab(output, "Mean reprojection error"), 0.0) << output;
+  EXPECT_LT(Grab(output, "Mean reprojection error"), 1.0) << output;
 }
 
 TEST_F(ReplaySurveyTest, TheSurveyFolderReplaysAsADataset) {
