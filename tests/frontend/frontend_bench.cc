@@ -1,6 +1,7 @@
 // Benchmarks of the stereo front end (one core): rectification, pyramid, FAST + selection,
 // descriptors, stereo matching, the whole front end per pair (without and with rectification),
-// and cv::ORB as the baseline.
+// and cv::ORB as the baseline; every figure per stereo pair, and a table of them at the end.
+// Run pinned to one core with repetitions: taskset -c 1 frontend_bench --benchmark_repetitions=5
 #include "slam/camera/rectification.h"
 #include "slam/feature/orb.h"
 #include "slam/feature/stereo_front_end.h"
@@ -14,6 +15,10 @@
 
 #include <cstdio>
 #include <cstdlib>
+#include <map>
+#include <string>
+#include <utility>
+#include <vector>
 
 namespace fathom {
 namespace {
@@ -95,13 +100,15 @@ void BM_Rectify(benchmark::State& state) {
   SetLabel(state, s);
 }
 
+// The stages below run on both images of the pair, so that the table adds up to the whole.
 void BM_Pyramid(benchmark::State& state) {
   const int s = static_cast<int>(state.range(0));
   const Pair& p = Images(s);
-  ImagePyramid pyramid;
+  ImagePyramid pyramid[2];
   for (auto _ : state) {
-    pyramid.Build(p.left, 8, 1.2f);
-    benchmark::DoNotOptimize(pyramid.level(7).data);
+    pyramid[0].Build(p.left, 8, 1.2f);
+    pyramid[1].Build(p.right, 8, 1.2f);
+    benchmark::DoNotOptimize(pyramid[1].level(7).data);
   }
   SetLabel(state, s);
 }
@@ -109,30 +116,35 @@ void BM_Pyramid(benchmark::State& state) {
 void BM_FastAndSelection(benchmark::State& state) {
   const int s = static_cast<int>(state.range(0));
   const Pair& p = Images(s);
-  ImagePyramid pyramid;
-  pyramid.Build(p.left, 8, 1.2f);
+  ImagePyramid pyramid[2];
+  pyramid[0].Build(p.left, 8, 1.2f);
+  pyramid[1].Build(p.right, 8, 1.2f);
   OrbExtractor extractor(Options(s));
-  std::vector<Keypoint> keypoints;
+  std::vector<Keypoint> keypoints[2];
   for (auto _ : state) {
-    extractor.Detect(pyramid, &keypoints);
-    benchmark::DoNotOptimize(keypoints.data());
+    extractor.Detect(pyramid[0], &keypoints[0]);
+    extractor.Detect(pyramid[1], &keypoints[1]);
+    benchmark::DoNotOptimize(keypoints[1].data());
   }
-  state.counters["features"] = static_cast<double>(keypoints.size());
+  state.counters["features"] = static_cast<double>(keypoints[0].size());
   SetLabel(state, s);
 }
 
 void BM_Descriptors(benchmark::State& state) {
   const int s = static_cast<int>(state.range(0));
   const Pair& p = Images(s);
-  ImagePyramid pyramid;
-  pyramid.Build(p.left, 8, 1.2f);
+  ImagePyramid pyramid[2];
+  pyramid[0].Build(p.left, 8, 1.2f);
+  pyramid[1].Build(p.right, 8, 1.2f);
   OrbExtractor extractor(Options(s));
-  std::vector<Keypoint> keypoints;
-  std::vector<OrbDescriptor> descriptors;
-  extractor.Detect(pyramid, &keypoints);
+  std::vector<Keypoint> keypoints[2];
+  std::vector<OrbDescriptor> descriptors[2];
+  extractor.Detect(pyramid[0], &keypoints[0]);
+  extractor.Detect(pyramid[1], &keypoints[1]);
   for (auto _ : state) {
-    extractor.Describe(pyramid, &keypoints, &descriptors);
-    benchmark::DoNotOptimize(descriptors.data());
+    extractor.Describe(pyramid[0], &keypoints[0], &descriptors[0]);
+    extractor.Describe(pyramid[1], &keypoints[1], &descriptors[1]);
+    benchmark::DoNotOptimize(descriptors[1].data());
   }
   SetLabel(state, s);
 }
@@ -224,12 +236,90 @@ BENCHMARK(BM_FrontEndPair)
 BENCHMARK(BM_RectifyAndFrontEndPair)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_CvOrbPair)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
+// The console output, then the per-stage table of the same run (medians when run with
+// --benchmark_repetitions, else the single measurement): CPU ms per stereo pair, the
+// two-thread row in wall time, and the speed-up over cv::ORB.
+class TableReporter : public benchmark::ConsoleReporter {
+ public:
+  void ReportRuns(const std::vector<Run>& runs) override {
+    ConsoleReporter::ReportRuns(runs);
+    for (const Run& run : runs) {
+      if (run.error_occurred) continue;
+      const bool aggregate = run.run_type == Run::RT_Aggregate;
+      if (aggregate && run.aggregate_name != "median") continue;
+      if (!aggregate && run.repetitions > 1) continue;
+      std::string name = run.run_name.function_name + "/" + run.run_name.args;
+      times_[name] = {run.GetAdjustedCPUTime(), run.GetAdjustedRealTime()};
+    }
+  }
+  void Finalize() override {
+    ConsoleReporter::Finalize();
+    struct Row {
+      const char* label;
+      const char* benchmark;  // "%d" stands for the size index
+      bool wall;
+    };
+    const Row rows[] = {
+        {"rectification (both images)", "BM_Rectify/%d", false},
+        {"pyramid (both)", "BM_Pyramid/%d", false},
+        {"FAST + selection (both)", "BM_FastAndSelection/%d", false},
+        {"descriptors (both)", "BM_Descriptors/%d", false},
+        {"stereo matching", "BM_StereoMatching/%d", false},
+        {"front end without rectification", "BM_FrontEndPair/%d/0", false},
+        {"whole front end (rectification + all)", "BM_RectifyAndFrontEndPair/%d", false},
+        {"cv::ORB on both images", "BM_CvOrbPair/%d", false},
+        {"front end w/o rect., two threads (wall)", "BM_FrontEndPair/%d/1", true},
+    };
+    std::printf("\nper stereo pair, ms (%s)%*s1280x1024   752x480\n", "median CPU time, one core",
+                4, "");
+    auto lookup = [&](const char* pattern, int size, bool wall) {
+      char name[96];
+      std::snprintf(name, sizeof(name), pattern, size);
+      const auto it = times_.find(name);
+      if (it == times_.end()) return -1.0;
+      return wall ? it->second.second : it->second.first;
+    };
+    for (const Row& row : rows) {
+      std::printf("  %-42s", row.label);
+      for (int size = 0; size < 2; ++size) {
+        const double t = lookup(row.benchmark, size, row.wall);
+        if (t < 0.0) {
+          std::printf("%10s", "-");
+        } else {
+          std::printf("%10.2f", t);
+        }
+      }
+      std::printf("\n");
+    }
+    const char* ratios[2][2] = {
+        {"cv::ORB / front end without rectification", "BM_FrontEndPair/%d/0"},
+        {"cv::ORB / whole front end", "BM_RectifyAndFrontEndPair/%d"}};
+    for (const auto& ratio : ratios) {
+      std::printf("  %-42s", ratio[0]);
+      for (int size = 0; size < 2; ++size) {
+        const double ours = lookup(ratio[1], size, false);
+        const double orb = lookup("BM_CvOrbPair/%d", size, false);
+        if (ours > 0.0 && orb > 0.0) {
+          std::printf("%9.2fx", orb / ours);
+        } else {
+          std::printf("%10s", "-");
+        }
+      }
+      std::printf("\n");
+    }
+  }
+
+ private:
+  std::map<std::string, std::pair<double, double>> times_;  // name → (cpu, real) per iteration
+};
+
 }  // namespace
 }  // namespace fathom
 
 int main(int argc, char** argv) {
   cv::setNumThreads(0);  // one core: OpenCV's own thread pool off
   benchmark::Initialize(&argc, argv);
-  benchmark::RunSpecifiedBenchmarks();
+  fathom::TableReporter reporter;
+  benchmark::RunSpecifiedBenchmarks(&reporter);
   return 0;
 }
