@@ -10,13 +10,50 @@
 // entry and on exit; `candidates` has room for 3 × row_cap.
 //
 // A vector of pixels at a time (16 with SSE2 and NEON, 32 with AVX2), with nothing but unsigned
-// byte min/max/saturating subtraction (native everywhere): the min over every 9-arc comes from a min tree (pairs, quads,
-// eights, + one), 79 operations per polarity, instead of the per-threshold segment test and
-// a separate score.
+// byte min/max/saturating subtraction (native everywhere): the best 9-arc's min comes from
+// running minima over blocks of 9 (BestArc9, 57 operations per polarity), instead of the
+// per-threshold segment test and a separate score. Two pretests reject vectors first: the
+// compass (pixels 0, 4, 8, 12) and, at high thresholds, the 8 even pixels.
 // The 16-pixel Bresenham circle of radius 3, clockwise from the top.
 constexpr int kCircle[16][2] = {{0, -3}, {1, -3},  {2, -2},  {3, -1}, {3, 0},  {3, 1},
                                 {2, 2},  {1, 3},   {0, 3},   {-1, 3}, {-2, 2}, {-3, 1},
                                 {-3, 0}, {-3, -1}, {-2, -2}, {-1, -3}};
+
+struct VMin {
+  cv::v_uint8 operator()(const cv::v_uint8& a, const cv::v_uint8& b) const {
+    return cv::v_min(a, b);
+  }
+};
+struct VMax {
+  cv::v_uint8 operator()(const cv::v_uint8& a, const cv::v_uint8& b) const {
+    return cv::v_max(a, b);
+  }
+};
+
+// outer over the 16 arcs of 9 of inner over the arc's pixels (max of mins for a bright corner),
+// lane by lane, with van Herk / Gil-Werman running extremes: the circle unrolled to Q0..Q23
+// (Qi = q[i mod 16]) in blocks of 9; every arc [k, k+8] is one block or a suffix of one block
+// and a prefix of the next. 57 operations, where the min tree over pairs, quads and eights
+// took 80.
+template <typename Inner, typename Outer>
+inline cv::v_uint8 BestArc9(const cv::v_uint8 (&q)[16], Inner inner, Outer outer) {
+  cv::v_uint8 s0[9];  // s0[k] = inner(Q_k..Q_8)
+  s0[8] = q[8];
+  for (int k = 7; k >= 0; --k) s0[k] = inner(q[k], s0[k + 1]);
+  cv::v_uint8 p1[8];  // p1[j − 9] = inner(Q_9..Q_j), j = 9..16
+  p1[0] = q[9];
+  for (int j = 10; j <= 16; ++j) p1[j - 9] = inner(p1[j - 10], q[j & 15]);
+  cv::v_uint8 s1[9];  // s1[k − 9] = inner(Q_k..Q_17), k = 9..17
+  s1[8] = q[1];
+  for (int k = 16; k >= 9; --k) s1[k - 9] = inner(q[k & 15], s1[k - 8]);
+  cv::v_uint8 p2[6];  // p2[j − 18] = inner(Q_18..Q_j), j = 18..23
+  p2[0] = q[2];
+  for (int j = 19; j <= 23; ++j) p2[j - 18] = inner(p2[j - 19], q[j & 15]);
+  cv::v_uint8 best = outer(s0[0], s1[0]);  // arcs [0, 8] and [9, 17]
+  for (int k = 1; k <= 8; ++k) best = outer(best, inner(s0[k], p1[k - 1]));
+  for (int k = 10; k <= 15; ++k) best = outer(best, inner(s1[k - 9], p2[k - 10]));
+  return best;
+}
 
 int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_rows,
            int16_t* candidates, int row_cap, Corner* corners, int capacity) {
@@ -112,23 +149,8 @@ int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_ro
       }
       v_uint8 q[16];
       for (int k = 0; k < 16; ++k) q[k] = cv::vx_load(p + offsets[k]);
-      // min2/max2 over pixels k, k+1; then 4 (k..k+3); then 8 (k..k+7); the arc adds k+8.
-      v_uint8 mn2[16], mx2[16];
-      for (int k = 0; k < 16; ++k) {
-        mn2[k] = cv::v_min(q[k], q[(k + 1) & 15]);
-        mx2[k] = cv::v_max(q[k], q[(k + 1) & 15]);
-      }
-      v_uint8 mn4[16], mx4[16];
-      for (int k = 0; k < 16; ++k) {
-        mn4[k] = cv::v_min(mn2[k], mn2[(k + 2) & 15]);
-        mx4[k] = cv::v_max(mx2[k], mx2[(k + 2) & 15]);
-      }
-      v_uint8 arc_min = zero, arc_max = cv::vx_setall_u8(255);
-      for (int k = 0; k < 16; ++k) {
-        const v_uint8 q8 = q[(k + 8) & 15];
-        arc_min = cv::v_max(arc_min, cv::v_min(cv::v_min(mn4[k], mn4[(k + 4) & 15]), q8));
-        arc_max = cv::v_min(arc_max, cv::v_max(cv::v_max(mx4[k], mx4[(k + 4) & 15]), q8));
-      }
+      const v_uint8 arc_min = BestArc9(q, VMin{}, VMax{});  // brightest arc's darkest pixel
+      const v_uint8 arc_max = BestArc9(q, VMax{}, VMin{});  // darkest arc's brightest pixel
       const v_uint8 score = cv::v_max(arc_min - c, c - arc_max);  // saturating
       uint32_t bits = static_cast<uint32_t>(cv::v_signmask(score > t));
       bits &= ~0u << lane_from;
