@@ -23,7 +23,9 @@ struct OrbOptions {
   int high_fast_threshold = 40;
   int min_fast_threshold = 7;  // cells left empty by the first pass are searched again with this
   int cell_size_px = 32;       // grid cell (in level pixels) for the even selection
-  int blur_kernel = 7;         // Gaussian kernel (odd; 0 = none) smoothing before the BRIEF tests
+  // Smoothing before the BRIEF tests: taps of a binomial kernel (odd; 0 = none; 7 = 1 6 15 20
+  // 15 6 1 / 64, by rounding averages; 3 and 5 by fixed-point multiply-adds).
+  int blur_kernel = 7;
 };
 
 // One keypoint. Coordinates are level-0 pixels with (0, 0) at the centre of the top-left pixel;
