@@ -65,6 +65,8 @@ const char* CaptureReasonName(CaptureReason reason) {
 
 void CapturePolicy::Reset() {
   has_saved_ = false;
+  end_pairs_left_ = 0;
+  saved_velocity_ = Eigen::Vector3d::Zero();
   has_previous_ = false;
   velocity_ = Eigen::Vector3d::Zero();
   counters_ = {};
@@ -135,7 +137,11 @@ bool CapturePolicy::RuleWants(const CaptureInput& input, CaptureReason* reason) 
   }
   switch (config_.mode) {
     case CaptureMode::kOverlap: {
-      const Progress p = OverlapProgress(input);
+      Progress p = OverlapProgress(input);
+      if (end_pairs_left_ > 0 && config_.end_spacing > 0.0) {
+        p.translation /= config_.end_spacing;
+        p.rotation /= config_.end_spacing;
+      }
       if (p.translation >= 1.0) {
         *reason = CaptureReason::kOverlap;
         return true;
@@ -225,6 +231,19 @@ CaptureDecision CapturePolicy::Decide(const CaptureInput& input) {
   last_saved_t_ns_ = input.t_ns;
   last_saved_world_from_cam0_ = input.world_from_cam0;
   last_saved_distance_m_ = g.near_distance_m > 0.0 ? g.near_distance_m : g.median_distance_m;
+  // A strip's start, end or corner: this pair was taken where the travel direction turned
+  // from the last pair's (whichever rule fired), the rig stopped, or the survey began.
+  const double speed = velocity_.norm(), saved_speed = saved_velocity_.norm();
+  const bool turned =
+      speed > config_.stop_speed_mps && saved_speed > config_.stop_speed_mps &&
+      velocity_.dot(saved_velocity_) < std::cos(config_.turn_angle_rad) * speed * saved_speed;
+  if (turned || reason == CaptureReason::kTurn || reason == CaptureReason::kStop ||
+      reason == CaptureReason::kFirst) {
+    end_pairs_left_ = config_.end_pairs;
+  } else if (end_pairs_left_ > 0) {
+    --end_pairs_left_;
+  }
+  saved_velocity_ = velocity_;
   if (reason == CaptureReason::kTarget || config_.mode == CaptureMode::kTargets) {
     for (CaptureTarget& target : targets_) {
       const Rigid3d d = target.world_from_cam0.Inverse() * input.world_from_cam0;

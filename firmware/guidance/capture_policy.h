@@ -52,6 +52,10 @@ struct CaptureConfig {
   double end_min_progress = 0.25;
   double turn_angle_rad = 0.785;  // 45°
   double stop_speed_mps = 0.02;
+  // After a turn or stop pair, the next end_pairs pairs come at end_spacing of the baseline:
+  // the surface beyond the strip's end is seen only from the short stretch of path there.
+  int end_pairs = 2;
+  double end_spacing = 0.5;
 };
 
 // A target of the camera network: a pose of cam0 in the world to be taken.
@@ -123,6 +127,8 @@ class CapturePolicy {
   int64_t last_saved_t_ns_ = 0;
   Rigid3d last_saved_world_from_cam0_;
   double last_saved_distance_m_ = 0.0;
+  int end_pairs_left_ = 0;  // pairs still to be taken at end_spacing after a strip's end
+  Eigen::Vector3d saved_velocity_ = Eigen::Vector3d::Zero();  // travel at the last saved pair
   std::vector<CaptureTarget> targets_;
   CapturePolicyCounters counters_;
   // Travel direction for the turn rule: velocity smoothed over ~0.25 s, world frame.

@@ -6,6 +6,7 @@
 #include <cmath>
 #include <cstdio>
 #include <fstream>
+#include <vector>
 
 namespace fathom {
 namespace {
@@ -33,6 +34,7 @@ TEST(CapturePolicyTest, OverlapBaselineAlongEachImageAxis) {
   CaptureConfig config;
   config.overlap = 0.8;
   config.end_min_progress = 1.0;  // the baselines alone (this path turns at every step)
+  config.end_pairs = 0;
   CapturePolicy policy(config);
   ASSERT_TRUE(policy.Decide(Input(0, At(0))).save);  // first
   // Sideways: B = 0.2 · 1000 px · 2 mm = 0.4 m.
@@ -50,7 +52,9 @@ TEST(CapturePolicyTest, OverlapBaselineAlongEachImageAxis) {
 
 // Strip ends: a pair where the path turns or stops after part of a baseline, not before.
 TEST(CapturePolicyTest, PairsAtTurnsAndStopsAfterPartOfABaseline) {
-  CapturePolicy policy;  // overlap 0.8: B = 0.4 m sideways, 0.32 m vertically (Input)
+  CaptureConfig config;  // overlap 0.8: B = 0.4 m sideways, 0.32 m vertically (Input)
+  config.end_pairs = 0;  // the full baseline after each pair (see the next test)
+  CapturePolicy policy(config);
   int64_t t = 0;
   const int64_t dt = 50'000'000;  // 20 Hz
   auto step = [&](double x, double y, double speed) {
@@ -79,8 +83,51 @@ TEST(CapturePolicyTest, PairsAtTurnsAndStopsAfterPartOfABaseline) {
   for (int j = 0; j < 40; ++j) EXPECT_FALSE(step(x, y, 0.0).save) << j;
 }
 
+// After a strip's start, end or corner the next two pairs come at half a baseline: the surface
+// beyond the end is seen only from the stretch of path there.
+TEST(CapturePolicyTest, HalfBaselinesAfterAStripsStartAndCorners) {
+  CapturePolicy policy;  // B = 0.4 m sideways, 0.32 m vertically
+  int64_t t = 0;
+  const int64_t dt = 50'000'000;  // 20 Hz
+  std::vector<double> saved_x, saved_y;
+  auto walk = [&](double x0, double y0, double x1, double y1) {
+    const int n = static_cast<int>(std::hypot(x1 - x0, y1 - y0) / 0.01 + 0.5);
+    for (int k = 1; k <= n; ++k) {
+      const double x = x0 + (x1 - x0) * k / n, y = y0 + (y1 - y0) * k / n;
+      CaptureInput in = Input(t += dt, At(x, y));
+      in.guidance.has_speed = true;
+      in.guidance.speed_mps = 0.2;
+      if (policy.Decide(in).save) {
+        saved_x.push_back(x);
+        saved_y.push_back(y);
+      }
+    }
+  };
+  ASSERT_TRUE(policy.Decide(Input(t, At(0))).save);
+  saved_x.push_back(0.0);
+  saved_y.push_back(0.0);
+  walk(0.0, 0.0, 2.0, 0.0);  // along a strip: 0, 0.2, 0.4 (half baselines), then 0.8, 1.2...
+  ASSERT_GE(saved_x.size(), 6u);
+  EXPECT_NEAR(saved_x[1], 0.2, 0.015);
+  EXPECT_NEAR(saved_x[2], 0.4, 0.015);
+  EXPECT_NEAR(saved_x[3], 0.8, 0.015);
+  EXPECT_NEAR(saved_x[4], 1.2, 0.015);
+  const size_t along = saved_x.size();
+  walk(2.0, 0.0, 2.0, 1.0);  // the corner, then down: half the vertical baseline (0.16 m)
+  ASSERT_GE(saved_y.size(), along + 3);
+  const size_t corner = along;  // the first pair below the strip
+  EXPECT_NEAR(saved_y[corner + 1] - saved_y[corner], 0.16, 0.015);
+  EXPECT_NEAR(saved_y[corner + 2] - saved_y[corner + 1], 0.16, 0.015);
+  // ...and then the full baseline again.
+  if (saved_y.size() > corner + 3) {
+    EXPECT_NEAR(saved_y[corner + 3] - saved_y[corner + 2], 0.32, 0.015);
+  }
+}
+
 TEST(CapturePolicyTest, RotationShareOfFov) {
-  CapturePolicy policy;
+  CaptureConfig config;
+  config.end_pairs = 0;
+  CapturePolicy policy(config);
   ASSERT_TRUE(policy.Decide(Input(0, At(0))).save);
   const double hfov = 2.0 * std::atan(0.5);  // 1000 px at f = 1000
   auto yaw = [](double a) {

@@ -148,9 +148,18 @@ SurveyRun RunSurvey(const std::string& name, double overlap, double gsd_max_m, d
   if (std::getenv("FATHOM_SMART_CAPTURE_DEBUG") != nullptr) {
     for (size_t i = 0; i < surface.size(); ++i) {
       if (reach[i] < 2 || by_overlap[i] >= 2) continue;
-      std::printf("missed %s %.2f %.2f %.2f reach %d overlap %d timed %d\n", name.c_str(),
-                  surface[i].x(), surface[i].y(), surface[i].z(), reach[i], by_overlap[i],
-                  by_timed[i]);
+      // Where the dense frames that see it were (the stretch of path it is visible from).
+      Eigen::Vector3d lo = Eigen::Vector3d::Constant(1e9), hi = -lo;
+      for (const Rigid3d& pose : dense) {
+        if (Views({pose}, camera, caster, {surface[i]}, max_depth)[0] == 0) continue;
+        lo = lo.cwiseMin(pose.translation());
+        hi = hi.cwiseMax(pose.translation());
+      }
+      std::printf(
+          "missed %s %.2f %.2f %.2f reach %d overlap %d timed %d seen from x %.2f..%.2f "
+          "z %.2f..%.2f\n",
+          name.c_str(), surface[i].x(), surface[i].y(), surface[i].z(), reach[i], by_overlap[i],
+          by_timed[i], lo.x(), hi.x(), lo.z(), hi.z());
     }
     for (const Rigid3d& p : overlap_saved) {
       std::printf("saved %s %.2f %.2f %.2f\n", name.c_str(), p.translation().x(),
@@ -174,14 +183,14 @@ void Report(const char* name, double overlap, const SurveyRun& run, double speed
 }
 
 // Measured (20 Hz, the scenes' 0.4 m/s, target GSD ≤ 4 mm, overlap 80 %; docs in
-// firmware/guidance/README.md): facade 36 pairs vs 62 timed, coverage 96.8 % vs 98.4 %; tunnel
-// 97 vs 95, 91.5 % vs 91.9 %. Timed 1 Hz spaces pairs v·1 s apart and the overlap rule B apart,
-// so the ratio is B/v: see the sweep for slower walks.
+// firmware/guidance/README.md): facade 41 pairs vs 62 timed, coverage 97.4 % vs 98.4 %; tunnel
+// 102 vs 95, 92.8 % vs 91.9 %. Timed 1 Hz spaces pairs v·1 s apart and the overlap rule B apart,
+// so the ratio is B/v: see the slow walk and the sweep.
 TEST(SmartCaptureTest, FacadeOverlapRuleAgainstTimed) {
   // One pass along both strips (≈ 23 m at 0.4 m/s), target GSD ≤ 4 mm (depth ≤ 3.3 m).
   const SurveyRun run = RunSurvey("facade", 0.8, 0.004, 62.0);
   Report("facade", 0.8, run);
-  EXPECT_GE(run.timed_saved * 2, 3 * run.overlap_saved);  // ≥ 1.5× fewer
+  EXPECT_GE(run.timed_saved * 10, 14 * run.overlap_saved);  // ≥ 1.4× fewer
   EXPECT_GE(run.overlap_coverage, run.timed_coverage - 0.02);
   EXPECT_GT(run.timed_coverage, 0.9);
 }
@@ -196,15 +205,15 @@ TEST(SmartCaptureTest, TunnelOverlapRuleAgainstTimed) {
 }
 
 // A slower walk (0.2 m/s: the slow end of DESIGN.md's walking range, a diver's transect speed):
-// timed 1 Hz saves twice as many pairs, the overlap rule the same. Measured: 37 vs 124 pairs
-// (3.4×), coverage 96.3 % vs 99.1 %: timed capture's denser strip ends gain it 0.7 points, so
-// the gap (2.8 points) is over the 2 here; the overlap rule's own coverage holds.
+// timed 1 Hz saves twice as many pairs, the overlap rule the same. Measured: 41 vs 124 pairs
+// (3.0×), coverage 97.4 % vs 99.1 % (1.7 points; 96.3 % with 37 pairs before the strip ends got
+// half baselines: the wall's ends are seen only from the corners' short stretch of path).
 TEST(SmartCaptureTest, FacadeAtASlowWalk) {
   const SurveyRun run = RunSurvey("facade", 0.8, 0.004, 62.0, false, 0.2);
   Report("facade", 0.8, run, 0.2);
-  EXPECT_GE(run.timed_saved, 3 * run.overlap_saved);  // ≥ 3× fewer
+  EXPECT_GE(run.timed_saved * 10, 28 * run.overlap_saved);  // ≥ 2.8× fewer
   EXPECT_GE(run.overlap_coverage, 0.96);
-  EXPECT_GE(run.overlap_coverage, run.timed_coverage - 0.03);
+  EXPECT_GE(run.overlap_coverage, run.timed_coverage - 0.02);
 }
 
 TEST(SmartCaptureTest, DISABLED_Sweep) {
