@@ -231,19 +231,21 @@ CaptureDecision CapturePolicy::Decide(const CaptureInput& input) {
   last_saved_t_ns_ = input.t_ns;
   last_saved_world_from_cam0_ = input.world_from_cam0;
   last_saved_distance_m_ = g.near_distance_m > 0.0 ? g.near_distance_m : g.median_distance_m;
-  // A strip's start, end or corner: this pair was taken where the travel direction turned
-  // from the last pair's (whichever rule fired), the rig stopped, or the survey began.
+  // A strip's start, end or corner: the survey began, or this pair was taken where the travel
+  // direction has turned from the one at the last pair taken while moving (whichever rule
+  // fired). A pause is not an end: a stop pair leaves the direction as it was, and the
+  // direction the rig moves off in decides.
   const double speed = velocity_.norm(), saved_speed = saved_velocity_.norm();
+  const bool moving = speed > config_.stop_speed_mps;
   const bool turned =
-      speed > config_.stop_speed_mps && saved_speed > config_.stop_speed_mps &&
+      moving && saved_speed > config_.stop_speed_mps &&
       velocity_.dot(saved_velocity_) < std::cos(config_.turn_angle_rad) * speed * saved_speed;
-  if (turned || reason == CaptureReason::kTurn || reason == CaptureReason::kStop ||
-      reason == CaptureReason::kFirst) {
+  if (turned || reason == CaptureReason::kTurn || reason == CaptureReason::kFirst) {
     end_pairs_left_ = config_.end_pairs;
   } else if (end_pairs_left_ > 0) {
     --end_pairs_left_;
   }
-  saved_velocity_ = velocity_;
+  if (moving) saved_velocity_ = velocity_;
   if (reason == CaptureReason::kTarget || config_.mode == CaptureMode::kTargets) {
     for (CaptureTarget& target : targets_) {
       const Rigid3d d = target.world_from_cam0.Inverse() * input.world_from_cam0;

@@ -51,10 +51,25 @@ std::vector<int> Views(const std::vector<Rigid3d>& world_from_cams, const Camera
   return views;
 }
 
+// A survey as walked, not as a constant-speed path: a cycle of 10 s at the path's speed, a 5 s
+// pause (reading the phone, repositioning) and 10 s at a quarter of it (a careful pass). Maps
+// the time since the start to the path's time: 25 s of survey cover 12.5 s of path, so the
+// mean speed is half the path's.
+double WalkedPathTime(double t_s) {
+  constexpr double kWalk = 10.0, kPause = 5.0, kSlow = 10.0, kSlowFactor = 0.25;
+  constexpr double kCycle = kWalk + kPause + kSlow;
+  const double cycles = std::floor(t_s / kCycle);
+  const double r = t_s - cycles * kCycle;
+  double path_s = cycles * (kWalk + kSlowFactor * kSlow) + std::min(r, kWalk);
+  if (r > kWalk + kPause) path_s += kSlowFactor * (r - kWalk - kPause);
+  return path_s;
+}
+
 // `speed_mps` > 0 replaces the scene's path speed (0.4 m/s); `duration_s` is at 0.4 m/s and
-// scales with it, so the same path is flown.
+// scales with it, so the same path is flown. `walked`: the path is flown as WalkedPathTime
+// says, taking twice as long.
 SurveyRun RunSurvey(const std::string& name, double overlap, double gsd_max_m, double duration_s,
-                    bool still = false, double speed_mps = 0.0) {
+                    bool still = false, double speed_mps = 0.0, bool walked = false) {
   Scene scene;
   std::string error;
   EXPECT_TRUE(BuiltinScene(name, &scene, &error)) << error;
@@ -62,6 +77,7 @@ SurveyRun RunSurvey(const std::string& name, double overlap, double gsd_max_m, d
     duration_s *= scene.path.speed_mps / speed_mps;
     scene.path.speed_mps = speed_mps;
   }
+  if (walked) duration_s *= 2.0;
   CameraPath path;
   EXPECT_TRUE(path.Build(scene.path, &error)) << error;
   const VirtualRigGeometry geometry = MakeRigGeometry(scene.rig);
@@ -96,7 +112,7 @@ SurveyRun RunSurvey(const std::string& name, double overlap, double gsd_max_m, d
   std::vector<Rigid3d> overlap_saved, timed_saved, dense;
   SurveyRun run;
   for (int k = 0; k < static_cast<int>(duration_s * rate_hz); ++k) {
-    const double t = still ? 2.0 : k / rate_hz;
+    const double t = still ? 2.0 : walked ? WalkedPathTime(k / rate_hz) : k / rate_hz;
     const Rigid3d world_from_cam0 = path.WorldFromRig(t) * geometry.rig_from_cam[0];
     points.clear();
     for (size_t i = 0; i < bearings.size(); ++i) {
@@ -183,7 +199,7 @@ void Report(const char* name, double overlap, const SurveyRun& run, double speed
 }
 
 // Measured (20 Hz, the scenes' 0.4 m/s, target GSD ≤ 4 mm, overlap 80 %; docs in
-// firmware/guidance/README.md): facade 41 pairs vs 62 timed, coverage 97.4 % vs 98.4 %; tunnel
+// firmware/guidance/README.md): facade 40 pairs vs 62 timed, coverage 97.4 % vs 98.4 %; tunnel
 // 102 vs 95, 92.8 % vs 91.9 %. Timed 1 Hz spaces pairs v·1 s apart and the overlap rule B apart,
 // so the ratio is B/v: see the slow walk and the sweep.
 TEST(SmartCaptureTest, FacadeOverlapRuleAgainstTimed) {
@@ -213,6 +229,18 @@ TEST(SmartCaptureTest, FacadeAtASlowWalk) {
   Report("facade", 0.8, run, 0.2);
   EXPECT_GE(run.timed_saved * 10, 28 * run.overlap_saved);  // ≥ 2.8× fewer
   EXPECT_GE(run.overlap_coverage, 0.96);
+  EXPECT_GE(run.overlap_coverage, run.timed_coverage - 0.02);
+}
+
+// The facade walked with pauses and slow passes (WalkedPathTime: 0.4 m/s, stopped, 0.1 m/s;
+// 0.2 m/s on average over 124 s): timed capture keeps saving while the surveyor stands or
+// creeps, the overlap rule saves by distance, so the ratio is B over the mean distance walked
+// per second (GuPho's own survey: 1080 timed vs 271 saved, 4.0×). Measured: 42 vs 124 pairs
+// (3.0×), coverage 97.1 % vs 98.6 %.
+TEST(SmartCaptureTest, FacadeWalkedWithPauses) {
+  const SurveyRun run = RunSurvey("facade", 0.8, 0.004, 62.0, false, 0.0, /*walked=*/true);
+  Report("facade walked with pauses", 0.8, run, 0.2);
+  EXPECT_GE(run.timed_saved * 10, 25 * run.overlap_saved);  // ≥ 2.5× fewer
   EXPECT_GE(run.overlap_coverage, run.timed_coverage - 0.02);
 }
 
