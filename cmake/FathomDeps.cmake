@@ -15,6 +15,8 @@ pkg_check_modules(GPIOD IMPORTED_TARGET libgpiod)
 pkg_check_modules(LIBCAMERA IMPORTED_TARGET libcamera)
 pkg_check_modules(SQLITE3 IMPORTED_TARGET sqlite3)
 pkg_check_modules(SYSTEMD IMPORTED_TARGET libsystemd)
+# Whole-buffer inflate for the replay's PNG decoder (drivers/camera/replay/png_decoder.h).
+pkg_check_modules(LIBDEFLATE REQUIRED IMPORTED_TARGET libdeflate)
 find_package(Ceres QUIET)
 if(FATHOM_BUILD_TESTS)
   find_package(GTest REQUIRED)

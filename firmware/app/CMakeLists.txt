@@ -7,6 +7,8 @@ fathom_module(NAME fathom_firmware_app
   DEPS fathom_slam_base fathom_drivers_camera fathom_firmware_guidance
   PRIVATE_DEPS yaml-cpp)
 fathom_test(NAME config_test SOURCES config_test.cc DEPS fathom_firmware_app yaml-cpp)
+# The replay's bounded per-stage timing quantiles (duration_histogram.h, header only).
+fathom_test(NAME duration_histogram_test SOURCES duration_histogram_test.cc DEPS fathom_firmware_app)
 
 add_executable(fathom fathom_main.cc calib_command.cc calibrate_command.cc)
 target_link_libraries(fathom PRIVATE fathom_firmware_app fathom_slam_base fathom_slam_camera

@@ -1,22 +1,28 @@
-// The replay pipeline: a loader thread decodes and rectifies pairs into a small ring of
-// preallocated slots; the calling thread runs the stereo front end and the SLAM; local mapping
-// runs on the thread StereoSlam owns. Nothing here allocates per frame once running.
+// The replay pipeline: two loader threads, one per camera, decode and rectify the left and the
+// right image of each pair in parallel into a ring of kPrefetchPairs preallocated slots; the
+// calling thread runs the stereo front end (the right image's ORB on the front end's worker)
+// and tracking; local mapping runs on the thread StereoSlam owns. Nothing here allocates per
+// frame once running, and the per-stage timings are fixed-size histograms.
 #include "firmware/app/replay.h"
 
 #include "drivers/camera/replay/dataset_reader.h"
 #include "firmware/app/config.h"
+#include "firmware/app/duration_histogram.h"
 #include "firmware/daemon/tracking_pipeline.h"
 #include "slam/camera/rig_io.h"
 
 #include <opencv2/imgproc.hpp>
 #include <sys/resource.h>
+#include <sys/syscall.h>
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <chrono>
 #include <condition_variable>
 #include <cstdio>
-#include <deque>
+#include <cstdlib>
+#include <ctime>
 #include <filesystem>
 #include <fstream>
 #include <iomanip>
@@ -32,6 +38,13 @@ using Clock = std::chrono::steady_clock;
 
 double Ms(Clock::time_point a, Clock::time_point b) {
   return std::chrono::duration<double, std::milli>(b - a).count();
+}
+
+StageTiming Timing(const DurationHistogram& h) {
+  StageTiming t;
+  t.median_ms = h.Quantile(0.5);
+  t.p90_ms = h.Quantile(0.9);
+  return t;
 }
 
 StageTiming Timing(std::vector<float> values) {
@@ -58,34 +71,73 @@ double CurrentRssMb() {
          (1024.0 * 1024.0);
 }
 
-// One pair in flight between the loader and the tracker.
+// Pairs decoded and rectified ahead of the tracker: enough to ride out one slow PNG or a
+// keyframe's extra tracking work without starving the tracker, few enough to stay small
+// (2 × (raw + rectified) images each: 5 MB a slot at 1280×1024).
+constexpr size_t kPrefetchPairs = 4;
+
+int64_t ThreadCpuNs() {
+  timespec ts{};
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<int64_t>(ts.tv_sec) * 1'000'000'000 + ts.tv_nsec;
+}
+
+// One pair in flight between the loaders and the tracker; camera c's half is written by
+// loader c only.
 struct Slot {
   cv::Mat raw[2];
   cv::Mat gray[2];
   cv::Mat rectified[2];
-  int64_t index = 0;
   int64_t t_ns = 0;
-  float decode_ms = 0.0f;
-  float rectify_ms = 0.0f;
-  bool ok = false;
+  size_t frame = 0;  // index in the dataset
+  bool ok[2] = {false, false};
+  std::string error[2];
+  float decode_ms[2] = {0.0f, 0.0f};  // wall time of each camera's decode
+  float rectify_ms[2] = {0.0f, 0.0f};
+  int64_t decode_cpu_ns[2] = {0, 0};  // the loader thread's CPU time over the same calls
+  int64_t rectify_cpu_ns[2] = {0, 0};
 };
 
-// Fixed ring of slots handed back and forth through two index queues.
+// A fixed ring: pair i always goes to slot i % size. The slot may hold pair i once the
+// tracker is done with pair i − size; camera c's loader writes its half and marks it done; the
+// tracker takes pair i when both halves are done. One mutex for the ring (a handful of locks
+// per pair), no allocation.
 class SlotRing {
  public:
-  explicit SlotRing(size_t n) : slots_(n) {
-    for (size_t i = 0; i < n; ++i) free_.push_back(i);
+  explicit SlotRing(size_t n) : slots_(n), state_(n) {
+    for (size_t s = 0; s < n; ++s) state_[s].pair = s;
   }
-  Slot& operator[](size_t i) { return slots_[i]; }
-  // Blocks for a free slot; false when closed.
-  bool TakeFree(size_t* i) { return Take(&free_, i); }
-  bool TakeReady(size_t* i) { return Take(&ready_, i); }
-  void PutFree(size_t i) { Put(&free_, i); }
-  void PutReady(size_t i) { Put(&ready_, i); }
-  // No more ready slots will come; TakeReady returns false once they are drained.
-  void CloseReady() {
+  size_t size() const { return slots_.size(); }
+  // Slot k itself, for setting it up before the loaders start.
+  Slot& operator[](size_t k) { return slots_[k]; }
+
+  // Loader `camera`: blocks until pair i's slot is free for it; false when cancelled.
+  bool WaitWritable(size_t i, int camera, Slot** slot) {
+    std::unique_lock lock(mutex_);
+    State& st = state_[i % slots_.size()];
+    cv_.wait(lock, [&] { return cancelled_ || (st.pair == i && !st.done[camera]); });
+    *slot = &slots_[i % slots_.size()];
+    return !cancelled_;
+  }
+  void MarkWritten(size_t i, int camera) {
     std::lock_guard lock(mutex_);
-    ready_closed_ = true;
+    state_[i % slots_.size()].done[camera] = true;
+    cv_.notify_all();
+  }
+  // The tracker: blocks until both halves of pair i are written; false when cancelled.
+  bool WaitReadable(size_t i, Slot** slot) {
+    std::unique_lock lock(mutex_);
+    State& st = state_[i % slots_.size()];
+    cv_.wait(lock, [&] { return cancelled_ || (st.pair == i && st.done[0] && st.done[1]); });
+    *slot = &slots_[i % slots_.size()];
+    return !cancelled_;
+  }
+  // The tracker is done with pair i: its slot goes to pair i + size.
+  void Release(size_t i) {
+    std::lock_guard lock(mutex_);
+    State& st = state_[i % slots_.size()];
+    st.pair = i + slots_.size();
+    st.done[0] = st.done[1] = false;
     cv_.notify_all();
   }
   void Cancel() {
@@ -95,27 +147,53 @@ class SlotRing {
   }
 
  private:
-  bool Take(std::deque<size_t>* q, size_t* i) {
-    std::unique_lock lock(mutex_);
-    cv_.wait(lock, [&] { return cancelled_ || !q->empty() || (q == &ready_ && ready_closed_); });
-    if (cancelled_ || q->empty()) return false;
-    *i = q->front();
-    q->pop_front();
-    return true;
-  }
-  void Put(std::deque<size_t>* q, size_t i) {
-    std::lock_guard lock(mutex_);
-    q->push_back(i);
-    cv_.notify_all();
-  }
-
+  struct State {
+    size_t pair = 0;
+    bool done[2] = {false, false};
+  };
   std::vector<Slot> slots_;
+  std::vector<State> state_;
   std::mutex mutex_;
   std::condition_variable cv_;
-  std::deque<size_t> free_, ready_;
-  bool ready_closed_ = false;
   bool cancelled_ = false;
 };
+
+// CPU time (user + system) of each live thread of this process, from /proc/self/task.
+struct ThreadCpu {
+  pid_t tid = 0;
+  std::string name;
+  double cpu_s = 0.0;
+};
+std::vector<ThreadCpu> ThreadCpuTimes() {
+  std::vector<ThreadCpu> threads;
+  std::error_code ec;
+  const double tick = static_cast<double>(sysconf(_SC_CLK_TCK));
+  for (const auto& entry : std::filesystem::directory_iterator("/proc/self/task", ec)) {
+    std::ifstream in(entry.path() / "stat");
+    std::string line;
+    if (!std::getline(in, line)) continue;
+    // "tid (comm) state ppid ... utime stime ...": utime and stime are fields 14 and 15.
+    const size_t open = line.find('('), close = line.rfind(')');
+    if (open == std::string::npos || close == std::string::npos) continue;
+    std::istringstream rest(line.substr(close + 2));
+    std::string field;
+    double utime = 0.0, stime = 0.0;
+    for (int k = 3; k <= 15 && rest >> field; ++k) {
+      if (k == 14) utime = std::atof(field.c_str());
+      if (k == 15) stime = std::atof(field.c_str());
+    }
+    threads.push_back({static_cast<pid_t>(std::atol(line.c_str())),
+                       line.substr(open + 1, close - open - 1), (utime + stime) / tick});
+  }
+  return threads;
+}
+
+double ProcessCpuS() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_utime.tv_sec + usage.ru_stime.tv_sec +
+         (usage.ru_utime.tv_usec + usage.ru_stime.tv_usec) * 1e-6;
+}
 
 // OUT/trajectory.tum: cam0 in world for every trusted frame, dataset time in seconds.
 class TrajectorySink : public ReplaySink {
@@ -228,46 +306,57 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
     const int64_t last = reader.frames()[lap_frames - 1].time_ns;
     lap_ns = last - first + (last - first) / static_cast<int64_t>(lap_frames - 1);
   }
-  SlotRing ring(4);
+  SlotRing ring(kPrefetchPairs);
+  // Pre-size every slot's images, so the loaders decode in place from the first pair on.
+  const int raw_type = reader.pixel_format() == PixelFormat::kMono8 ? CV_8UC1 : CV_8UC3;
+  for (size_t k = 0; k < ring.size(); ++k) {
+    for (cv::Mat& m : ring[k].raw) m.create(reader.height(), reader.width(), raw_type);
+  }
   const auto start = Clock::now();
   const int64_t t0_ns = reader.frames().empty() ? 0 : reader.frames()[0].time_ns;
-  std::thread loader([&] {
-    std::vector<uint8_t> scratch;
-    std::string read_error;
+  std::atomic<pid_t> loader_tids[2] = {0, 0};
+  auto load = [&](int camera) {
+    loader_tids[camera] = static_cast<pid_t>(syscall(SYS_gettid));
+    DatasetReader::ImageScratch scratch;
     for (size_t i = 0; i < total; ++i) {
-      size_t s;
-      if (!ring.TakeFree(&s)) return;
-      Slot& slot = ring[s];
+      Slot* slot = nullptr;
+      if (!ring.WaitWritable(i, camera, &slot)) return;
       const size_t frame = i % lap_frames;
-      slot.index = static_cast<int64_t>(i);
-      slot.t_ns = reader.frames()[frame].time_ns + static_cast<int64_t>(i / lap_frames) * lap_ns;
+      const int64_t t_ns =
+          reader.frames()[frame].time_ns + static_cast<int64_t>(i / lap_frames) * lap_ns;
+      if (camera == 0) {
+        slot->frame = frame;
+        slot->t_ns = t_ns;
+      }
       if (options.realtime) {
-        std::this_thread::sleep_until(start + std::chrono::nanoseconds(slot.t_ns - t0_ns));
+        std::this_thread::sleep_until(start + std::chrono::nanoseconds(t_ns - t0_ns));
       }
       const auto a = Clock::now();
-      slot.ok = reader.Read(frame, &slot.raw[0], &slot.raw[1], &scratch, &read_error);
+      const int64_t a_cpu = ThreadCpuNs();
+      slot->ok[camera] =
+          reader.ReadImage(frame, camera, &slot->raw[camera], &scratch, &slot->error[camera]);
       const auto b = Clock::now();
-      if (slot.ok) {
-        for (int c = 0; c < 2; ++c) {
-          const cv::Mat* gray = &slot.raw[c];
-          if (slot.raw[c].channels() == 3) {
-            cv::cvtColor(slot.raw[c], slot.gray[c], cv::COLOR_BGR2GRAY);
-            gray = &slot.gray[c];
-          }
-          rectifier.Rectify(c, *gray, &slot.rectified[c], RectifiedResolution::kTracking);
+      const int64_t b_cpu = ThreadCpuNs();
+      if (slot->ok[camera]) {
+        const cv::Mat* gray = &slot->raw[camera];
+        if (slot->raw[camera].channels() == 3) {
+          cv::cvtColor(slot->raw[camera], slot->gray[camera], cv::COLOR_BGR2GRAY);
+          gray = &slot->gray[camera];
         }
-      } else {
-        std::cerr << "fathom replay: skipping pair " << frame << ": " << read_error << "\n";
+        rectifier.Rectify(camera, *gray, &slot->rectified[camera], RectifiedResolution::kTracking);
       }
-      slot.decode_ms = static_cast<float>(Ms(a, b));
-      slot.rectify_ms = static_cast<float>(Ms(b, Clock::now()));
-      ring.PutReady(s);
+      slot->decode_ms[camera] = static_cast<float>(Ms(a, b));
+      slot->rectify_ms[camera] = static_cast<float>(Ms(b, Clock::now()));
+      slot->decode_cpu_ns[camera] = b_cpu - a_cpu;
+      slot->rectify_cpu_ns[camera] = ThreadCpuNs() - b_cpu;
+      ring.MarkWritten(i, camera);
     }
-    ring.CloseReady();
-  });
+  };
+  std::thread loaders[2] = {std::thread(load, 0), std::thread(load, 1)};
 
-  std::vector<float> decode_ms, rectify_ms, features_ms, track_ms, frame_ms;
-  for (auto* v : {&decode_ms, &rectify_ms, &features_ms, &track_ms, &frame_ms}) v->reserve(total);
+  DurationHistogram decode_ms, rectify_ms, features_ms, track_ms, frame_ms;
+  int64_t decode_cpu_ns = 0, rectify_cpu_ns = 0, tracking_cpu_ns = 0;
+  int64_t frames_processed = 0;
   auto last_progress = Clock::now();
   auto sample_memory = [&] {
     MemorySample m;
@@ -278,24 +367,30 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
     m.map_points = static_cast<int64_t>(slam.map().NumPoints());
     stats->memory.push_back(m);
   };
-  size_t s;
-  while (ring.TakeReady(&s)) {
-    Slot& slot = ring[s];
+  const double process_cpu_start_s = ProcessCpuS();
+  for (size_t i = 0; i < total; ++i) {
+    Slot* slot_ptr = nullptr;
+    if (!ring.WaitReadable(i, &slot_ptr)) break;
+    Slot& slot = *slot_ptr;
     ++stats->frames_in;
     if (options.memory_sample_interval > 0 &&
         stats->frames_in % options.memory_sample_interval == 0) {
       sample_memory();
     }
-    if (!slot.ok) {
-      ring.PutFree(s);
+    if (!slot.ok[0] || !slot.ok[1]) {
+      std::cerr << "fathom replay: skipping pair " << slot.frame << ": "
+                << slot.error[slot.ok[0] ? 1 : 0] << "\n";
+      ring.Release(i);
       continue;
     }
     const auto a = Clock::now();
+    const int64_t a_cpu = ThreadCpuNs();
     const FrameReport& report =
         pipeline->ProcessRectified(slot.rectified[0], slot.rectified[1], slot.t_ns);
+    tracking_cpu_ns += ThreadCpuNs() - a_cpu;
     const auto c = Clock::now();
     ReplayFrame frame;
-    frame.index = slot.index;
+    frame.index = static_cast<int64_t>(i);
     frame.t_ns = slot.t_ns;
     frame.report = &report;
     frame.world_from_cam0 = pipeline->WorldFromCam0(report);
@@ -304,12 +399,19 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
     frame.raw_left = &slot.raw[0];
     frame.raw_right = &slot.raw[1];
     for (ReplaySink* sink : sinks) sink->OnFrame(frame);
-    decode_ms.push_back(slot.decode_ms);
-    rectify_ms.push_back(slot.rectify_ms);
-    features_ms.push_back(pipeline->timings().features_ms);
-    track_ms.push_back(pipeline->timings().track_ms);
-    frame_ms.push_back(slot.decode_ms + slot.rectify_ms + static_cast<float>(Ms(a, c)));
-    ring.PutFree(s);
+    // Per pair, the work of both images (they are decoded and rectified on two threads at once).
+    decode_ms.Add(slot.decode_ms[0] + slot.decode_ms[1]);
+    rectify_ms.Add(slot.rectify_ms[0] + slot.rectify_ms[1]);
+    decode_cpu_ns += slot.decode_cpu_ns[0] + slot.decode_cpu_ns[1];
+    rectify_cpu_ns += slot.rectify_cpu_ns[0] + slot.rectify_cpu_ns[1];
+    features_ms.Add(pipeline->timings().features_ms);
+    track_ms.Add(pipeline->timings().track_ms);
+    // The pair's latency from the start of its decode: the slower camera's load, then tracking.
+    frame_ms.Add(std::max(slot.decode_ms[0] + slot.rectify_ms[0],
+                          slot.decode_ms[1] + slot.rectify_ms[1]) +
+                 Ms(a, c));
+    ++frames_processed;
+    ring.Release(i);
     if (!options.quiet && Ms(last_progress, Clock::now()) > 1000.0) {
       last_progress = Clock::now();
       const double seconds = Ms(start, last_progress) / 1000.0;
@@ -320,8 +422,15 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
                    static_cast<long long>(slam.tracker().stats().times_lost), CurrentRssMb());
     }
   }
-  loader.join();
+  ring.Cancel();
+  for (std::thread& loader : loaders) loader.join();
+  // Every thread's CPU time while they are all alive (local mapping's stops at Finish): the
+  // front end's worker and the mapper are "other threads".
+  std::vector<ThreadCpu> threads = ThreadCpuTimes();
+  std::sort(threads.begin(), threads.end(),
+            [](const ThreadCpu& x, const ThreadCpu& y) { return x.tid < y.tid; });
   slam.Finish();
+  const double process_cpu_end_s = ProcessCpuS();
   sample_memory();
   stats->wall_s = Ms(start, Clock::now()) / 1000.0;
 
@@ -345,6 +454,19 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
   stats->features = Timing(features_ms);
   stats->track = Timing(track_ms);
   stats->frame_total = Timing(frame_ms);
+  if (frames_processed > 0) {
+    const double per_pair = 1.0 / static_cast<double>(frames_processed);
+    CpuPerPair& cpu = stats->cpu;
+    cpu.decode_ms = decode_cpu_ns * 1e-6 * per_pair;
+    cpu.rectify_ms = rectify_cpu_ns * 1e-6 * per_pair;
+    cpu.tracking_thread_ms = tracking_cpu_ns * 1e-6 * per_pair;
+    cpu.process_ms = (process_cpu_end_s - process_cpu_start_s) * 1e3 * per_pair;
+    const pid_t main_tid = static_cast<pid_t>(syscall(SYS_gettid));
+    for (const ThreadCpu& t : threads) {
+      if (t.tid == main_tid || t.tid == loader_tids[0] || t.tid == loader_tids[1]) continue;
+      cpu.other_threads.push_back({t.name, t.cpu_s * 1e3 * per_pair});
+    }
+  }
   const LocalMapperStats ms = slam.mapper().Stats();
   stats->mapping_keyframe = Timing(ms.process_ms);
   stats->local_ba = Timing(ms.ba_ms);
@@ -395,7 +517,19 @@ std::string ReplayStatsJson(const ReplayStats& s, const ReplayOptions& options) 
   timing("frame_total", s.frame_total);
   timing("mapping_per_keyframe", s.mapping_keyframe);
   timing("local_ba", s.local_ba, true);
-  o << "  },\n  \"loop_to_frames\": " << options.loop_to_frames << ",\n";
+  o << "  },\n";
+  // CPU time per tracked pair: the loaders' decode and rectify (both images), the tracking
+  // thread's front end and tracking, every other thread (the front end's right-image worker,
+  // local mapping) and the whole process; the process figure bounds pairs/s at cores / it.
+  o << "  \"cpu_ms_per_pair\": {\"decode\": " << s.cpu.decode_ms
+    << ", \"rectify\": " << s.cpu.rectify_ms
+    << ", \"tracking_thread\": " << s.cpu.tracking_thread_ms
+    << ", \"process\": " << s.cpu.process_ms << ", \"other_threads\": [";
+  for (size_t i = 0; i < s.cpu.other_threads.size(); ++i) {
+    o << (i == 0 ? "" : ", ") << "[\"" << s.cpu.other_threads[i].first << "\", "
+      << s.cpu.other_threads[i].second << "]";
+  }
+  o << "]},\n  \"loop_to_frames\": " << options.loop_to_frames << ",\n";
   // [pairs so far, resident MB, keyframes, map points], every memory_sample_interval pairs.
   o << "  \"memory\": [";
   for (size_t i = 0; i < s.memory.size(); ++i) {

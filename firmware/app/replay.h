@@ -10,6 +10,7 @@
 
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 namespace fathom {
@@ -84,6 +85,17 @@ struct MemorySample {
   int64_t map_points = 0;
 };
 
+// CPU time per tracked pair by stage or thread (milliseconds of one core).
+struct CpuPerPair {
+  double decode_ms = 0.0;           // both images, on the two loader threads
+  double rectify_ms = 0.0;          // both images, on the two loader threads
+  double tracking_thread_ms = 0.0;  // left ORB, stereo matching and tracking
+  double process_ms = 0.0;          // every thread, local mapping until it finished
+  // Every other thread by name, in creation order (the front end's right-image ORB worker,
+  // local mapping, ...), CPU until the last pair was tracked.
+  std::vector<std::pair<std::string, double>> other_threads;
+};
+
 struct ReplayStats {
   int64_t frames_in = 0;
   int64_t frames_tracked = 0;
@@ -96,7 +108,10 @@ struct ReplayStats {
   double peak_rss_mb = 0.0;
   std::vector<MemorySample> memory;  // every memory_sample_interval pairs, and at the end
   int width = 0, height = 0, tracking_width = 0, tracking_height = 0;
+  // Per-pair wall times (median, p90; decode and rectify summed over both images, frame_total
+  // from the start of the pair's slower load to the end of tracking) and per-keyframe ones.
   StageTiming decode, rectify, features, track, frame_total, mapping_keyframe, local_ba;
+  CpuPerPair cpu;
 };
 
 // Runs the replay; writes OUT/trajectory.tum and OUT/stats.json and calls every sink. False

@@ -3,11 +3,15 @@
 
 #include "slam/camera/rig_io.h"
 
+#include <fcntl.h>
 #include <opencv2/imgcodecs.hpp>
 #include <spdlog/spdlog.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <charconv>
+#include <cerrno>
 #include <cmath>
 #include <cstdio>
 #include <cstring>
@@ -113,22 +117,6 @@ bool ReadKittiCalib(const std::string& path, int width, int height, RigCalibrati
                            tz);
   };
   rig->cam1_from_cam0 = Rigid3d(Eigen::Quaterniond::Identity(), translation(1) - translation(0));
-  return true;
-}
-
-// The size a PNG's IHDR chunk declares; false when `bytes` does not start like a PNG file.
-bool PngSize(const std::vector<uint8_t>& bytes, int* width, int* height) {
-  static constexpr uint8_t kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
-  if (bytes.size() < 24 || std::memcmp(bytes.data(), kSignature, 8) != 0 ||
-      std::memcmp(bytes.data() + 12, "IHDR", 4) != 0) {
-    return false;
-  }
-  auto be32 = [&](size_t at) {
-    return (uint32_t{bytes[at]} << 24) | (uint32_t{bytes[at + 1]} << 16) |
-           (uint32_t{bytes[at + 2]} << 8) | uint32_t{bytes[at + 3]};
-  };
-  *width = static_cast<int>(be32(16));
-  *height = static_cast<int>(be32(20));
   return true;
 }
 
@@ -345,40 +333,73 @@ bool DatasetReader::OpenSurvey(const std::string& folder, std::string* error) {
   return true;
 }
 
-bool DatasetReader::ReadImage(const std::string& file, cv::Mat* image,
-                              std::vector<uint8_t>* scratch, std::string* error) const {
-  std::ifstream in(file, std::ios::binary | std::ios::ate);
-  if (!in) return SetError(error, file + ": cannot open the image.");
-  const std::streamsize size = in.tellg();
-  in.seekg(0);
-  scratch->resize(static_cast<size_t>(std::max<std::streamsize>(size, 0)));
-  if (size <= 0 || !in.read(reinterpret_cast<char*>(scratch->data()), size)) {
-    return SetError(error, file + ": cannot read the image.");
+bool DatasetReader::ReadFile(const std::string& file, cv::Mat* image, ImageScratch* scratch,
+                             std::string* error) const {
+  // POSIX reads into a buffer that only grows: no stream buffer allocated per file.
+  const int fd = ::open(file.c_str(), O_RDONLY | O_CLOEXEC);
+  if (fd < 0) return SetError(error, file + ": cannot open the image.");
+  struct stat st {};
+  size_t size = 0;
+  bool read_ok = ::fstat(fd, &st) == 0 && st.st_size > 0;
+  if (read_ok) {
+    size = static_cast<size_t>(st.st_size);
+    if (scratch->bytes.size() < size) scratch->bytes.resize(size);
+    for (size_t done = 0; done < size;) {
+      const ssize_t n = ::read(fd, scratch->bytes.data() + done, size - done);
+      if (n <= 0) {
+        if (n < 0 && errno == EINTR) continue;
+        read_ok = false;
+        break;
+      }
+      done += static_cast<size_t>(n);
+    }
   }
+  ::close(fd);
+  if (!read_ok) return SetError(error, file + ": cannot read the image.");
+  const uint8_t* bytes = scratch->bytes.data();
+
   const int type = pixel_format_ == PixelFormat::kMono8 ? CV_8UC1 : CV_8UC3;
   const bool fits = image->rows == height_ && image->cols == width_ && image->type() == type;
-  auto wrong_size = [&](const cv::Mat& m) {
-    return SetError(error, file + ": the image is " + std::to_string(m.cols) + "x" +
-                               std::to_string(m.rows) + " with " + std::to_string(m.channels()) +
+  auto wrong_size = [&](int cols, int rows, int channels) {
+    return SetError(error, file + ": the image is " + std::to_string(cols) + "x" +
+                               std::to_string(rows) + " with " + std::to_string(channels) +
                                " channels, expected the first pair's " + std::to_string(width_) +
                                "x" + std::to_string(height_) + " " +
                                std::string(PixelFormatName(pixel_format_)) + ".");
   };
-  int png_width = 0, png_height = 0;
-  if (fits && PngSize(*scratch, &png_width, &png_height) && png_width == width_ &&
-      png_height == height_) {
+  PngHeader png;
+  if (ReadPngHeader(bytes, size, &png) && png.bit_depth == 8 &&
+      (png.color_type == 0 || png.color_type == 2) && png.interlace == 0) {
+    const int channels = png.color_type == 0 ? 1 : 3;
+    if (png.width != width_ || png.height != height_ || (channels == 1) != (type == CV_8UC1)) {
+      return wrong_size(png.width, png.height, channels);
+    }
+    std::string why;
+    switch (scratch->png.Decode(bytes, size, image, &why)) {
+      case PngDecoder::Result::kOk:
+        return true;
+      case PngDecoder::Result::kCorrupt:
+        return SetError(error, file + ": cannot decode the image (" + why + ").");
+      case PngDecoder::Result::kUnsupported:
+        break;  // e.g. a tRNS chunk: OpenCV's job
+    }
+  }
+  const cv::Mat encoded(1, static_cast<int>(size), CV_8UC1, scratch->bytes.data());
+  if (fits && ReadPngHeader(bytes, size, &png) && png.width == width_ && png.height == height_) {
     // Decode in place. OpenCV leaves `image` untouched when it cannot read the header, which
-    // PngSize has ruled out, and releases it when the pixel data is corrupt.
+    // ReadPngHeader has ruled out, and releases it when the pixel data is corrupt.
     uint8_t* const before = image->data;
-    cv::imdecode(*scratch, cv::IMREAD_UNCHANGED, image);
+    cv::imdecode(encoded, cv::IMREAD_UNCHANGED, image);
     if (image->empty()) return SetError(error, file + ": cannot decode the image.");
-    if (image->data != before) return wrong_size(*image);  // e.g. colour in a grey dataset
+    if (image->data != before) {  // e.g. colour in a grey dataset
+      return wrong_size(image->cols, image->rows, image->channels());
+    }
     return true;
   }
-  const cv::Mat decoded = cv::imdecode(*scratch, cv::IMREAD_UNCHANGED);
+  const cv::Mat decoded = cv::imdecode(encoded, cv::IMREAD_UNCHANGED);
   if (decoded.empty()) return SetError(error, file + ": cannot decode the image.");
   if (decoded.rows != height_ || decoded.cols != width_ || decoded.type() != type) {
-    return wrong_size(decoded);
+    return wrong_size(decoded.cols, decoded.rows, decoded.channels());
   }
   if (fits) {
     decoded.copyTo(*image);  // same size and type: into the caller's pixels
@@ -388,14 +409,19 @@ bool DatasetReader::ReadImage(const std::string& file, cv::Mat* image,
   return true;
 }
 
-bool DatasetReader::Read(size_t index, cv::Mat* left, cv::Mat* right, std::vector<uint8_t>* scratch,
-                         std::string* error) const {
+bool DatasetReader::ReadImage(size_t index, int camera, cv::Mat* image, ImageScratch* scratch,
+                              std::string* error) const {
   if (index >= frames_.size()) {
     return SetError(error, path_ + ": pair " + std::to_string(index) + " is past the end (" +
                                std::to_string(frames_.size()) + " pairs).");
   }
-  return ReadImage(frames_[index].left_path, left, scratch, error) &&
-         ReadImage(frames_[index].right_path, right, scratch, error);
+  return ReadFile(camera == 0 ? frames_[index].left_path : frames_[index].right_path, image,
+                  scratch, error);
+}
+
+bool DatasetReader::Read(size_t index, cv::Mat* left, cv::Mat* right, ImageScratch* scratch,
+                         std::string* error) const {
+  return ReadImage(index, 0, left, scratch, error) && ReadImage(index, 1, right, scratch, error);
 }
 
 }  // namespace fathom

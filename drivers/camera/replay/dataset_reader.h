@@ -1,6 +1,7 @@
 // DatasetReader: the frame list, timestamps and calibration of a recorded stereo dataset folder.
 #pragma once
 
+#include "drivers/camera/replay/png_decoder.h"
 #include "slam/base/image.h"
 #include "slam/camera/rig.h"
 
@@ -31,9 +32,16 @@ struct DatasetFrame {
 // Opens a dataset folder and lists its stereo pairs in time order. Rows whose image file is
 // missing on disk (real EuRoC folders have such rows) and cam0 rows without a cam1 row at the
 // same time (within kPairToleranceNs) are skipped with a warning and counted, never fatal.
-// Thread-compatible; Read may be called from any one thread at a time.
+// Thread-compatible; once open, Read and ReadImage are const and may run on several threads at
+// once, each with its own ImageScratch.
 class DatasetReader {
  public:
+  // A reading thread's reusable buffers: the file's bytes and the PNG decoder's.
+  struct ImageScratch {
+    std::vector<uint8_t> bytes;
+    PngDecoder png;
+  };
+
   // EuRoC cam0/cam1 rows pair when their timestamps differ by at most this.
   static constexpr int64_t kPairToleranceNs = 1'000'000;
 
@@ -66,17 +74,23 @@ class DatasetReader {
 
   // Decodes pair `index` into `left` and `right`. When they already have the dataset's size
   // and type they are decoded into in place (no allocation: the replay source hands in Mats on
-  // its pool buffers); `scratch` holds the file bytes and is reused. False (with the file name)
-  // when a file cannot be read or decoded or its size differs from the first pair's.
-  bool Read(size_t index, cv::Mat* left, cv::Mat* right, std::vector<uint8_t>* scratch,
+  // its pool buffers); `scratch` is reused pair after pair. 8-bit grey and RGB PNGs go through
+  // PngDecoder (libdeflate), every other file through cv::imdecode, with the same pixels.
+  // False (with the file name) when a file cannot be read or decoded or its size or layout
+  // differs from the first pair's.
+  bool Read(size_t index, cv::Mat* left, cv::Mat* right, ImageScratch* scratch,
             std::string* error) const;
+  // One image of pair `index` (camera 0 left, 1 right), as Read: two threads can decode the
+  // two images of a pair at once.
+  bool ReadImage(size_t index, int camera, cv::Mat* image, ImageScratch* scratch,
+                 std::string* error) const;
 
  private:
   bool OpenEuroc(const std::string& mav0, std::string* error);
   bool OpenKitti(const std::string& folder, std::string* error);
   bool OpenSurvey(const std::string& folder, std::string* error);
-  bool ReadImage(const std::string& file, cv::Mat* image, std::vector<uint8_t>* scratch,
-                 std::string* error) const;
+  bool ReadFile(const std::string& file, cv::Mat* image, ImageScratch* scratch,
+                std::string* error) const;
 
   DatasetFormat format_ = DatasetFormat::kEuroc;
   std::string path_;

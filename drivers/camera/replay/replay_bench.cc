@@ -1,5 +1,8 @@
 // Replay throughput: EuRoC-sized (752x480 grey) and reference-rig-sized (1280x1024) PNG pairs
-// decoded into the source's buffer pools, as fast as possible.
+// decoded into the source's buffer pools, as fast as possible; and one PNG decoded by
+// cv::imdecode against PngDecoder, at OpenCV's default and other compression settings.
+// FATHOM_BENCH_PNG=file.png adds that file (e.g. a rendered or a real EuRoC frame).
+#include "drivers/camera/replay/png_decoder.h"
 #include "drivers/camera/replay/replay_source.h"
 
 #include <benchmark/benchmark.h>
@@ -7,9 +10,12 @@
 #include <opencv2/imgproc.hpp>
 #include <spdlog/spdlog.h>
 
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
+#include <vector>
 
 namespace fathom {
 namespace {
@@ -70,6 +76,63 @@ void BM_ReplayPairs(benchmark::State& state) {
       benchmark::Counter(static_cast<double>(state.iterations()), benchmark::Counter::kIsRate);
 }
 BENCHMARK(BM_ReplayPairs)->Args({752, 480})->Args({1280, 1024})->Unit(benchmark::kMillisecond);
+
+// A PNG in memory: the file FATHOM_BENCH_PNG (size 0), else smoothed noise of the given size
+// encoded with the given zlib level (-1: OpenCV's default).
+std::vector<uint8_t> BenchPng(int width, int height, int level) {
+  std::vector<uint8_t> png;
+  if (width == 0) {
+    const char* file = std::getenv("FATHOM_BENCH_PNG");
+    if (file == nullptr) return png;
+    std::ifstream in(file, std::ios::binary);
+    png.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+    return png;
+  }
+  cv::Mat image(height, width, CV_8UC1);
+  cv::RNG rng(7);
+  rng.fill(image, cv::RNG::UNIFORM, 0, 255);
+  cv::GaussianBlur(image, image, cv::Size(0, 0), 1.5);
+  std::vector<int> params;
+  if (level >= 0) params = {cv::IMWRITE_PNG_COMPRESSION, level};
+  cv::imencode(".png", image, png, params);
+  return png;
+}
+
+// Args: width (0 = FATHOM_BENCH_PNG), height, zlib level.
+void BM_DecodeOpenCv(benchmark::State& state) {
+  const std::vector<uint8_t> png = BenchPng(static_cast<int>(state.range(0)),
+                                            static_cast<int>(state.range(1)),
+                                            static_cast<int>(state.range(2)));
+  if (png.empty()) return state.SkipWithError("FATHOM_BENCH_PNG not set");
+  cv::Mat image = cv::imdecode(png, cv::IMREAD_UNCHANGED);
+  for (auto _ : state) {
+    cv::imdecode(png, cv::IMREAD_UNCHANGED, &image);
+    benchmark::DoNotOptimize(image.data);
+  }
+  state.counters["png_kB"] = png.size() / 1e3;
+}
+void BM_DecodePngDecoder(benchmark::State& state) {
+  const std::vector<uint8_t> png = BenchPng(static_cast<int>(state.range(0)),
+                                            static_cast<int>(state.range(1)),
+                                            static_cast<int>(state.range(2)));
+  if (png.empty()) return state.SkipWithError("FATHOM_BENCH_PNG not set");
+  PngDecoder decoder;
+  cv::Mat image;
+  std::string error;
+  if (decoder.Decode(png.data(), png.size(), &image, &error) != PngDecoder::Result::kOk) {
+    return state.SkipWithError(error.c_str());
+  }
+  for (auto _ : state) {
+    decoder.Decode(png.data(), png.size(), &image, nullptr);
+    benchmark::DoNotOptimize(image.data);
+  }
+  state.counters["png_kB"] = png.size() / 1e3;
+}
+#define FATHOM_DECODE_ARGS                                                                    \
+  Args({0, 0, -1})->Args({752, 480, -1})->Args({752, 480, 6})->Args({1280, 1024, -1})         \
+      ->Args({1280, 1024, 6})->Unit(benchmark::kMillisecond)
+BENCHMARK(BM_DecodeOpenCv)->FATHOM_DECODE_ARGS;
+BENCHMARK(BM_DecodePngDecoder)->FATHOM_DECODE_ARGS;
 
 }  // namespace
 }  // namespace fathom

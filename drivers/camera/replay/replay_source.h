@@ -41,7 +41,7 @@ class ReplayStereoSource : public StereoSource {
   DatasetReader dataset_;
   StereoSourceOptions options_;
   BufferPool pools_[2];
-  std::vector<uint8_t> scratch_;
+  DatasetReader::ImageScratch scratch_;
   std::atomic<double> exposure_us_{0.0};
   std::atomic<double> gain_db_{0.0};
   bool opened_ = false;

@@ -8,6 +8,7 @@
 
 #include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
 
 namespace fathom {
@@ -94,7 +95,7 @@ TEST(DatasetReader, EurocPairsByTimestampAndSkipsMissingFiles) {
   EXPECT_EQ(inner.size(), 4u);
 
   cv::Mat left, right;
-  std::vector<uint8_t> scratch;
+  DatasetReader::ImageScratch scratch;
   ASSERT_TRUE(reader.Read(3, &left, &right, &scratch, &error)) << error;
   EXPECT_EQ(left.at<uint8_t>(5, 5), 40);
   EXPECT_EQ(right.at<uint8_t>(5, 5), 41);
@@ -211,7 +212,7 @@ TEST(DatasetReader, SurveyFolderPairsInTimeOrder) {
   ASSERT_EQ(reader.size(), 4u);
   const int64_t expected[] = {kT0, kT0 + 2 * kPeriod, kT0 + 3 * kPeriod, kT0 + 12 * kPeriod};
   const int value[] = {11, 13, 10, 12};  // the left image's fill, by the write order above
-  std::vector<uint8_t> scratch;
+  DatasetReader::ImageScratch scratch;
   for (size_t i = 0; i < 4; ++i) {
     EXPECT_EQ(reader.frames()[i].time_ns, expected[i]) << i;
     cv::Mat left, right;
@@ -230,6 +231,69 @@ TEST(DatasetReader, SurveyFolderPairsInTimeOrder) {
   std::ofstream(dir / "calibration.yaml") << "cameras: [\n";
   EXPECT_FALSE(reader.Open(dir.string(), &error));
   EXPECT_NE(error.find((dir / "calibration.yaml").string()), std::string::npos) << error;
+}
+
+// The fast PNG path (8-bit grey and colour) and the OpenCV fallback give OpenCV's pixels; a
+// file of another size or layout, or a corrupt one, is an error naming the file.
+TEST(DatasetReader, DecodesLikeOpenCvAndNamesBadFiles) {
+  const fs::path dir = TestDir();
+  std::ofstream(dir / "times.txt") << "0\n0.05\n0.1\n0.15\n0.2\n";
+  cv::RNG rng(11);
+  auto noise = [&](int type) {
+    cv::Mat m(24, 32, type);
+    rng.fill(m, cv::RNG::UNIFORM, 0, 256);
+    return m;
+  };
+  std::vector<cv::Mat> written;
+  for (int i = 0; i < 5; ++i) {
+    for (const char* side : {"image_0", "image_1"}) {
+      written.push_back(noise(CV_8UC3));
+      fs::create_directories(dir / side);
+      char name[16];
+      std::snprintf(name, sizeof(name), "%06d.png", i);
+      // Pair 1 at the slowest setting, pair 2 as a JPEG under a .png name (OpenCV's job).
+      const std::vector<int> params = {cv::IMWRITE_PNG_COMPRESSION, i == 1 ? 9 : 1};
+      ASSERT_TRUE(cv::imwrite((dir / side / name).string(), written.back(), params));
+      if (i == 2) {
+        std::vector<uint8_t> jpeg;
+        ASSERT_TRUE(cv::imencode(".jpg", written.back(), jpeg));
+        std::ofstream((dir / side / name), std::ios::binary)
+            .write(reinterpret_cast<const char*>(jpeg.data()), jpeg.size());
+        written.back() = cv::imread((dir / side / name).string(), cv::IMREAD_UNCHANGED);
+      }
+    }
+  }
+  // Pair 3: a grey image in a colour dataset; pair 4: a left PNG with a flipped pixel byte.
+  ASSERT_TRUE(cv::imwrite((dir / "image_0/000003.png").string(), noise(CV_8UC1)));
+  {
+    const std::string file = (dir / "image_0/000004.png").string();
+    std::ifstream in(file, std::ios::binary);
+    std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    bytes[bytes.size() - 30] ^= 0x5a;
+    std::ofstream(file, std::ios::binary | std::ios::trunc) << bytes;
+  }
+  DatasetReader reader;
+  std::string error;
+  ASSERT_TRUE(reader.Open(dir.string(), &error)) << error;
+  EXPECT_EQ(reader.pixel_format(), PixelFormat::kBgr8);
+  DatasetReader::ImageScratch scratch;
+  cv::Mat left(24, 32, CV_8UC3), right(24, 32, CV_8UC3);
+  uint8_t* const pixels = left.data;
+  for (size_t i = 0; i < 3; ++i) {
+    ASSERT_TRUE(reader.Read(i, &left, &right, &scratch, &error)) << i << ": " << error;
+    EXPECT_EQ(left.data, pixels) << i;  // decoded in place
+    EXPECT_EQ(cv::norm(left, written[2 * i], cv::NORM_INF), 0.0) << i;
+    EXPECT_EQ(cv::norm(right, written[2 * i + 1], cv::NORM_INF), 0.0) << i;
+  }
+  EXPECT_FALSE(reader.Read(3, &left, &right, &scratch, &error));
+  EXPECT_NE(error.find("000003.png: the image is 32x24 with 1 channels, expected"),
+            std::string::npos)
+      << error;
+  EXPECT_FALSE(reader.ReadImage(4, 0, &left, &scratch, &error));
+  EXPECT_NE(error.find("000004.png: cannot decode the image"), std::string::npos) << error;
+  EXPECT_EQ(left.data, pixels);
+  ASSERT_TRUE(reader.ReadImage(4, 1, &right, &scratch, &error)) << error;
+  EXPECT_EQ(cv::norm(right, written[9], cv::NORM_INF), 0.0);
 }
 
 TEST(DatasetReader, NotADatasetIsAClearError) {
