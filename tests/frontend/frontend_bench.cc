@@ -66,8 +66,8 @@ void SetLabel(benchmark::State& state, int size_index) {
                  std::to_string(kSizes[size_index].height));
 }
 
-// A pinhole-radtan rig with a small rotation between the cameras, so that both images need a
-// real remap.
+// A pinhole-radtan rig with strong barrel distortion and a small rotation between the
+// cameras, so that both images need a real remap.
 bool MakeRectifier(int size_index, StereoRectifier* rectifier, std::string* error) {
   RigCalibration rig;
   const cv::Size size = kSizes[size_index];
@@ -82,6 +82,33 @@ bool MakeRectifier(int size_index, StereoRectifier* rectifier, std::string* erro
   return StereoRectifier::Create(rig, {}, rectifier, error);
 }
 
+// The raw pair such a rig would have taken of the aloe scene: each raw pixel samples the aloe
+// image at the pixel's rectified position, so that rectifying it gives back (a slightly
+// smoothed) aloe, with its real disparities — the whole front end then sees the same content,
+// and finds as many matches, as the stages and cv::ORB do on aloe itself.
+const Pair& RawImages(int size_index, const StereoRectifier& rectifier) {
+  static Pair pairs[2];
+  Pair& raw = pairs[size_index];
+  if (raw.left.empty()) {
+    const Pair& rectified = Images(size_index);
+    for (int i = 0; i < 2; ++i) {
+      const cv::Size size = kSizes[size_index];
+      cv::Mat map_x(size, CV_32FC1), map_y(size, CV_32FC1);
+      for (int v = 0; v < size.height; ++v) {
+        for (int u = 0; u < size.width; ++u) {
+          Eigen::Vector2d r(-100.0, -100.0);
+          rectifier.RectifyPoint(i, Eigen::Vector2d(u, v), &r);
+          map_x.at<float>(v, u) = static_cast<float>(r.x());
+          map_y.at<float>(v, u) = static_cast<float>(r.y());
+        }
+      }
+      cv::remap(i == 0 ? rectified.left : rectified.right, i == 0 ? raw.left : raw.right, map_x,
+                map_y, cv::INTER_LINEAR, cv::BORDER_REFLECT);
+    }
+  }
+  return raw;
+}
+
 void BM_Rectify(benchmark::State& state) {
   const int s = static_cast<int>(state.range(0));
   StereoRectifier rectifier;
@@ -90,7 +117,7 @@ void BM_Rectify(benchmark::State& state) {
     state.SkipWithError(error.c_str());
     return;
   }
-  const Pair& p = Images(s);
+  const Pair& p = RawImages(s, rectifier);
   cv::Mat out_l, out_r;
   for (auto _ : state) {
     rectifier.Rectify(0, p.left, &out_l);
@@ -192,7 +219,7 @@ void BM_RectifyAndFrontEndPair(benchmark::State& state) {
     state.SkipWithError(error.c_str());
     return;
   }
-  const Pair& p = Images(s);
+  const Pair& p = RawImages(s, rectifier);
   StereoFrontEnd front_end(Options(s), Geometry(s), {}, false);
   StereoFeatures frame;
   cv::Mat rect_l, rect_r;
@@ -203,6 +230,7 @@ void BM_RectifyAndFrontEndPair(benchmark::State& state) {
     benchmark::DoNotOptimize(frame.right_x.data());
   }
   state.counters["features"] = frame.left.size();
+  state.counters["matched"] = frame.num_matched;
   SetLabel(state, s);
 }
 
