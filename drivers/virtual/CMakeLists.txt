@@ -3,7 +3,7 @@
 fathom_module(NAME fathom_drivers_virtual_render
   SOURCES texture.cc camera_path.cc scene.cc rig_model.cc renderer.cc euroc_writer.cc
   DEPS fathom_slam_base fathom_slam_camera opencv_core opencv_imgproc opencv_imgcodecs
-  PRIVATE_DEPS yaml-cpp)
+  PRIVATE_DEPS yaml-cpp Threads::Threads)
 # The renderer reads neither errno nor FP exception flags: without both GCC keeps its pixel
 # loops scalar (square roots, and FP arithmetic under a select). Results do not change. GCC's
 # -O2 cost model also refuses loops of unknown length (image rows): use the -O3 one there.
@@ -35,6 +35,12 @@ if(TARGET PkgConfig::ARAVIS)
       FATHOM_VIRTUAL_RIG_BIN="$<TARGET_FILE:fathom-virtual-rig>")
     add_dependencies(drivers_virtual_virtual_rig_test fathom-virtual-rig)
     set_tests_properties(drivers/virtual/virtual_rig_test PROPERTIES RESOURCE_LOCK gige)
+  endif()
+  # Start-up time (exec until both cameras answer arv_camera_new); takes the network lock.
+  fathom_benchmark(NAME virtual_rig_startup_bench SOURCES rig_startup_bench.cc
+    DEPS PkgConfig::ARAVIS)
+  if(TARGET virtual_rig_startup_bench)
+    add_dependencies(virtual_rig_startup_bench fathom-virtual-rig)
   endif()
 endif()
 

@@ -7,6 +7,11 @@
 #include <cmath>
 #include <cstring>
 #include <limits>
+#include <thread>
+
+#if defined(__SSE2__)
+#include <emmintrin.h>
+#endif
 
 namespace fathom {
 namespace {
@@ -51,7 +56,10 @@ inline BilinearTaps TapsAt(const Texture& texture, int level, float s, float t) 
           (y1 << log2) + x1, sl - static_cast<float>(is), tl - static_cast<float>(it)};
 }
 
-// Bilinear sample of one mip level with wrap-around; s, t in level-0 texels.
+// Bilinear sample of one mip level with wrap-around; s, t in level-0 texels. `rgb` gets 4
+// floats (the fourth is alpha × weights, unused). With SSE2 the four channels go through one
+// vector; the arithmetic (each product, then the sums in the order a, b, c, d) is the scalar
+// path's, so the pixels do not depend on which one is compiled.
 inline void SampleBilinear(const Texture& texture, int level, float s, float t, float* rgb) {
   const BilinearTaps k = TapsAt(texture, level, s, t);
   const float ax = k.ax, ay = k.ay;
@@ -59,13 +67,26 @@ inline void SampleBilinear(const Texture& texture, int level, float s, float t, 
   const uint32_t a = texels[k.a], b = texels[k.b];
   const uint32_t c = texels[k.c], d = texels[k.d];
   const float wa = (1 - ax) * (1 - ay), wb = ax * (1 - ay), wc = (1 - ax) * ay, wd = ax * ay;
-  for (int ch = 0; ch < 3; ++ch) {
+#if defined(__SSE2__)
+  const __m128i zero = _mm_setzero_si128();
+  const auto channels = [zero](uint32_t texel) {
+    const __m128i bytes = _mm_cvtsi32_si128(static_cast<int>(texel));
+    return _mm_cvtepi32_ps(_mm_unpacklo_epi16(_mm_unpacklo_epi8(bytes, zero), zero));
+  };
+  __m128 sum = _mm_add_ps(_mm_mul_ps(_mm_set1_ps(wa), channels(a)),
+                          _mm_mul_ps(_mm_set1_ps(wb), channels(b)));
+  sum = _mm_add_ps(sum, _mm_mul_ps(_mm_set1_ps(wc), channels(c)));
+  sum = _mm_add_ps(sum, _mm_mul_ps(_mm_set1_ps(wd), channels(d)));
+  _mm_storeu_ps(rgb, sum);
+#else
+  for (int ch = 0; ch < 4; ++ch) {
     const int shift = 8 * ch;
     rgb[ch] = wa * static_cast<float>((a >> shift) & 0xff) +
               wb * static_cast<float>((b >> shift) & 0xff) +
               wc * static_cast<float>((c >> shift) & 0xff) +
               wd * static_cast<float>((d >> shift) & 0xff);
   }
+#endif
 }
 
 // Luminance of a linear RGB triple (the Mono8 sensor's response).
@@ -90,6 +111,28 @@ inline float SampleBilinearLuma(const Texture& texture, int level, float s, floa
   return top + k.ay * (bottom - top);
 }
 
+// The bearing of `pixel` of a pinhole camera by Newton steps on its projection of (x, y, 1),
+// starting from `xy` (a neighbouring pixel's solution), which it updates; false (use
+// CameraModel::Unproject) when it does not converge to 1e-9 px within a few steps.
+bool UnprojectFrom(const CameraModel& camera, const Eigen::Vector2d& pixel, Eigen::Vector2d* xy,
+                   Eigen::Vector3d* bearing) {
+  Eigen::Vector2d p = *xy;
+  for (int iter = 0; iter < 6; ++iter) {
+    Eigen::Vector2d projected;
+    Eigen::Matrix<double, 2, 3> jacobian;
+    if (!camera.Project(Eigen::Vector3d(p.x(), p.y(), 1.0), &projected, &jacobian)) return false;
+    const Eigen::Vector2d r = projected - pixel;
+    if (r.squaredNorm() < 1e-18) {
+      *xy = p;
+      *bearing = Eigen::Vector3d(p.x(), p.y(), 1.0);
+      return true;
+    }
+    p -= jacobian.leftCols<2>().inverse() * r;
+    if (!p.allFinite()) return false;
+  }
+  return false;
+}
+
 }  // namespace
 
 struct CameraRenderer::FramePiece {
@@ -99,7 +142,7 @@ struct CameraRenderer::FramePiece {
   float ts[3], s0;  // texture column in level-0 texels
   float tt[3], t0;  // texture row
   float tint[3];
-  float tint_luma;
+  float tint_luma;  // follows tint: the shading loads tint[0..2] and it as one vector
   float inv_texel;
   float sum_max;  // α + β ≤ sum_max: 1 for a triangle, 2 (no constraint) for a parallelogram
   float corner[4][3];
@@ -126,10 +169,21 @@ CameraRenderer::CameraRenderer(std::shared_ptr<const Scene> scene, const CameraM
   cos4_.assign(static_cast<size_t>(w) * h, nan);
   distances_.assign(static_cast<size_t>(w) * h, 0.0f);
   for (int y = 0; y < h; ++y) {
+    // A pinhole camera's rays are found by Newton steps on the projection, started from the
+    // previous pixel's solution (two or three steps instead of Unproject's dozen from the
+    // distorted point): the rig's start-up is mostly this loop.
+    Eigen::Vector2d previous(0.0, 0.0);
+    bool warm = false;
     for (int x = 0; x < w; ++x) {
       Eigen::Vector3d bearing;
-      if (!camera_.Unproject(Eigen::Vector2d(x, y), &bearing) || !std::isfinite(bearing.z())) {
-        continue;
+      const Eigen::Vector2d pixel(x, y);
+      if (!(warm && UnprojectFrom(camera_, pixel, &previous, &bearing))) {
+        if (!camera_.Unproject(pixel, &bearing) || !std::isfinite(bearing.z())) {
+          warm = false;
+          continue;
+        }
+        warm = camera_.type == CameraModelType::kPinholeRadtan && bearing.z() > 0.0;
+        if (warm) previous = bearing.head<2>() / bearing.z();
       }
       bearing.normalize();
       const size_t tile = static_cast<size_t>(y / kTile) * tiles_x_ + x / kTile;
@@ -547,9 +601,18 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
                 value[0] = SampleBilinearLuma(*best->texture, level, tex_s[i], tex_t[i]) *
                            best->tint_luma * weight;
               } else {
-                float texel[3];
+                float texel[4];
                 SampleBilinear(*best->texture, level, tex_s[i], tex_t[i], texel);
+#if defined(__SSE2__)
+                // tint[3] and tint_luma are adjacent: lanes 0–2 are the scalar products.
+                float tinted[4];
+                _mm_storeu_ps(tinted,
+                              _mm_mul_ps(_mm_mul_ps(_mm_loadu_ps(texel), _mm_loadu_ps(best->tint)),
+                                         _mm_set1_ps(weight)));
+                for (int k = 0; k < kChannels; ++k) value[k] = tinted[k];
+#else
                 for (int k = 0; k < kChannels; ++k) value[k] = texel[k] * best->tint[k] * weight;
+#endif
               }
               if (haze_beta > 0.0f) {
                 for (int k = 0; k < kChannels; ++k) {
@@ -647,13 +710,13 @@ RigRenderer::RigRenderer(std::shared_ptr<const Scene> scene, const SensorModel& 
     path_.Build(still, &error);
   }
   geometry_ = MakeRigGeometry(scene_->rig, width, height);
-  for (int i = 0; i < 2; ++i) {
-    cameras_[i] = std::make_unique<CameraRenderer>(scene_, geometry_.calibration.cameras[i]);
-  }
-  for (int i = 0; i < 2; ++i) {
-    const CameraModel& c = cameras_[i]->camera();
-    radiance_[i].assign(static_cast<size_t>(c.width) * c.height * 3, 0.0f);
-  }
+  // Inverting the lens for every pixel is most of the rig's start-up: the two cameras are set
+  // up on two threads.
+  std::thread second([this] {
+    cameras_[1] = std::make_unique<CameraRenderer>(scene_, geometry_.calibration.cameras[1]);
+  });
+  cameras_[0] = std::make_unique<CameraRenderer>(scene_, geometry_.calibration.cameras[0]);
+  second.join();
 }
 
 void RigRenderer::SetResolution(int index, int width, int height) {
@@ -661,7 +724,6 @@ void RigRenderer::SetResolution(int index, int width, int height) {
   if (current.width == width && current.height == height) return;
   const CameraModel base = MakeRigGeometry(scene_->rig).calibration.cameras[index];
   cameras_[index] = std::make_unique<CameraRenderer>(scene_, ScaleCamera(base, width, height));
-  radiance_[index].assign(static_cast<size_t>(width) * height * 3, 0.0f);
 }
 
 RigCalibration RigRenderer::Calibration() const {
@@ -714,6 +776,7 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
   const bool mono = settings.format == PixelFormat::kMono8;
   const int channels = mono ? 1 : 3;
   const int w = camera.width, h = camera.height;
+  radiance.resize(static_cast<size_t>(w) * h * channels);  // allocates on the first frame only
   const float* sharp = radiance.data();
   bool blur = false;  // per-pixel motion blur (kPixelMotion) in motion_[index]
   if (sensor_.motion_blur == SensorModel::MotionBlur::kSubframes) {
@@ -737,7 +800,9 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
     renderer.PixelMotion(start_from_cam, end_from_cam, motion.data());
     float largest = 0.0f;
     for (size_t i = 0; i < motion.size(); ++i) largest = std::max(largest, std::fabs(motion[i]));
-    blur = largest >= 0.35f;  // some pixel may move 0.5 px (|m| ≤ √2 · largest component)
+    // Pixels that move under 1 px take one sample, at the pixel itself: some pixel may move
+    // 1 px when a component reaches 1/√2 (|m| ≤ √2 · largest component).
+    blur = largest >= 0.7f;
   }
   const float* motion = motion_[index].data();
   const float max_x = static_cast<float>(w - 1), max_y = static_cast<float>(h - 1);
@@ -798,7 +863,8 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
         if (!blur) continue;
         const float mx = motion[2 * i], my = motion[2 * i + 1];
         const float length2 = mx * mx + my * my;
-        if (!(length2 >= 0.25f)) continue;
+        // Under 1 px of motion K = 1: the one sample is the pixel itself (the sharp value).
+        if (!(length2 >= 1.0f)) continue;
         const int k_samples = std::min(48, 1 + FloorToInt(std::sqrt(length2)));
         const float step = 1.0f / static_cast<float>(k_samples);
         float sx = static_cast<float>(x) - 0.5f * (1.0f - step) * mx;

@@ -5,6 +5,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <future>
 #include <map>
 #include <mutex>
 #include <random>
@@ -32,21 +33,39 @@ bool LoadTextures(Scene* scene, const std::string& source, std::string* error) {
   static std::mutex mutex;
   static std::map<std::string, std::shared_ptr<const Texture>> cache;
   scene->textures.clear();
+  // The ones not loaded yet are decoded on threads (most of a scene's load time, so of the
+  // virtual rig's start-up), then entered in order.
+  std::lock_guard<std::mutex> lock(mutex);
+  std::vector<std::string> paths;
+  std::map<std::string, std::future<std::pair<std::shared_ptr<Texture>, std::string>>> loads;
   for (const std::string& name : scene->texture_files) {
     const std::string path = ResolveTexturePath(name);
-    std::lock_guard<std::mutex> lock(mutex);
-    auto it = cache.find(path);
-    if (it == cache.end()) {
-      auto texture = std::make_shared<Texture>();
-      std::string message;
-      if (!Texture::Load(path, kTextureSize, texture.get(), &message)) {
-        if (error != nullptr) *error = source + ": textures: " + message;
-        return false;
-      }
-      it = cache.emplace(path, std::move(texture)).first;
-    }
-    scene->textures.push_back(it->second);
+    paths.push_back(path);
+    if (cache.count(path) != 0 || loads.count(path) != 0) continue;
+    loads.emplace(path, std::async(std::launch::async, [path] {
+                    auto texture = std::make_shared<Texture>();
+                    std::string message;
+                    if (!Texture::Load(path, kTextureSize, texture.get(), &message))
+                      texture.reset();
+                    return std::make_pair(texture, message);
+                  }));
   }
+  std::string failed;
+  for (const std::string& path : paths) {  // the first missing file in the scene's order
+    auto it = loads.find(path);
+    if (it == loads.end() || !it->second.valid()) continue;
+    auto [texture, message] = it->second.get();
+    if (texture == nullptr) {
+      if (failed.empty()) failed = message;
+    } else {
+      cache.emplace(path, std::move(texture));
+    }
+  }
+  if (!failed.empty()) {
+    if (error != nullptr) *error = source + ": textures: " + failed;
+    return false;
+  }
+  for (const std::string& path : paths) scene->textures.push_back(cache.at(path));
   if (scene->textures.empty()) {
     if (error != nullptr) *error = source + ": textures: expected at least one texture";
     return false;

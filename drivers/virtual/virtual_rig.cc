@@ -17,6 +17,7 @@
 #include <cmath>
 #include <cstring>
 #include <ctime>
+#include <future>
 
 extern char** environ;
 
@@ -198,8 +199,15 @@ std::unique_ptr<VirtualRig> VirtualRig::Start(const VirtualRigOptions& options,
   rig->rate_hz_ = options.rate_hz > 0 ? options.rate_hz : scene->rig.rate_hz;
   SensorModel sensor;
   sensor.noise = options.noise;
-  rig->renderer_ = std::make_unique<RigRenderer>(scene, sensor, options.width, options.height);
-  rig->calibration_ = rig->renderer_->Calibration();
+  // The renderer (a second of lens inversion at 1280×1024) is built on a thread while the
+  // cameras start answering; the first frame waits for it (FillFrame). The calibration is the
+  // rig model's, known without it.
+  rig->calibration_ = MakeRigGeometry(scene->rig, options.width, options.height).calibration;
+  VirtualRig* self = rig.get();
+  rig->renderer_ready_ = std::async(std::launch::async, [self, scene, sensor, options] {
+                           self->renderer_ = std::make_unique<RigRenderer>(
+                               scene, sensor, options.width, options.height);
+                         }).share();
   if (!options.calibration_path.empty() &&
       !WriteRigYaml(rig->calibration_, options.calibration_path, error)) {
     return nullptr;
@@ -256,6 +264,7 @@ std::unique_ptr<VirtualRig> VirtualRig::Start(const VirtualRigOptions& options,
     Camera& camera = rig->cameras_[c];
     camera.rig = rig.get();
     camera.index = c;
+    camera.renderer_ready = rig->renderer_ready_;  // a copy a thread: safe to wait on
     ArvGvFakeCamera* gv = arv_gv_fake_camera_new_full(options.addresses[c].c_str(),
                                                       options.serials[c].c_str(), nullptr);
     camera.gv_camera = gv;
@@ -267,9 +276,10 @@ std::unique_ptr<VirtualRig> VirtualRig::Start(const VirtualRigOptions& options,
     ArvFakeCamera* fake = arv_gv_fake_camera_get_fake_camera(gv);
     camera.fake = fake;
     g_object_set(gv, "gvsp-lost-ratio", options.lost_packet_ratio, nullptr);
-    arv_fake_camera_write_register(fake, ARV_FAKE_CAMERA_REGISTER_WIDTH, rig->renderer_->width(c));
+    arv_fake_camera_write_register(fake, ARV_FAKE_CAMERA_REGISTER_WIDTH,
+                                   rig->calibration_.cameras[c].width);
     arv_fake_camera_write_register(fake, ARV_FAKE_CAMERA_REGISTER_HEIGHT,
-                                   rig->renderer_->height(c));
+                                   rig->calibration_.cameras[c].height);
     arv_fake_camera_write_register(fake, ARV_FAKE_CAMERA_REGISTER_PIXEL_FORMAT,
                                    ToArvPixelFormat(options.format));
     arv_fake_camera_write_register(fake, ARV_FAKE_CAMERA_REGISTER_EXPOSURE_TIME_US,
@@ -288,6 +298,7 @@ VirtualRig::~VirtualRig() {
     if (camera.gv_camera != nullptr) g_object_unref(camera.gv_camera);
     camera.gv_camera = nullptr;
   }
+  if (renderer_ready_.valid()) renderer_ready_.wait();
   for (const std::string& address : added_addresses_) RunIp("del", address);
   if (ground_truth_ != nullptr) std::fclose(ground_truth_);
 }
@@ -316,6 +327,7 @@ void VirtualRig::FillFrame(Camera& camera, void* arv_buffer, uint32_t exposure_u
     return;
   }
   const int c = camera.index;
+  camera.renderer_ready.wait();  // the first frame may wait for the renderer (Start)
   if (static_cast<int>(width) != renderer_->width(c) ||
       static_cast<int>(height) != renderer_->height(c)) {
     renderer_->SetResolution(c, static_cast<int>(width), static_cast<int>(height));

@@ -7,6 +7,7 @@
 #include <atomic>
 #include <cstdint>
 #include <cstdio>
+#include <future>
 #include <memory>
 #include <mutex>
 #include <string>
@@ -73,6 +74,7 @@ class VirtualRig {
     void* gv_camera = nullptr;  // ArvGvFakeCamera*
     void* fake = nullptr;       // ArvFakeCamera*
     std::atomic<uint64_t> served{0};
+    std::shared_future<void> renderer_ready;
   };
   VirtualRig() = default;
   void FillFrame(Camera& camera, void* buffer, uint32_t exposure_us, uint32_t gain,
@@ -81,7 +83,8 @@ class VirtualRig {
 
   VirtualRigOptions options_;
   std::shared_ptr<const Scene> scene_;
-  std::unique_ptr<RigRenderer> renderer_;
+  std::unique_ptr<RigRenderer> renderer_;  // set by the thread Start launches
+  std::shared_future<void> renderer_ready_;
   RigCalibration calibration_;
   double rate_hz_ = 20.0;
   int64_t start_ns_ = 0;
