@@ -87,6 +87,48 @@ int PatchSum(const uint8_t* a, int stride, const Window& win) {
   return sum;
 }
 
+// The means of the windows at right + [−search, search], from the column sums of the strip
+// they cover (one pass over its rows instead of one per shift; the same integers, so the same
+// means). False when the strip is wider than 32 bytes or the search too long: use PatchSum.
+// Loads stay within the strip, except that a strip narrower than 16 reads up to its 16 bytes
+// (no further than PatchSum at the last shift).
+constexpr int kMaxStripSearch = 16;
+bool RightMeans(const uint8_t* right, int stride, const Window& win, int search, int* means) {
+  const int width = win.x1 - win.x0 + 1;
+  const int strip = width + 2 * search;
+  if (strip > 32 || search > kMaxStripSearch) return false;
+  const uint8_t* base = right + win.x0 - search;
+  const int second = strip > 16 ? strip - 16 : -1;  // the second load, ending at the strip's end
+  cv::v_uint16x8 s0 = cv::v_setzero_u16(), s1 = s0, s2 = s0, s3 = s0;
+  for (int dy = win.y0; dy <= win.y1; ++dy) {
+    const uint8_t* row = base + dy * stride;
+    cv::v_uint16x8 lo, hi;
+    cv::v_expand(cv::v_load(row), lo, hi);
+    s0 += lo;
+    s1 += hi;
+    if (second >= 0) {
+      cv::v_expand(cv::v_load(row + second), lo, hi);
+      s2 += lo;
+      s3 += hi;
+    }
+  }
+  alignas(16) uint16_t columns[32];
+  cv::v_store_aligned(columns, s0);
+  cv::v_store_aligned(columns + 8, s1);
+  if (second >= 0) {  // overlapping columns get the same sums again
+    cv::v_store(columns + second, s2);
+    cv::v_store(columns + second + 8, s3);
+  }
+  const int area = win.Area();
+  int sum = 0;
+  for (int k = 0; k < width; ++k) sum += columns[k];
+  for (int i = 0; i <= 2 * search; ++i) {
+    if (i > 0) sum += columns[i + width - 1] - columns[i - 1];
+    means[i] = (sum + area / 2) / area;
+  }
+  return true;
+}
+
 struct SadFit {
   bool ok = false;
   float offset = 0.0f;  // sub-pixel position of the minimum relative to `right`
@@ -102,10 +144,13 @@ SadFit FitSad(const uint8_t* left, const uint8_t* right, int stride, const Windo
   SadFit fit;
   const int area = win.Area();
   const int mean_l = (PatchSum(left, stride, win) + area / 2) / area;
+  int means_r[2 * kMaxStripSearch + 1];
+  const bool strip = RightMeans(right, stride, win, search, means_r);
   int best_sad = INT_MAX, best_inc = 0;
   for (int inc = -search; inc <= search; ++inc) {
     const uint8_t* pr = right + inc;
-    const int mean_r = (PatchSum(pr, stride, win) + area / 2) / area;
+    const int mean_r =
+        strip ? means_r[inc + search] : (PatchSum(pr, stride, win) + area / 2) / area;
     const int sad = PatchSad(left, pr, stride, win, mean_l, mean_r);
     sad_values[inc + search] = sad;
     if (sad < best_sad) {
