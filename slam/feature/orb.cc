@@ -236,12 +236,21 @@ bool StrongerCorner(const Corner& a, const Corner& b) {
 
 }  // namespace
 
+// Universal intrinsics where the baseline has no popcount instruction (x86-64 without
+// -mpopcnt, where std::popcount is a call into libgcc): byte counts of the XOR, summed by
+// _mm_sad_epu8 / vaddv. std::popcount where the instruction exists (AArch64, -mpopcnt).
 int HammingDistance(const OrbDescriptor& a, const OrbDescriptor& b) {
+#if CV_SIMD128 && !defined(__POPCNT__) && !defined(__aarch64__)
+  const cv::v_uint8x16 x0 = cv::v_load(a.data()) ^ cv::v_load(b.data());
+  const cv::v_uint8x16 x1 = cv::v_load(a.data() + 16) ^ cv::v_load(b.data() + 16);
+  return static_cast<int>(cv::v_reduce_sum(cv::v_popcount(x0) + cv::v_popcount(x1)));
+#else
   uint64_t wa[4], wb[4];
   std::memcpy(wa, a.data(), 32);
   std::memcpy(wb, b.data(), 32);
   return std::popcount(wa[0] ^ wb[0]) + std::popcount(wa[1] ^ wb[1]) +
          std::popcount(wa[2] ^ wb[2]) + std::popcount(wa[3] ^ wb[3]);
+#endif
 }
 
 void ImagePyramid::Build(const cv::Mat& image, int num_levels, float scale_factor) {
