@@ -13,6 +13,15 @@
 #include <emmintrin.h>
 #endif
 
+// The vectorised pixel loops get an AVX2 clone next to the baseline one, picked at load time
+// (GCC/Clang function multiversioning). AVX2 alone implies no FMA, so no product is fused and
+// both clones give the same bits.
+#if defined(__x86_64__) && defined(__GNUC__) && defined(__ELF__)
+#define FATHOM_VECTOR_CLONES __attribute__((target_clones("avx2", "default")))
+#else
+#define FATHOM_VECTOR_CLONES
+#endif
+
 namespace fathom {
 namespace {
 
@@ -399,7 +408,7 @@ namespace {
 // The depth pass of one tile for one piece: every ray that hits the piece nearer than its
 // current best takes it. Written without branches so that it vectorises; returns the largest
 // best distance left in the tile (a pixel without a bearing counts 0: it never hits).
-float IntersectTile(const float* __restrict bx, const float* __restrict by,
+FATHOM_VECTOR_CLONES float IntersectTile(const float* __restrict bx, const float* __restrict by,
                     const float* __restrict bz, const float n[3], float d, const float ua[3],
                     float a0, const float va[3], float b0, float sum_max, int32_t id,
                     float* __restrict best_t, int32_t* __restrict best_id) {
@@ -449,7 +458,7 @@ inline float ExpNegative(float x) {
 // One row through the sensor: electrons, noise, full well, gain, 8 bits (a loop the compiler
 // vectorises). The noise is Gaussian to a good approximation: the sum of the four bytes of a
 // hash of the pixel (Irwin–Hall, σ = 147.8), reproducible from the seed, no table, no branch.
-void SensorRow(const float* __restrict value, const float* __restrict cos4, int w,
+FATHOM_VECTOR_CLONES void SensorRow(const float* __restrict value, const float* __restrict cos4, int w,
                uint32_t first_pixel, uint32_t seed, float electrons_per_radiance, float vignetting,
                float read_variance, float noise_scale, float full_well, float dn_per_electron,
                uint8_t* __restrict out) {
@@ -470,7 +479,7 @@ void SensorRow(const float* __restrict value, const float* __restrict cos4, int 
 
 }  // namespace
 
-void CameraRenderer::SurfaceCoordinates(const float* __restrict bx, const float* __restrict by,
+FATHOM_VECTOR_CLONES void CameraRenderer::SurfaceCoordinates(const float* __restrict bx, const float* __restrict by,
                                         const float* __restrict bz, const FramePiece& fp,
                                         int32_t id, float texels_per_radian,
                                         const float* __restrict best_t,
@@ -632,7 +641,7 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
   }
 }
 
-void CameraRenderer::PixelMotion(const Rigid3d& start_from_cam, const Rigid3d& end_from_cam,
+FATHOM_VECTOR_CLONES void CameraRenderer::PixelMotion(const Rigid3d& start_from_cam, const Rigid3d& end_from_cam,
                                  float* motion) {
   // A point p = t·b moves by δ = (R_e − R_s)·p + (c_e − c_s) between the poses; its image
   // moves by J·δ/t with J the projection's Jacobian at distance 1 (constant over a tile).
