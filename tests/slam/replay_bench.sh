@@ -1,12 +1,16 @@
 #!/usr/bin/env bash
 # SLAM accuracy and speed benchmark: renders every built-in scene at 752×480 and 1280×1024,
 # replays each through `fathom replay`, scores it with fathom-ate, and adds a standing-still
-# run (a rig sampled 10⁵ times a second: sub-millimetre true motion). Writes
+# run (a rig sampled 10⁵ times a second: sub-millimetre true motion). Each replay runs RUNS
+# times (default 3); the run with the median pairs/s is the one scored and reported, and a
+# second table gives its CPU time per pair by stage and thread (stats.json cpu_ms_per_pair),
+# which does not depend on the machine's load as wall times do. Writes
 # BUILD/bench/slam/summary.txt and summary.json. Not part of `make test` (minutes of CPU).
-#   tests/slam/replay_bench.sh [BUILD] [FRAMES]      env: SCENES="tunnel facade", SIZES="752x480"
+#   tests/slam/replay_bench.sh [BUILD] [FRAMES]  env: SCENES="tunnel facade", SIZES="752x480", RUNS=3
 set -euo pipefail
 build=${1:-build}
 frames=${2:-600}
+runs=${RUNS:-3}
 scenes=${SCENES:-tunnel facade seabed bright-background}
 sizes=${SIZES:-752x480 1280x1024}
 fathom=$build/bin/fathom
@@ -18,7 +22,40 @@ summary_txt=$root/summary.txt
 echo "[" > "$summary_json"
 printf "%-20s %-10s %7s %7s %5s %6s %9s %8s %8s %8s %7s\n" scene size frames tracked lost kf \
   "ate_%path" "scale_%" drift_% pairs/s rss_MB | tee "$summary_txt"
+cpu_rows=()
 first=1
+# replay DATA OUT: `fathom replay` RUNS times; OUT/stats.json and trajectory.tum are the median
+# run's (by pairs/s); OUT/runs.txt lists every run's pairs/s.
+replay() {
+  local data=$1 out=$2 k
+  for ((k = 1; k <= runs; k++)); do
+    "$fathom" replay "$data" --out "$out/run_$k" --no-survey --quiet
+  done
+  python3 - "$out" "$runs" <<'PY'
+import json, shutil, sys
+out, runs = sys.argv[1], int(sys.argv[2])
+pps = sorted((json.load(open(f"{out}/run_{k}/stats.json"))["pairs_per_second"], k) for k in range(1, runs + 1))
+median = pps[(len(pps) - 1) // 2][1]
+for name in ("stats.json", "trajectory.tum"):
+    shutil.copy(f"{out}/run_{median}/{name}", f"{out}/{name}")
+open(f"{out}/runs.txt", "w").write(" ".join(f"{p:.1f}" for p, _ in sorted(pps, key=lambda x: x[1])) + "\n")
+PY
+}
+# cpu_row NAME SIZE STATS: one line of the CPU table.
+cpu_row() {
+  cpu_rows+=("$(python3 - "$1" "$2" "$3" <<'PY'
+import json, os, sys
+name, size, path = sys.argv[1:4]
+s = json.load(open(path)); c = s["cpu_ms_per_pair"]
+threads = {}
+for n, ms in c["other_threads"]:
+    threads[n] = threads.get(n, 0.0) + ms
+rest = c["process"] - c["decode"] - c["rectify"] - c["tracking_thread"] - threads.get("fathom-orb-r", 0.0) - threads.get("fathom-mapper", 0.0)
+cores = os.cpu_count()
+print(f"{name:20s} {size:10s} {c['decode']:7.2f} {c['rectify']:7.2f} {c['tracking_thread']:8.2f} {threads.get('fathom-orb-r', 0.0):7.2f} {threads.get('fathom-mapper', 0.0):7.2f} {rest:6.2f} {c['process']:8.2f} {cores * 1000.0 / c['process']:9.1f}")
+PY
+)")
+}
 emit() {  # scene size out_dir extra_json
   local stats=$3/stats.json
   python3 - "$1" "$2" "$stats" "$4" "$first" >> "$summary_json" <<'PY'
@@ -37,7 +74,8 @@ for size in $sizes; do
     out=$root/out/${scene}_${size}
     "$fathom" render "$scene" --out "$data" --frames "$frames" --width "$w" --height "$h" \
       --if-changed --quiet
-    "$fathom" replay "$data" --out "$out" --no-survey --quiet
+    replay "$data" "$out"
+    cpu_row "$scene" "$size" "$out/stats.json"
     a=$("$ate" "$data/groundtruth.tum" "$out/trajectory.tum")
     emit "$scene" "$size" "$out" "$a"
     python3 - "$scene" "$size" "$out/stats.json" "$a" <<'PY' | tee -a "$summary_txt"
@@ -52,7 +90,8 @@ PY
   out=$root/out/still_${size}
   "$fathom" render tunnel --out "$data" --frames 300 --width "$w" --height "$h" --rate 100000 \
     --if-changed --quiet
-  "$fathom" replay "$data" --out "$out" --no-survey --quiet
+  replay "$data" "$out"
+  cpu_row still "$size" "$out/stats.json"
   still=$(python3 - "$data/groundtruth.tum" "$out/trajectory.tum" <<'PY'
 import json, math, sys
 def load(p):
@@ -74,4 +113,9 @@ print(f"{'still':20s} {size:10s} {s['frames_in']:7d} {s['frames_tracked']:7d} {s
 PY
 done
 echo "]" >> "$summary_json"
+echo "CPU ms per pair of the median run (one core's ms; bound = cores x 1000 / process, pairs/s):" |
+  tee -a "$summary_txt"
+printf "%-20s %-10s %7s %7s %8s %7s %7s %6s %8s %9s\n" scene size decode rectify tracking \
+  orb_r mapper rest process bound | tee -a "$summary_txt"
+printf "%s\n" "${cpu_rows[@]}" | tee -a "$summary_txt"
 echo "machine: $(nproc) cores, $(grep -m1 'model name' /proc/cpuinfo | cut -d: -f2 | xargs), load $(cut -d' ' -f1-3 /proc/loadavg)" | tee -a "$summary_txt"

@@ -129,8 +129,9 @@ void BM_DecodePngDecoder(benchmark::State& state) {
   state.counters["png_kB"] = png.size() / 1e3;
 }
 #define FATHOM_DECODE_ARGS                                                                    \
-  Args({0, 0, -1})->Args({752, 480, -1})->Args({752, 480, 6})->Args({1280, 1024, -1})         \
-      ->Args({1280, 1024, 6})->Unit(benchmark::kMillisecond)
+  Args({0, 0, -1})->Args({752, 480, -1})->Args({752, 480, 0})->Args({752, 480, 6})             \
+      ->Args({1280, 1024, -1})->Args({1280, 1024, 0})->Args({1280, 1024, 6})                   \
+      ->Unit(benchmark::kMillisecond)
 BENCHMARK(BM_DecodeOpenCv)->FATHOM_DECODE_ARGS;
 BENCHMARK(BM_DecodePngDecoder)->FATHOM_DECODE_ARGS;
 
