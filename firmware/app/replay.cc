@@ -407,9 +407,9 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
     features_ms.Add(pipeline->timings().features_ms);
     track_ms.Add(pipeline->timings().track_ms);
     // The pair's latency from the start of its decode: the slower camera's load, then tracking.
-    frame_ms.Add(std::max(slot.decode_ms[0] + slot.rectify_ms[0],
-                          slot.decode_ms[1] + slot.rectify_ms[1]) +
-                 Ms(a, c));
+    frame_ms.Add(
+        std::max(slot.decode_ms[0] + slot.rectify_ms[0], slot.decode_ms[1] + slot.rectify_ms[1]) +
+        Ms(a, c));
     ++frames_processed;
     ring.Release(i);
     if (!options.quiet && Ms(last_progress, Clock::now()) > 1000.0) {

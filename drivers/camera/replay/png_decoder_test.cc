@@ -87,8 +87,11 @@ std::vector<uint8_t> EncodePng(const cv::Mat& pixels, const EncodeOptions& o) {
       const int a = i >= static_cast<size_t>(channels) ? cur[i - channels] : 0;
       const int b = up ? up[i] : 0;
       const int c = up && i >= static_cast<size_t>(channels) ? up[i - channels] : 0;
-      const int pred = f == 0 ? 0 : f == 1 ? a : f == 2 ? b : f == 3 ? (a + b) / 2
-                                                                     : PaethPredictor(a, b, c);
+      const int pred = f == 0   ? 0
+                       : f == 1 ? a
+                       : f == 2 ? b
+                       : f == 3 ? (a + b) / 2
+                                : PaethPredictor(a, b, c);
       filtered.push_back(static_cast<uint8_t>(cur[i] - pred));
     }
   }
@@ -102,8 +105,8 @@ std::vector<uint8_t> EncodePng(const cv::Mat& pixels, const EncodeOptions& o) {
   std::vector<uint8_t> ihdr;
   PutBe32(&ihdr, static_cast<uint32_t>(pixels.cols));
   PutBe32(&ihdr, static_cast<uint32_t>(o.declared_height > 0 ? o.declared_height : pixels.rows));
-  ihdr.insert(ihdr.end(), {static_cast<uint8_t>(o.bit_depth), static_cast<uint8_t>(o.color_type),
-                           0, 0, static_cast<uint8_t>(o.interlace)});
+  ihdr.insert(ihdr.end(), {static_cast<uint8_t>(o.bit_depth), static_cast<uint8_t>(o.color_type), 0,
+                           0, static_cast<uint8_t>(o.interlace)});
   PutChunk(&png, "IHDR", ihdr);
   PutChunk(&png, "tEXt", {'C', 'o', 'm', 'm', 'e', 'n', 't', 0, 'f', 'a', 't', 'h', 'o', 'm'});
   if (!o.plte.empty()) PutChunk(&png, "PLTE", o.plte);
@@ -123,10 +126,10 @@ TEST(PngDecoderTest, MatchesOpenCvOnEveryCompressionLevelAndStrategy) {
     for (int strategy : {cv::IMWRITE_PNG_STRATEGY_DEFAULT, cv::IMWRITE_PNG_STRATEGY_FILTERED,
                          cv::IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY, cv::IMWRITE_PNG_STRATEGY_RLE,
                          cv::IMWRITE_PNG_STRATEGY_FIXED}) {
-      const std::vector<int> params = {cv::IMWRITE_PNG_COMPRESSION, level,
-                                       cv::IMWRITE_PNG_STRATEGY, strategy};
-      const std::string what = "level " + std::to_string(level) + " strategy " +
-                               std::to_string(strategy);
+      const std::vector<int> params = {cv::IMWRITE_PNG_COMPRESSION, level, cv::IMWRITE_PNG_STRATEGY,
+                                       strategy};
+      const std::string what =
+          "level " + std::to_string(level) + " strategy " + std::to_string(strategy);
       ExpectSameAsOpenCv(Encode(grey, params), "grey " + what);
       ExpectSameAsOpenCv(Encode(colour, params), "colour " + what);
     }
@@ -156,8 +159,8 @@ TEST(PngDecoderTest, MatchesOpenCvOnEachFilterTypeAndSplitIdat) {
 
 TEST(PngDecoderTest, MatchesOpenCvOnPngsShippedByDebian) {
   int tested = 0;
-  for (const char* dir : {"/usr/lib/python3/dist-packages/skimage/data",
-                          "/usr/share/doc/opencv-doc/examples/data"}) {
+  for (const char* dir :
+       {"/usr/lib/python3/dist-packages/skimage/data", "/usr/share/doc/opencv-doc/examples/data"}) {
     std::error_code ec;
     for (const auto& entry : std::filesystem::directory_iterator(dir, ec)) {
       if (entry.path().extension() != ".png") continue;
@@ -186,8 +189,7 @@ TEST(PngDecoderTest, LeavesOtherVariantsToOpenCvWithoutTouchingTheImage) {
   PngDecoder decoder;
   std::string error;
   auto expect_unsupported = [&](const std::vector<uint8_t>& png, const char* what) {
-    EXPECT_EQ(decoder.Decode(png.data(), png.size(), &image, &error), Result::kUnsupported)
-        << what;
+    EXPECT_EQ(decoder.Decode(png.data(), png.size(), &image, &error), Result::kUnsupported) << what;
     EXPECT_FALSE(error.empty()) << what;
     EXPECT_EQ(image.data, pixels) << what;
     EXPECT_EQ(cv::countNonZero(image != 77), 0) << what;

@@ -100,9 +100,9 @@ std::vector<uint8_t> BenchPng(int width, int height, int level) {
 
 // Args: width (0 = FATHOM_BENCH_PNG), height, zlib level.
 void BM_DecodeOpenCv(benchmark::State& state) {
-  const std::vector<uint8_t> png = BenchPng(static_cast<int>(state.range(0)),
-                                            static_cast<int>(state.range(1)),
-                                            static_cast<int>(state.range(2)));
+  const std::vector<uint8_t> png =
+      BenchPng(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)),
+               static_cast<int>(state.range(2)));
   if (png.empty()) return state.SkipWithError("FATHOM_BENCH_PNG not set");
   cv::Mat image = cv::imdecode(png, cv::IMREAD_UNCHANGED);
   for (auto _ : state) {
@@ -112,9 +112,9 @@ void BM_DecodeOpenCv(benchmark::State& state) {
   state.counters["png_kB"] = png.size() / 1e3;
 }
 void BM_DecodePngDecoder(benchmark::State& state) {
-  const std::vector<uint8_t> png = BenchPng(static_cast<int>(state.range(0)),
-                                            static_cast<int>(state.range(1)),
-                                            static_cast<int>(state.range(2)));
+  const std::vector<uint8_t> png =
+      BenchPng(static_cast<int>(state.range(0)), static_cast<int>(state.range(1)),
+               static_cast<int>(state.range(2)));
   if (png.empty()) return state.SkipWithError("FATHOM_BENCH_PNG not set");
   PngDecoder decoder;
   cv::Mat image;
@@ -128,9 +128,14 @@ void BM_DecodePngDecoder(benchmark::State& state) {
   }
   state.counters["png_kB"] = png.size() / 1e3;
 }
-#define FATHOM_DECODE_ARGS                                                                    \
-  Args({0, 0, -1})->Args({752, 480, -1})->Args({752, 480, 0})->Args({752, 480, 6})             \
-      ->Args({1280, 1024, -1})->Args({1280, 1024, 0})->Args({1280, 1024, 6})                   \
+#define FATHOM_DECODE_ARGS     \
+  Args({0, 0, -1})             \
+      ->Args({752, 480, -1})   \
+      ->Args({752, 480, 0})    \
+      ->Args({752, 480, 6})    \
+      ->Args({1280, 1024, -1}) \
+      ->Args({1280, 1024, 0})  \
+      ->Args({1280, 1024, 6})  \
       ->Unit(benchmark::kMillisecond)
 BENCHMARK(BM_DecodeOpenCv)->FATHOM_DECODE_ARGS;
 BENCHMARK(BM_DecodePngDecoder)->FATHOM_DECODE_ARGS;
