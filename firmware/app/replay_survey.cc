@@ -121,7 +121,8 @@ void SurveySink::OnFrame(const ReplayFrame& frame) {
   const FrameReport& report = *frame.report;
   TrackingPipeline& pipeline = *context_.pipeline;
   const RectifiedStereo& rect = pipeline.tracking_camera();
-  const double f = rect.focal_px;
+  // GSD and blur in the saved photographs' pixels; the overlap rule in the tracking images'.
+  const double f = pipeline.PhotoFocalPx();
 
   // Guidance on every stereo-matched point, as fathomd's tracking loop does.
   const StereoFeatures& features = pipeline.features();
@@ -140,8 +141,8 @@ void SurveySink::OnFrame(const ReplayFrame& frame) {
   gin.exposure_us = exposure_us_;
   gin.gain_db = gain_db_;
   gin.focal_px = f;
-  gin.width = rect.width;
-  gin.height = rect.height;
+  gin.width = context_.rig.cameras[0].width;
+  gin.height = context_.rig.cameras[0].height;
   const GuidanceOutput g = guidance_.Update(gin);
   if (!report.Trusted()) {
     guidance_.Reset();
@@ -165,7 +166,7 @@ void SurveySink::OnFrame(const ReplayFrame& frame) {
   cin.guidance = g;
   cin.width = rect.width;
   cin.height = rect.height;
-  cin.focal_px = f;
+  cin.focal_px = rect.focal_px;
   cin.new_points = new_points_.Count(point_ids_);
   bool saved = false;
   if (policy_.Decide(cin).save && frame.raw_left != nullptr && frame.raw_right != nullptr &&
@@ -213,7 +214,7 @@ bool SurveySink::End(std::string* error) {
   if (!writer_ || !writer_->is_open()) return true;
   // The final map (local mapping has finished): positions in the world the poses are in.
   std::vector<SparsePoint> sparse;
-  const double f = context_.pipeline->tracking_camera().focal_px;
+  const double f = context_.pipeline->PhotoFocalPx();
   StereoSlam& slam = context_.pipeline->slam();
   {
     std::lock_guard lock(slam.map().mutex());

@@ -212,7 +212,7 @@ struct DaemonImpl : public SlamPublisher {
   void OnFrame(const FrameReport&) override {}
   void OnMapUpdate(const MapUpdate& update) override {
     if (!web || !pipeline) return;
-    const double f = pipeline->tracking_camera().focal_px;
+    const double f = pipeline->PhotoFocalPx();  // GSD in the saved photographs' pixels
     web::MapDiff diff;
     GuidanceConfig g;
     {
@@ -592,7 +592,10 @@ void DaemonImpl::TrackingLoop() {
   bool mark_pending = false;
   std::string mark_label;
   const RectifiedStereo& rect = pipeline->tracking_camera();
-  const double f = rect.focal_px;
+  // GSD, blur and the metering depth range are about the saved photographs' pixels; the
+  // overlap rule works in the tracking images (its N·GSD is the same in either).
+  const double f = pipeline->PhotoFocalPx();
+  const double f_tracking = rect.focal_px;
   const Rigid3d cam0_from_cam1 = rig.cam1_from_cam0.Inverse();
   const double status_period_s = 1.0 / std::max(1.0, config.web.status_rate_hz);
   const double thumb_period_s =
@@ -728,8 +731,8 @@ void DaemonImpl::TrackingLoop() {
     gin.exposure_us = frame.exposure_us;
     gin.gain_db = frame.gain_db;
     gin.focal_px = f;
-    gin.width = rect.width;
-    gin.height = rect.height;
+    gin.width = rig.cameras[0].width;
+    gin.height = rig.cameras[0].height;
     const GuidanceOutput g = guidance.Update(gin, classes);
     if (!report.Trusted()) guidance.Reset();
 
@@ -764,7 +767,7 @@ void DaemonImpl::TrackingLoop() {
       cin.guidance = g;
       cin.width = rect.width;
       cin.height = rect.height;
-      cin.focal_px = f;
+      cin.focal_px = f_tracking;
       point_ids.clear();
       if (report.points != nullptr) {
         for (const TrackedPoint& tp : *report.points) {

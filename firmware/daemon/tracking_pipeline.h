@@ -69,6 +69,10 @@ class TrackingPipeline {
   void AppendObservations(const std::vector<TrackedPoint>& points, int64_t t_ns,
                           std::vector<Observation>* out) const;
 
+  // The focal length (pixels) of the saved photographs: the raw full-resolution left camera's
+  // fx. GSD, blur and the target depth range are about those pixels, not the tracking images'.
+  double PhotoFocalPx() const { return rig().cameras[0].fx; }
+
   const StereoRectifier& rectifier() const { return rectifier_; }
   const RectifiedStereo& tracking_camera() const {
     return rectifier_.Rectified(RectifiedResolution::kTracking);

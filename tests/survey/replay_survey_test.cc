@@ -183,6 +183,36 @@ TEST_F(ReplaySurveyTest, SurveyCheckPassesAndColmapReadsTheExport) {
   EXPECT_LT(Grab(output, "Mean reprojection error"), 1.0) << output;
 }
 
+// GSD is about the saved photographs: tracking at half the width must not double it.
+TEST_F(ReplaySurveyTest, GsdIsInTheSavedImagesPixelsWhateverTheTrackingWidth) {
+  ASSERT_EQ(code_, 0) << *output_;
+  const fs::path half = *root_ / "half_width";
+  fs::create_directories(*root_);
+  const fs::path config = *root_ / "half_width.yaml";
+  std::ofstream(config) << "tracking:\n  width: 376\n";
+  std::string output;
+  ASSERT_EQ(RunCommand(Fathom() + " replay " + std::string(FATHOM_FIXTURE_DIR) + " --out " +
+                           half.string() + " --config " + config.string() +
+                           " --max-frames 40 --quiet",
+                       &output),
+            0)
+      << output;
+  EXPECT_EQ(ReadJson(half / "stats.json")["tracking_size"][0], 376);
+  Survey survey;
+  std::string error;
+  ASSERT_TRUE(ReadSurvey(half.string(), &survey, nullptr, &error)) << error;
+  const double fx = survey.rig.cameras[0].fx;  // the 752-pixel photographs' focal length
+  int checked = 0;
+  for (const TrajectoryRow& row : survey.trajectory) {
+    if (row.median_distance_m <= 0.0) continue;
+    EXPECT_NEAR(row.median_gsd_m * fx / row.median_distance_m, 1.0, 1e-3) << row.t_ns;
+    ++checked;
+  }
+  EXPECT_GT(checked, 20);
+  ASSERT_FALSE(survey.images.empty());
+  EXPECT_NEAR(survey.images[0].median_gsd_m * fx / survey.images[0].median_distance_m, 1.0, 1e-3);
+}
+
 TEST_F(ReplaySurveyTest, TheSurveyFolderReplaysAsADataset) {
   ASSERT_EQ(code_, 0) << *output_;
   const fs::path dir = *root_ / "survey";
