@@ -2,6 +2,8 @@
 // local bundle adjustment (solved without the map lock) and redundant keyframe culling.
 #include "slam/track/local_mapper.h"
 
+#include <pthread.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -101,6 +103,8 @@ void LocalMapper::WaitIdle() {
 }
 
 void LocalMapper::Run() {
+  // Named so that per-thread CPU figures (fathom replay's stats.json, top -H) can tell it apart.
+  pthread_setname_np(pthread_self(), "fathom-mapper");
   for (;;) {
     KeyframeId id;
     {

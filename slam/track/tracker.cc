@@ -569,6 +569,18 @@ bool Tracker::TrackLocalMap(float radius_scale) {
     UpdateLocalMap();
   }
   SearchLocalPoints(radius_scale);
+  // The last frame's temporary stereo points (PrepareLastFrame) carry that frame's pose error
+  // into this one: a random walk that shows as scale and drift (tests/slam/README.md, "Scale
+  // error"). Where the map alone holds the pose, they sit out the final optimisation.
+  int map_matches = 0;
+  for (size_t i = 0; i < frame_.features.size(); ++i) {
+    map_matches += frame_.matched[i] && frame_.match_id[i] != kNoId;
+  }
+  if (map_matches >= options_.min_map_matches_without_temporary) {
+    for (size_t i = 0; i < frame_.features.size(); ++i) {
+      if (frame_.match_id[i] == kNoId) frame_.matched[i] = 0;
+    }
+  }
   PoseOptimizerResult result;
   const int map_inliers = Optimize(&result);
   inliers_ = map_inliers;

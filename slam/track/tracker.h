@@ -27,10 +27,16 @@ struct TrackerOptions {
   int min_matches_motion = 20;        // below this the motion-model search widens
   int min_inliers = 30;               // below this the frame is not trusted
   int min_inliers_relocalized = 50;
+  // With at least this many local-map matches the final pose optimisation of a frame uses map
+  // points only, not the last frame's temporary stereo points (those only bridge sparse map).
+  int min_map_matches_without_temporary = 50;
   int max_local_keyframes = 20;  // bounds of the local map (cost independent of map size)
   int max_local_points = 6000;
   // Keyframe policy (ORB-SLAM's stereo criteria, without the elapsed-time rule).
-  float keyframe_tracked_ratio = 0.75f;  // of the reference keyframe's tracked points
+  // Of the reference keyframe's tracked points. ORB-SLAM's 0.75 left 10-15 keyframes on the
+  // 150-pair rendered sequences and a map too thin to hold the rotation/translation mode of a
+  // scene seen at one depth; 0.9 halves the ATE there (tests/slam/README.md, "Scale error").
+  float keyframe_tracked_ratio = 0.9f;
   int keyframe_min_tracked_close = 100;
   int keyframe_min_untracked_close = 70;
   // A keyframe also needs the rig to have moved from the reference: a rig standing still adds
