@@ -1,0 +1,298 @@
+// fathom-stereo-bias: measures the depth the estimator sees against the rendered scene's true
+// depth, on a folder written by `fathom render` (its scene is ray cast for the ground truth).
+//
+//   fathom-stereo-bias DATASET [--frames N] [--step K] [--csv FILE]
+//
+// Runs the whole tracking pipeline (rectification, ORB stereo front end, SLAM with local
+// mapping on the calling thread, so the run is deterministic) over the first N pairs and reports
+//  1. the stereo disparity of every matched left feature of every K-th pair against the true
+//     disparity at that left pixel (the scene ray cast from the ground-truth cam0 pose through
+//     the rectified pixel), by disparity, pyramid level and sub-pixel phase;
+//  2. at the end, the depth of every map-point observation in its keyframe (estimated pose and
+//     point) against the true depth along that keyframe feature's ray from the keyframe's
+//     ground-truth pose: the map's scale, which is what the trajectory's scale error follows.
+#include "drivers/virtual/scene.h"
+#include "firmware/daemon/tracking_pipeline.h"
+#include "slam/camera/rig_io.h"
+#include "tests/eval/trajectory_eval.h"
+#include "tests/survey/scene_ray_caster.h"
+
+#include <CLI/CLI.hpp>
+#include <opencv2/imgcodecs.hpp>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <map>
+#include <string>
+#include <vector>
+
+namespace fathom {
+namespace {
+
+struct Stats {
+  std::vector<double> values;
+  void Add(double v) { values.push_back(v); }
+  double Mean() const {
+    double s = 0.0;
+    for (double v : values) s += v;
+    return values.empty() ? 0.0 : s / values.size();
+  }
+  double Median() const {
+    if (values.empty()) return 0.0;
+    std::vector<double> v = values;
+    std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+    return v[v.size() / 2];
+  }
+  // Mean of the values within 3 robust sigmas of the median (wrong matches left out).
+  double TrimmedMean() const {
+    if (values.empty()) return 0.0;
+    const double m = Median();
+    std::vector<double> dev;
+    for (double v : values) dev.push_back(std::abs(v - m));
+    std::nth_element(dev.begin(), dev.begin() + dev.size() / 2, dev.end());
+    const double limit = 3.0 * 1.4826 * std::max(dev[dev.size() / 2], 1e-6);
+    double s = 0.0;
+    int n = 0;
+    for (double v : values) {
+      if (std::abs(v - m) <= limit) {
+        s += v;
+        ++n;
+      }
+    }
+    return n > 0 ? s / n : 0.0;
+  }
+  double Mad() const {
+    if (values.empty()) return 0.0;
+    const double m = Median();
+    std::vector<double> dev;
+    for (double v : values) dev.push_back(std::abs(v - m));
+    std::nth_element(dev.begin(), dev.begin() + dev.size() / 2, dev.end());
+    return 1.4826 * dev[dev.size() / 2];
+  }
+};
+
+void PrintRow(const char* label, const Stats& s) {
+  std::printf("  %-22s n %6zu  mean %+8.4f  trimmed %+8.4f  median %+8.4f  sigma(MAD) %7.4f\n",
+              label, s.values.size(), s.Mean(), s.TrimmedMean(), s.Median(), s.Mad());
+}
+
+std::string RenderYamlValue(const std::string& path, const std::string& key) {
+  std::ifstream in(path);
+  std::string line;
+  while (std::getline(in, line)) {
+    if (line.rfind(key + ":", 0) == 0) {
+      std::string v = line.substr(key.size() + 1);
+      v.erase(0, v.find_first_not_of(' '));
+      return v;
+    }
+  }
+  return {};
+}
+
+int Main(int argc, char** argv) {
+  CLI::App app{"Stereo depth and map depth against a rendered scene's true depth"};
+  std::string dataset, csv_path;
+  int frames = 150, step = 5;
+  app.add_option("dataset", dataset, "a folder written by fathom render")->required();
+  app.add_option("--frames", frames, "pairs to run");
+  app.add_option("--step", step, "measure the stereo matches of every step-th pair");
+  app.add_option("--csv", csv_path, "per-match rows: frame level u v d_true d_meas");
+  std::string tum_path;
+  app.add_option("--tum", tum_path, "write the estimated trajectory (cam0 in world, TUM)");
+  CLI11_PARSE(app, argc, argv);
+
+  std::string error;
+  const std::string scene_name = RenderYamlValue(dataset + "/render.yaml", "scene");
+  Scene scene;
+  if (!LoadScene(scene_name, &scene, &error)) {
+    std::fprintf(stderr, "%s\n", error.c_str());
+    return 1;
+  }
+  const RayCaster caster(scene);
+  RigCalibration rig;
+  if (!ReadRigYaml(dataset + "/rig.yaml", &rig, &error)) {
+    std::fprintf(stderr, "%s\n", error.c_str());
+    return 1;
+  }
+  std::vector<StampedPose> gt;
+  if (!ReadTumTrajectory(dataset + "/groundtruth.tum", &gt, &error)) {
+    std::fprintf(stderr, "%s\n", error.c_str());
+    return 1;
+  }
+  std::vector<int64_t> stamps;
+  {
+    std::ifstream in(dataset + "/mav0/cam0/data.csv");
+    std::string line;
+    while (std::getline(in, line)) {
+      if (line.empty() || line[0] == '#') continue;
+      stamps.push_back(std::stoll(line.substr(0, line.find(','))));
+    }
+  }
+  TrackingPipelineOptions options;
+  options.threaded_mapping = false;
+  options.parallel_front_end = false;
+  auto pipeline = TrackingPipeline::Create(rig, options, nullptr, &error);
+  if (!pipeline) {
+    std::fprintf(stderr, "%s\n", error.c_str());
+    return 1;
+  }
+  const RectifiedStereo& rect = pipeline->tracking_camera();
+  const Eigen::Matrix3d cam0_from_rect0 = pipeline->rectifier().RectFromCam(0).transpose();
+  const double bf = rect.focal_px * rect.baseline_m;
+  std::printf("%s (%s): %dx%d rectified f %.4f px, baseline %.6f m, cx %.4f / %.4f, cy %.4f\n",
+              dataset.c_str(), scene_name.c_str(), rect.width, rect.height, rect.focal_px,
+              rect.baseline_m, rect.cx[0], rect.cx[1], rect.cy);
+
+  // The true depth (rectified-left z) seen through rectified left pixel (u, v) from cam0 pose
+  // `world_from_cam0`; ≤ 0 when the ray hits nothing.
+  auto true_depth = [&](const Rigid3d& world_from_cam0, double u, double v) {
+    const Eigen::Vector3d ray_rect((u - rect.cx[0]) / rect.focal_px, (v - rect.cy) / rect.focal_px,
+                                   1.0);
+    const Eigen::Vector3d dir_cam0 = (cam0_from_rect0 * ray_rect).normalized();
+    const Eigen::Vector3d dir_world = world_from_cam0.rotation() * dir_cam0;
+    const double t = caster.Cast(world_from_cam0.translation(), dir_world);
+    if (!std::isfinite(t)) return -1.0;
+    return t / ray_rect.norm();
+  };
+  auto gt_at = [&](int64_t t_ns, Rigid3d* pose) {
+    const double t = t_ns * 1e-9;
+    for (const StampedPose& p : gt) {
+      if (std::abs(p.t_s - t) < 1e-6) {
+        *pose = p.world_from_cam;
+        return true;
+      }
+    }
+    return false;
+  };
+
+  std::FILE* csv = csv_path.empty() ? nullptr : std::fopen(csv_path.c_str(), "w");
+  if (csv) std::fprintf(csv, "frame,level,u,v,right_x,d_true,d_meas\n");
+  Stats all, by_level[8];
+  std::map<int, Stats> by_disparity;  // 10 px bins
+  Stats by_phase[10];                 // phase of the true right column's fraction
+  Stats relative;                     // (d_meas − d_true) / d_true
+  const int n = std::min<int>(frames, static_cast<int>(stamps.size()));
+  int tracked = 0;
+  std::vector<StampedPose> trajectory;
+  for (int i = 0; i < n; ++i) {
+    const std::string name = std::to_string(stamps[i]) + ".png";
+    const cv::Mat left = cv::imread(dataset + "/mav0/cam0/data/" + name, cv::IMREAD_GRAYSCALE);
+    const cv::Mat right = cv::imread(dataset + "/mav0/cam1/data/" + name, cv::IMREAD_GRAYSCALE);
+    if (left.empty() || right.empty()) continue;
+    const FrameReport& report = pipeline->Process(left, right, stamps[i]);
+    if (report.state == TrackingState::kTracking || report.state == TrackingState::kRelocalized) {
+      ++tracked;
+      trajectory.push_back({stamps[i] * 1e-9, pipeline->WorldFromCam0(report)});
+    }
+    Rigid3d pose;
+    if (i % step != 0 || !gt_at(stamps[i], &pose)) continue;
+    const StereoFeatures& f = pipeline->features();
+    for (int k = 0; k < f.left.size(); ++k) {
+      if (f.right_x[k] < 0.0f) continue;
+      const Keypoint& kp = f.left.keypoints[k];
+      const double z = true_depth(pose, kp.x, kp.y);
+      if (z <= 0.0) continue;
+      const double d_true = bf / z;
+      const double d_meas = kp.x - f.right_x[k] - rect.CxOffsetPx();
+      const double e = d_meas - d_true;
+      if (std::abs(e) > 3.0) continue;  // a wrong match, not a bias
+      all.Add(e);
+      relative.Add(e / d_true);
+      by_level[std::clamp(kp.level, 0, 7)].Add(e);
+      by_disparity[static_cast<int>(d_true / 10.0)].Add(e);
+      const double true_right = kp.x - rect.CxOffsetPx() - d_true;
+      const double phase = true_right - std::floor(true_right);
+      by_phase[std::clamp(static_cast<int>(phase * 10.0), 0, 9)].Add(e);
+      if (csv) {
+        std::fprintf(csv, "%d,%d,%.3f,%.3f,%.4f,%.5f,%.5f\n", i, kp.level, kp.x, kp.y, f.right_x[k],
+                     d_true, d_meas);
+      }
+    }
+  }
+  pipeline->Finish();
+  if (csv) std::fclose(csv);
+  std::printf("tracked %d/%d pairs\n", tracked, n);
+  {
+    std::vector<StampedPose> matched_gt, matched_est;
+    AssociateByTime(gt, trajectory, 0.002, &matched_gt, &matched_est);
+    if (!tum_path.empty() && !WriteTumTrajectory(tum_path, trajectory, &error)) {
+      std::fprintf(stderr, "%s\n", error.c_str());
+    }
+    std::printf("trajectory (mapping on the tracking thread): %s\n",
+                AteResultJson(EvaluateTrajectory(matched_gt, matched_est)).c_str());
+  }
+  std::printf("stereo disparity error d_meas - d_true (px), matches within 3 px of the truth:\n");
+  PrintRow("all", all);
+  std::printf("  relative (d_meas-d_true)/d_true: trimmed mean %+.5f %%, median %+.5f %%\n",
+              100.0 * relative.TrimmedMean(), 100.0 * relative.Median());
+  for (int l = 0; l < 8; ++l) {
+    if (by_level[l].values.empty()) continue;
+    char label[32];
+    std::snprintf(label, sizeof(label), "level %d", l);
+    PrintRow(label, by_level[l]);
+  }
+  for (const auto& [bin, s] : by_disparity) {
+    char label[32];
+    std::snprintf(label, sizeof(label), "d_true %3d-%3d px", bin * 10, bin * 10 + 10);
+    PrintRow(label, s);
+  }
+  for (int p = 0; p < 10; ++p) {
+    char label[32];
+    std::snprintf(label, sizeof(label), "right phase %.1f-%.1f", p / 10.0, (p + 1) / 10.0);
+    PrintRow(label, by_phase[p]);
+  }
+
+  // The map: every observation's estimated depth in its keyframe against the true depth.
+  Stats map_ratio, map_ratio_stereo, map_ratio_mono, kf_scale;
+  {
+    Map& map = pipeline->slam().map();
+    std::lock_guard lock(map.mutex());
+    for (const auto& [id, kf] : map.keyframes()) {
+      Rigid3d pose;
+      if (!gt_at(kf->t_ns, &pose)) continue;
+      for (size_t j = 0; j < kf->point_ids.size(); ++j) {
+        if (kf->point_ids[j] == kNoId) continue;
+        const MapPoint* p = map.point(kf->point_ids[j]);
+        if (p == nullptr) continue;
+        const MapFeature& m = kf->features[j];
+        const double z_est = (kf->cam_from_world * p->position_world).z();
+        const double z_true = true_depth(pose, m.u, m.v);
+        if (z_true <= 0.0 || z_est <= 0.0) continue;
+        const double r = z_est / z_true - 1.0;
+        if (std::abs(r) > 0.2) continue;
+        map_ratio.Add(r);
+        (m.right_u >= 0.0f ? map_ratio_stereo : map_ratio_mono).Add(r);
+      }
+    }
+    // Keyframe-to-keyframe distances against the true ones (the trajectory's own scale).
+    std::vector<std::pair<int64_t, const Keyframe*>> ordered;
+    for (const auto& [id, kf] : map.keyframes()) ordered.emplace_back(kf->t_ns, kf.get());
+    std::sort(ordered.begin(), ordered.end());
+    const Rigid3d cam0_from_rect0_pose(Eigen::Quaterniond(cam0_from_rect0), Eigen::Vector3d::Zero());
+    for (size_t k = 1; k < ordered.size(); ++k) {
+      Rigid3d a, b;
+      if (!gt_at(ordered[k - 1].first, &a) || !gt_at(ordered[k].first, &b)) continue;
+      const double true_d = (a.translation() - b.translation()).norm();
+      const double est_d =
+          (ordered[k - 1].second->Centre() - ordered[k].second->Centre()).norm();
+      if (true_d > 0.05) kf_scale.Add(est_d / true_d - 1.0);
+    }
+  }
+  std::printf("map: observation depth z_est / z_true - 1 (%% ; |.| < 20 %%):\n");
+  auto pct = [](const char* label, const Stats& s) {
+    std::printf("  %-22s n %6zu  trimmed mean %+.4f %%  median %+.4f %%  sigma %.4f %%\n", label,
+                s.values.size(), 100.0 * s.TrimmedMean(), 100.0 * s.Median(), 100.0 * s.Mad());
+  };
+  pct("all observations", map_ratio);
+  pct("stereo observations", map_ratio_stereo);
+  pct("mono observations", map_ratio_mono);
+  pct("keyframe steps", kf_scale);
+  return 0;
+}
+
+}  // namespace
+}  // namespace fathom
+
+int main(int argc, char** argv) { return fathom::Main(argc, argv); }
