@@ -70,7 +70,7 @@ TEST(ReplayAccuracyTest, RenderedTunnelIsTrackedEveryFrameWithinTheAteBound) {
   std::printf("tunnel 752x480: %s\n", AteResultJson(ate).c_str());
   EXPECT_GT(ate.path_length_m, 1.0);
   EXPECT_LT(ate.rmse_percent_of_path, FATHOM_ATE_BOUND_PERCENT) << AteResultJson(ate);
-  EXPECT_LT(ate.scale_error_percent, 0.5) << AteResultJson(ate);
+  EXPECT_LT(ate.scale_error_percent, 0.3) << AteResultJson(ate);
 }
 
 // --loop-to repeats the dataset (here its first 30 pairs) with each lap's timestamps shifted by
