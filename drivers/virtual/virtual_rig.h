@@ -58,6 +58,10 @@ class VirtualRig {
   // The scene as served (with --path applied), e.g. to build a RigRenderer that reproduces
   // frames.
   std::shared_ptr<const Scene> scene() const { return scene_; }
+  // Blocks until the renderer (built on a thread by Start, while the cameras already answer)
+  // is ready, so the next frame is served without waiting for it.
+  void WaitUntilRendering() const { renderer_ready_.wait(); }
+
   // Frames each camera has rendered.
   uint64_t frames_served(int camera) const { return cameras_[camera].served.load(); }
 

@@ -65,6 +65,8 @@ int main(int argc, char** argv) {
     std::cerr << "fathom-virtual-rig: " << error << "\n";
     return 1;
   }
+  // The cameras answer discovery already; "ready" also means frames come without delay.
+  rig->WaitUntilRendering();
   const fathom::RigCalibration calibration = rig->Calibration();
   std::printf(
       "fathom-virtual-rig: serving '%s' as %s on %s and %s on %s (%dx%d %s, %s, %.1f Hz); "
