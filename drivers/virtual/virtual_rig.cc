@@ -208,10 +208,6 @@ std::unique_ptr<VirtualRig> VirtualRig::Start(const VirtualRigOptions& options,
                            self->renderer_ = std::make_unique<RigRenderer>(
                                scene, sensor, options.width, options.height);
                          }).share();
-  if (!options.calibration_path.empty() &&
-      !WriteRigYaml(rig->calibration_, options.calibration_path, error)) {
-    return nullptr;
-  }
   if (!options.ground_truth_path.empty()) {
     rig->ground_truth_ = std::fopen(options.ground_truth_path.c_str(), "w");
     if (rig->ground_truth_ == nullptr) {
@@ -289,6 +285,12 @@ std::unique_ptr<VirtualRig> VirtualRig::Start(const VirtualRigOptions& options,
     // In trigger mode the camera thread polls for a software trigger at this rate.
     arv_fake_camera_set_trigger_frequency(fake, 1000.0);
     arv_fake_camera_set_fill_pattern(fake, FillTrampoline, &camera);
+  }
+  // Whoever waits for the calibration file (make demo, the end-to-end tests) starts triggering
+  // at once: it is written when frames come without delay. Discovery is answered already.
+  if (!options.calibration_path.empty()) {
+    rig->renderer_ready_.wait();
+    if (!WriteRigYaml(rig->calibration_, options.calibration_path, error)) return nullptr;
   }
   return rig;
 }

@@ -30,7 +30,7 @@ struct VirtualRigOptions {
   int height = 0;
   PixelFormat format = PixelFormat::kMono8;  // initial PixelFormat register
   std::string ground_truth_path;             // side file: one line per served frame (see README)
-  std::string calibration_path;              // written at start: fathom rig YAML of the served rig
+  std::string calibration_path;  // written at start (once frames come without delay): rig YAML
   bool add_addresses = true;  // add missing 127.0.0.x to `lo` (needs root); removed at stop
   bool noise = true;
 };
