@@ -150,10 +150,12 @@ void SurveySink::OnFrame(const ReplayFrame& frame) {
   }
 
   point_ids_.clear();
+  point_pixels_.clear();
   if (report.points != nullptr) {
     for (const TrackedPoint& tp : *report.points) {
       if (tp.id == kNoId || tp.depth_m <= 0.0f) continue;
       point_ids_.push_back(static_cast<uint64_t>(tp.id));
+      point_pixels_.emplace_back(tp.u, tp.v);
       PointStats& s = point_stats_[static_cast<uint64_t>(tp.id)];
       s.depth_sum_m += tp.depth_m;
       ++s.depth_count;
@@ -167,7 +169,8 @@ void SurveySink::OnFrame(const ReplayFrame& frame) {
   cin.width = rect.width;
   cin.height = rect.height;
   cin.focal_px = rect.focal_px;
-  cin.new_points = new_points_.Count(point_ids_);
+  cin.new_points =
+      new_points_.CountOnNewSurface(point_ids_, point_pixels_, rect.width, rect.height);
   bool saved = false;
   if (policy_.Decide(cin).save && frame.raw_left != nullptr && frame.raw_right != nullptr &&
       !frame.raw_left->empty() && !frame.raw_right->empty()) {

@@ -60,6 +60,7 @@ class SurveySink : public ReplaySink {
   double gain_db_ = 0.0;
   std::vector<StereoPoint> points_;
   std::vector<uint64_t> point_ids_;
+  std::vector<Eigen::Vector2f> point_pixels_;  // the tracked points' left-image positions
   std::vector<Observation> observations_;
   std::unordered_map<uint64_t, PointStats> point_stats_;
 };

@@ -575,8 +575,9 @@ void DaemonImpl::TrackingLoop() {
   ExposureController exposure;
   CapturePolicy policy;
   policy.SetTargets(targets);
-  NewPointCounter new_points;       // the new-points rule's input
-  std::vector<uint64_t> point_ids;  // this frame's tracked map points
+  NewPointCounter new_points;                 // the new-points rule's input
+  std::vector<uint64_t> point_ids;            // this frame's tracked map points
+  std::vector<Eigen::Vector2f> point_pixels;  // and their left-image positions
   uint64_t seen_version = 0;
   std::unique_ptr<SurveyWriter> writer;
   Clock::time_point writer_opened_at;  // for the survey's average saving rate
@@ -769,12 +770,16 @@ void DaemonImpl::TrackingLoop() {
       cin.height = rect.height;
       cin.focal_px = f_tracking;
       point_ids.clear();
+      point_pixels.clear();
       if (report.points != nullptr) {
         for (const TrackedPoint& tp : *report.points) {
-          if (tp.id != kNoId && tp.depth_m > 0.0f) point_ids.push_back(tp.id);
+          if (tp.id == kNoId || tp.depth_m <= 0.0f) continue;
+          point_ids.push_back(tp.id);
+          point_pixels.emplace_back(tp.u, tp.v);
         }
       }
-      cin.new_points = new_points.Count(point_ids);
+      cin.new_points =
+          new_points.CountOnNewSurface(point_ids, point_pixels, rect.width, rect.height);
       cin.requested = mark_pending;
       const CaptureDecision d = policy.Decide(cin);
       if (d.save) {

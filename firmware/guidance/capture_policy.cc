@@ -264,6 +264,30 @@ int NewPointCounter::Count(std::span<const uint64_t> point_ids) const {
   return n;
 }
 
+int NewPointCounter::CountOnNewSurface(std::span<const uint64_t> point_ids,
+                                       std::span<const Eigen::Vector2f> pixels, int width,
+                                       int height, int cells_across) {
+  if (width <= 0 || height <= 0 || cells_across <= 0 || pixels.size() != point_ids.size()) {
+    return Count(point_ids);
+  }
+  const double cell = static_cast<double>(width) / cells_across;
+  const int cols = cells_across, rows = std::max(1, static_cast<int>(std::ceil(height / cell)));
+  covered_.assign(static_cast<size_t>(cols) * rows, 0);
+  auto index = [&](const Eigen::Vector2f& px) {
+    const int c = std::clamp(static_cast<int>(px.x() / cell), 0, cols - 1);
+    const int r = std::clamp(static_cast<int>(px.y() / cell), 0, rows - 1);
+    return static_cast<size_t>(r) * cols + c;
+  };
+  for (size_t i = 0; i < point_ids.size(); ++i) {
+    if (in_survey_.count(point_ids[i]) != 0) covered_[index(pixels[i])] = 1;
+  }
+  int n = 0;
+  for (size_t i = 0; i < point_ids.size(); ++i) {
+    n += in_survey_.count(point_ids[i]) == 0 && covered_[index(pixels[i])] == 0;
+  }
+  return n;
+}
+
 void NewPointCounter::MarkSaved(std::span<const uint64_t> point_ids) {
   in_survey_.insert(point_ids.begin(), point_ids.end());
 }

@@ -148,6 +148,14 @@ class NewPointCounter {
  public:
   // Points among `point_ids` (this frame's tracked map points) that no saved pair observes.
   int Count(std::span<const uint64_t> point_ids) const;
+  // The same, counting only the points on new surface: those in a cell of the image (a grid
+  // of `cells_across` columns over `width`) that holds none of this frame's points the survey
+  // already has. Going back over saved ground the SLAM triangulates fresh points among the old
+  // ones (it does not fuse every duplicate); they are not new surface and are not counted.
+  // `pixels` are the points' image positions, in the same order as `point_ids`.
+  int CountOnNewSurface(std::span<const uint64_t> point_ids,
+                        std::span<const Eigen::Vector2f> pixels, int width, int height,
+                        int cells_across = 16);
   // A pair was saved: its points are in the survey from now on.
   void MarkSaved(std::span<const uint64_t> point_ids);
   // A new survey: no point is in it.
@@ -156,6 +164,7 @@ class NewPointCounter {
 
  private:
   std::unordered_set<uint64_t> in_survey_;
+  std::vector<uint8_t> covered_;  // scratch: cells holding a survey point
 };
 
 // Reads a camera network: either a survey's images.csv (columns t_ns, left_tx..left_qw) or a

@@ -190,6 +190,23 @@ TEST(CapturePolicyTest, NewPointsRule) {
 // The counter with the rule: a rig slides over a strip of map points (ids = their position in
 // mm, one every 5 mm; the view holds 400 of them); it saves when 150 points are new to the
 // survey, nothing more when standing still, and nothing when it goes back over saved ground.
+// Fresh points among the survey's own (a revisit's duplicates) are not new surface.
+TEST(CapturePolicyTest, NewPointCounterCountsOnlyNewSurface) {
+  NewPointCounter counter;
+  const std::vector<uint64_t> old_ids = {1, 2};
+  counter.MarkSaved(old_ids);
+  // 160 x 100 image, 16 cells across: 10 px cells. Points 1 and 2 (in the survey) sit in the
+  // cells at (5, 5) and (55, 5); 3 and 4 share those cells, 5 and 6 are on bare ground.
+  const std::vector<uint64_t> ids = {1, 2, 3, 4, 5, 6};
+  const std::vector<Eigen::Vector2f> pixels = {{5, 5},  {55, 5},  {8, 2},
+                                               {51, 9}, {95, 55}, {159, 99}};
+  EXPECT_EQ(counter.Count(ids), 4);
+  EXPECT_EQ(counter.CountOnNewSurface(ids, pixels, 160, 100), 2);
+  // With nothing saved every point is new surface.
+  counter.Reset();
+  EXPECT_EQ(counter.CountOnNewSurface(ids, pixels, 160, 100), 6);
+}
+
 TEST(CapturePolicyTest, NewPointCounterCountsPointsNoSavedPairHolds) {
   NewPointCounter counter;
   const std::vector<uint64_t> first = {1, 2, 3, 4};

@@ -191,11 +191,11 @@ TEST_F(ReplaySurveyTest, GsdIsInTheSavedImagesPixelsWhateverTheTrackingWidth) {
   const fs::path config = *root_ / "half_width.yaml";
   std::ofstream(config) << "tracking:\n  width: 376\n";
   std::string output;
-  ASSERT_EQ(RunCommand(Fathom() + " replay " + std::string(FATHOM_FIXTURE_DIR) + " --out " +
-                           half.string() + " --config " + config.string() +
-                           " --max-frames 40 --quiet",
-                       &output),
-            0)
+  ASSERT_EQ(
+      RunCommand(Fathom() + " replay " + std::string(FATHOM_FIXTURE_DIR) + " --out " +
+                     half.string() + " --config " + config.string() + " --max-frames 40 --quiet",
+                 &output),
+      0)
       << output;
   EXPECT_EQ(ReadJson(half / "stats.json")["tracking_size"][0], 376);
   Survey survey;
@@ -211,6 +211,47 @@ TEST_F(ReplaySurveyTest, GsdIsInTheSavedImagesPixelsWhateverTheTrackingWidth) {
   EXPECT_GT(checked, 20);
   ASSERT_FALSE(survey.images.empty());
   EXPECT_NEAR(survey.images[0].median_gsd_m * fx / survey.images[0].median_distance_m, 1.0, 1e-3);
+}
+
+// The new-points rule (survey.capture_mode new_points) saves on new surface, not on a revisit:
+// the dataset replayed twice over (--loop-to: the second lap is the same images again, after a
+// 3 m jump back to the start) saves its pairs in the first lap and none or one in the second,
+// though the SLAM triangulates fresh duplicates of the old points there (before the rule
+// looked at where the new points are, the second lap saved 9 pairs to the first's 26). In about
+// one run in four the SLAM loses track at the jump and maps the second lap afresh (times_lost
+// 1, twice the keyframes): every point is then new to the map, which is no revisit for the
+// rule, so such a run is replaced by another (up to three).
+TEST_F(ReplaySurveyTest, NewPointsRuleSavesOnNewSurfaceNotOnARevisit) {
+  ASSERT_EQ(code_, 0) << *output_;
+  Survey first;
+  std::string error;
+  ASSERT_TRUE(ReadSurvey((*root_ / "survey").string(), &first, nullptr, &error)) << error;
+  ASSERT_FALSE(first.trajectory.empty());
+  const int64_t lap_end_ns = first.trajectory.back().t_ns;
+  const fs::path config = *root_ / "new_points.yaml";
+  std::ofstream(config) << "survey:\n  capture_mode: new_points\n";
+  const fs::path dir = *root_ / "new_points";
+  bool tracked_through = false;
+  for (int attempt = 0; attempt < 3 && !tracked_through; ++attempt) {
+    std::string output;
+    ASSERT_EQ(
+        RunCommand(Fathom() + " replay " + std::string(FATHOM_FIXTURE_DIR) + " --out " +
+                       dir.string() + " --config " + config.string() + " --loop-to 300 --quiet",
+                   &output),
+        0)
+        << output;
+    tracked_through = ReadJson(dir / "stats.json")["times_lost"] == 0;
+  }
+  ASSERT_TRUE(tracked_through) << "the SLAM lost track at the jump back in three runs";
+  Survey survey;
+  ASSERT_TRUE(ReadSurvey(dir.string(), &survey, nullptr, &error)) << error;
+  int first_lap = 0, second_lap = 0;
+  for (const ImageRow& row : survey.images) (row.t_ns <= lap_end_ns ? first_lap : second_lap)++;
+  std::printf("new_points rule: %d pairs in the first lap, %d on the revisit\n", first_lap,
+              second_lap);
+  EXPECT_GE(first_lap, 3);
+  EXPECT_LE(second_lap, 1);
+  EXPECT_EQ(ReadJson(dir / kSurveyJson)["summary"]["capture_mode"], "new_points");
 }
 
 TEST_F(ReplaySurveyTest, TheSurveyFolderReplaysAsADataset) {
