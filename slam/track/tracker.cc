@@ -177,6 +177,7 @@ bool Tracker::Initialize() {
     }
     reference_kf_ = last_kf_ = k->id;
     reference_pose_ = k->cam_from_world;
+    reference_frame_index_ = k->frame_index;
     reference_tracked_ = k->NumPoints();
     velocity_ = Rigid3d();
     have_velocity_ = true;
@@ -598,6 +599,7 @@ bool Tracker::TrackLocalMap(float radius_scale) {
     }
     if (Keyframe* ref = map_->keyframe(reference_kf_)) {
       reference_pose_ = ref->cam_from_world;
+      reference_frame_index_ = ref->frame_index;
       const int min_obs = map_->NumKeyframes() > 2 ? 2 : 1;
       reference_tracked_ = 0;
       for (PointId id : ref->point_ids) {
@@ -631,7 +633,10 @@ bool Tracker::NeedKeyframe() const {
   }
   const bool need_close = tracked_close < options_.keyframe_min_tracked_close &&
                           untracked_close > options_.keyframe_min_untracked_close;
-  const bool few_tracked = inliers_ < options_.keyframe_tracked_ratio * reference_tracked_;
+  const bool revisit = frame_.index - reference_frame_index_ > options_.revisit_age_frames;
+  const float ratio =
+      revisit ? options_.keyframe_tracked_ratio_revisit : options_.keyframe_tracked_ratio;
+  const bool few_tracked = inliers_ < ratio * reference_tracked_;
   return (few_tracked || need_close) && inliers_ > 15;
 }
 
@@ -674,6 +679,7 @@ void Tracker::CreateKeyframe() {
   }
   reference_kf_ = last_kf_ = kf->id;
   reference_pose_ = kf->cam_from_world;
+  reference_frame_index_ = kf->frame_index;
   reference_tracked_ = kf->NumPoints();
   ++stats_.keyframes_created;
   if (mapper_ != nullptr) mapper_->Enqueue(kf->id);

@@ -37,6 +37,10 @@ struct TrackerOptions {
   // 150-pair rendered sequences and a map too thin to hold the rotation/translation mode of a
   // scene seen at one depth; 0.9 halves the ATE there (tests/slam/README.md, "Scale error").
   float keyframe_tracked_ratio = 0.9f;
+  // On a revisit (the reference keyframe is older than `revisit_age_frames`: the area is mapped
+  // already) ORB-SLAM's 0.75 holds, so a looped path does not keep adding keyframes.
+  float keyframe_tracked_ratio_revisit = 0.75f;
+  int64_t revisit_age_frames = 100;
   int keyframe_min_tracked_close = 100;
   int keyframe_min_untracked_close = 70;
   // A keyframe also needs the rig to have moved from the reference: a rig standing still adds
@@ -145,6 +149,7 @@ class Tracker {
   KeyframeId last_kf_ = kNoId;
   Rigid3d reference_pose_;     // pose of the reference keyframe when last read
   int reference_tracked_ = 0;  // tracked points of the reference keyframe when it was made
+  int64_t reference_frame_index_ = 0;  // frame the reference keyframe was made from
   int64_t frame_count_ = 0;
   int64_t last_relocalization_frame_ = -1000;
   int inliers_ = 0;
