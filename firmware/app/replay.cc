@@ -6,6 +6,7 @@
 #include "firmware/app/replay.h"
 
 #include "drivers/camera/replay/dataset_reader.h"
+#include "drivers/camera/stereo_source.h"
 #include "firmware/app/config.h"
 #include "firmware/app/duration_histogram.h"
 #include "firmware/daemon/tracking_pipeline.h"
@@ -308,7 +309,7 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
   }
   SlotRing ring(kPrefetchPairs);
   // Pre-size every slot's images, so the loaders decode in place from the first pair on.
-  const int raw_type = reader.pixel_format() == PixelFormat::kMono8 ? CV_8UC1 : CV_8UC3;
+  const int raw_type = BytesPerPixel(reader.pixel_format()) == 1 ? CV_8UC1 : CV_8UC3;
   for (size_t k = 0; k < ring.size(); ++k) {
     for (cv::Mat& m : ring[k].raw) m.create(reader.height(), reader.width(), raw_type);
   }
@@ -339,8 +340,11 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
       const int64_t b_cpu = ThreadCpuNs();
       if (slot->ok[camera]) {
         const cv::Mat* gray = &slot->raw[camera];
-        if (slot->raw[camera].channels() == 3) {
-          cv::cvtColor(slot->raw[camera], slot->gray[camera], cv::COLOR_BGR2GRAY);
+        if (reader.pixel_format() != PixelFormat::kMono8) {  // colour, or a Bayer mosaic
+          const cv::Mat& raw = slot->raw[camera];
+          ToGrey(Image::Wrap(raw.data, raw.cols, raw.rows, static_cast<int>(raw.step[0]),
+                             reader.pixel_format(), nullptr),
+                 &slot->gray[camera]);
           gray = &slot->gray[camera];
         }
         rectifier.Rectify(camera, *gray, &slot->rectified[camera], RectifiedResolution::kTracking);
@@ -398,6 +402,7 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
     frame.right = &slot.rectified[1];
     frame.raw_left = &slot.raw[0];
     frame.raw_right = &slot.raw[1];
+    frame.raw_format = reader.pixel_format();
     for (ReplaySink* sink : sinks) sink->OnFrame(frame);
     // Per pair, the work of both images (they are decoded and rectified on two threads at once).
     decode_ms.Add(slot.decode_ms[0] + slot.decode_ms[1]);

@@ -1,6 +1,7 @@
 // RunReplay: the whole pipeline offline on a recorded dataset (decode, rectify, ORB, SLAM).
 #pragma once
 
+#include "slam/base/image.h"
 #include "slam/base/rigid3.h"
 #include "slam/camera/rectification.h"
 #include "slam/camera/rig.h"
@@ -54,9 +55,11 @@ struct ReplayFrame {
   Rigid3d world_from_cam0;  // cam0's own (unrectified) frame; valid when report->Trusted()
   const cv::Mat* left = nullptr;
   const cv::Mat* right = nullptr;
-  // The decoded dataset images at full resolution (BGR when colour, else grey), unrectified.
+  // The decoded dataset images at full resolution, unrectified, in `raw_format`: Bgr8 when
+  // colour, Mono8 when grey, a Bayer format for a rendered colour camera's raw mosaics.
   const cv::Mat* raw_left = nullptr;
   const cv::Mat* raw_right = nullptr;
+  PixelFormat raw_format = PixelFormat::kMono8;
 };
 
 // A consumer of the replay's results, called on the pipeline's thread in frame order: the

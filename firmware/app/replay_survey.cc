@@ -24,10 +24,10 @@ const std::set<std::string>& ReplayOutputNames() {
   return names;
 }
 
-Image WrapMat(const cv::Mat& mat) {
+// The writer encodes Mono8/Bgr8 as they are and demosaics a Bayer mosaic to colour.
+Image WrapMat(const cv::Mat& mat, PixelFormat format) {
   return Image::Wrap(const_cast<uint8_t*>(mat.data), mat.cols, mat.rows,
-                     static_cast<int>(mat.step[0]),
-                     mat.channels() == 3 ? PixelFormat::kBgr8 : PixelFormat::kMono8, nullptr);
+                     static_cast<int>(mat.step[0]), format, nullptr);
 }
 
 }  // namespace
@@ -188,7 +188,8 @@ void SurveySink::OnFrame(const ReplayFrame& frame) {
     }
     // Offline nothing is gained by dropping: wait for the writer instead.
     if (writer_->WaitForPairSlot()) {
-      saved = writer_->SavePair(WrapMat(*frame.raw_left), WrapMat(*frame.raw_right), row,
+      saved = writer_->SavePair(WrapMat(*frame.raw_left, frame.raw_format),
+                                WrapMat(*frame.raw_right, frame.raw_format), row,
                                 observations_);
     }
     if (saved) {

@@ -213,6 +213,49 @@ TEST_F(ReplaySurveyTest, GsdIsInTheSavedImagesPixelsWhateverTheTrackingWidth) {
   EXPECT_NEAR(survey.images[0].median_gsd_m * fx / survey.images[0].median_distance_m, 1.0, 1e-3);
 }
 
+// A colour camera's dataset (`fathom render --format BayerRG8`: grey mosaics, render.yaml says
+// BayerRG8) gives a survey of colour photographs, demosaiced from the mosaics, as fathomd saves
+// a Bayer camera's pairs; tracking runs on the demosaiced grey.
+TEST_F(ReplaySurveyTest, ABayerDatasetGivesColourPhotographs) {
+  const fs::path rendered = *root_ / "bayer_dataset";
+  const fs::path out = *root_ / "bayer_survey";
+  std::string output;
+  ASSERT_EQ(RunCommand(Fathom() + " render tunnel --out " + rendered.string() +
+                           " --frames 30 --width 752 --height 480 --format BayerRG8 --quiet",
+                       &output),
+            0)
+      << output;
+  const cv::Mat mosaic = cv::imread((rendered / "mav0/cam0/data").string() + "/" +
+                                        fs::directory_iterator(rendered / "mav0/cam0/data")
+                                            ->path()
+                                            .filename()
+                                            .string(),
+                                    cv::IMREAD_UNCHANGED);
+  ASSERT_EQ(mosaic.channels(), 1);  // what a Bayer camera delivers
+  ASSERT_EQ(RunCommand(Fathom() + " replay " + rendered.string() + " --out " + out.string() +
+                           " --quiet",
+                       &output),
+            0)
+      << output;
+  Survey survey;
+  std::string error;
+  ASSERT_TRUE(ReadSurvey(out.string(), &survey, nullptr, &error)) << error;
+  EXPECT_GE(static_cast<int>(survey.trajectory.size()), 25) << "tracking on the demosaiced grey";
+  ASSERT_FALSE(survey.images.empty());
+  for (const ImageRow& row : survey.images) {
+    for (const std::string* name : {&row.left_image, &row.right_image}) {
+      const cv::Mat photo = cv::imread((out / *name).string(), cv::IMREAD_UNCHANGED);
+      ASSERT_EQ(photo.type(), CV_8UC3) << *name;
+      EXPECT_EQ(photo.cols, 752);
+      // The tunnel's walls are tinted photographs: the channels differ (a grey image saved as
+      // three planes, or a mosaic read as grey, would give equal channels).
+      cv::Mat planes[3];
+      cv::split(photo, planes);
+      EXPECT_GT(cv::norm(planes[0], planes[2], cv::NORM_L1) / photo.total(), 2.0) << *name;
+    }
+  }
+}
+
 // The new-points rule (survey.capture_mode new_points) saves on new surface, not on a revisit:
 // the dataset replayed twice over (--loop-to: the second lap is the same images again, after a
 // 3 m jump back to the start) saves its pairs in the first lap and none or one in the second,

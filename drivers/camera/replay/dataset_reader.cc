@@ -40,6 +40,35 @@ std::string_view Trim(std::string_view text) {
   return text;
 }
 
+// The Bayer pattern of a folder rendered by `fathom render --format BayerRG8`: its images are
+// the raw mosaics as grey PNGs (as a colour camera delivers them), and only render.yaml, beside
+// mav0/ or one level up, says so. kMono8 when there is no such file or it names Mono8.
+bool ReadRenderedPixelFormat(const fs::path& root, PixelFormat* format, std::string* error) {
+  *format = PixelFormat::kMono8;
+  std::error_code ec;
+  fs::path file = root / "render.yaml";
+  if (!fs::is_regular_file(file, ec)) file = root.parent_path() / "render.yaml";
+  if (!fs::is_regular_file(file, ec)) return true;
+  std::ifstream in(file);
+  std::string line;
+  while (std::getline(in, line)) {
+    const std::string_view text = Trim(line);
+    constexpr std::string_view kKey = "pixel_format:";
+    if (text.substr(0, kKey.size()) != kKey) continue;
+    const std::string_view name = Trim(text.substr(kKey.size()));
+    PixelFormat parsed;
+    if (!ParsePixelFormat(name, &parsed) ||
+        (parsed != PixelFormat::kMono8 && !IsBayer(parsed))) {
+      return SetError(error, file.string() + ": pixel_format: expected Mono8 or a Bayer 8-bit " +
+                                 "format (BayerRG8, BayerGR8, BayerGB8, BayerBG8), got '" +
+                                 std::string(name) + "'.");
+    }
+    *format = parsed;
+    return true;
+  }
+  return true;
+}
+
 struct CsvRow {
   int64_t time_ns;
   std::string file;
@@ -188,6 +217,10 @@ bool DatasetReader::Open(const std::string& path, std::string* error) {
   width_ = first.cols;
   height_ = first.rows;
   pixel_format_ = first.channels() == 1 ? PixelFormat::kMono8 : PixelFormat::kBgr8;
+  if (first.channels() == 1 && format_ == DatasetFormat::kEuroc &&
+      !ReadRenderedPixelFormat(root, &pixel_format_, error)) {
+    return false;
+  }
   if (format_ == DatasetFormat::kKitti && has_calibration_) {
     for (CameraModel& c : calibration_.cameras) {
       c.width = width_;
@@ -358,7 +391,7 @@ bool DatasetReader::ReadFile(const std::string& file, cv::Mat* image, ImageScrat
   if (!read_ok) return SetError(error, file + ": cannot read the image.");
   const uint8_t* bytes = scratch->bytes.data();
 
-  const int type = pixel_format_ == PixelFormat::kMono8 ? CV_8UC1 : CV_8UC3;
+  const int type = BytesPerPixel(pixel_format_) == 1 ? CV_8UC1 : CV_8UC3;
   const bool fits = image->rows == height_ && image->cols == width_ && image->type() == type;
   auto wrong_size = [&](int cols, int rows, int channels) {
     return SetError(error, file + ": the image is " + std::to_string(cols) + "x" +

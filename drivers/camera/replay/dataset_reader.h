@@ -64,7 +64,9 @@ class DatasetReader {
   bool has_calibration() const { return has_calibration_; }
   const RigCalibration& calibration() const { return calibration_; }
 
-  // Size and layout of the images, from the first pair (Mono8 for grey PNGs, Bgr8 for colour).
+  // Size and layout of the images, from the first pair: Mono8 for grey PNGs, Bgr8 for colour,
+  // a Bayer format for the grey mosaics of a folder `fathom render --format BayerRG8` wrote
+  // (its render.yaml says so); those stay mosaics here, as a colour camera delivers them.
   int width() const { return width_; }
   int height() const { return height_; }
   PixelFormat pixel_format() const { return pixel_format_; }

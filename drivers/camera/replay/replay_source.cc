@@ -106,7 +106,7 @@ CaptureStatus ReplayStereoSource::NextPair(std::chrono::milliseconds timeout, St
       if (slot[0] < 0) slot[0] = pools_[0].FindFree();
       if (slot[1] < 0) slot[1] = pools_[1].FindFree();
     }
-    const int type = dataset_.pixel_format() == PixelFormat::kMono8 ? CV_8UC1 : CV_8UC3;
+    const int type = BytesPerPixel(dataset_.pixel_format()) == 1 ? CV_8UC1 : CV_8UC3;
     cv::Mat left(dataset_.height(), dataset_.width(), type, pools_[0].data(slot[0]));
     cv::Mat right(dataset_.height(), dataset_.width(), type, pools_[1].data(slot[1]));
     std::string error;
