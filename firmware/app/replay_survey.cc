@@ -199,19 +199,8 @@ void SurveySink::OnFrame(const ReplayFrame& frame) {
     }
   }
 
-  TrajectoryRow row;
-  row.t_ns = frame.t_ns;
-  row.world_from_cam0 = frame.world_from_cam0;
-  row.state = report.state;
-  row.confidence = report.confidence;
-  row.median_distance_m = g.median_distance_m;
-  row.median_gsd_m = g.median_gsd_m;
-  row.speed_mps = g.speed_mps;
-  row.v_max_mps = g.v_max_mps;
-  row.exposure_us = exposure_us_;
-  row.gain_db = gain_db_;
-  row.saved = saved;
-  writer_->AddFrame(row);
+  writer_->AddFrame(MakeTrajectoryRow(frame.t_ns, frame.world_from_cam0, report, g, exposure_us_,
+                                     gain_db_, saved));
 }
 
 bool SurveySink::End(std::string* error) {

@@ -821,19 +821,8 @@ void DaemonImpl::TrackingLoop() {
       }
     }
     if (writer && report.Trusted()) {
-      TrajectoryRow row;
-      row.t_ns = frame.trigger_time_ns;
-      row.world_from_cam0 = world_from_cam0;
-      row.state = report.state;
-      row.confidence = report.confidence;
-      row.median_distance_m = g.median_distance_m;
-      row.median_gsd_m = g.median_gsd_m;
-      row.speed_mps = g.speed_mps;
-      row.v_max_mps = g.v_max_mps;
-      row.exposure_us = frame.exposure_us;
-      row.gain_db = frame.gain_db;
-      row.saved = saved;
-      writer->AddFrame(row);
+      writer->AddFrame(MakeTrajectoryRow(frame.trigger_time_ns, world_from_cam0, report, g,
+                                         frame.exposure_us, frame.gain_db, saved));
     }
     if (writer && Seconds(Clock::now() - last_sparse) > 10.0) {
       last_sparse = Clock::now();

@@ -1,5 +1,7 @@
 #include "firmware/daemon/tracking_pipeline.h"
 
+#include "firmware/guidance/guidance.h"
+
 #include <bit>
 #include <chrono>
 #include <unordered_map>
@@ -143,6 +145,24 @@ void TrackingPipeline::AppendObservations(const std::vector<TrackedPoint>& point
                       static_cast<float>(uv.y())});
     }
   }
+}
+
+TrajectoryRow MakeTrajectoryRow(int64_t t_ns, const Rigid3d& world_from_cam0,
+                                const FrameReport& report, const GuidanceOutput& g,
+                                double exposure_us, double gain_db, bool saved) {
+  TrajectoryRow row;
+  row.t_ns = t_ns;
+  row.world_from_cam0 = world_from_cam0;
+  row.state = report.state;
+  row.confidence = report.confidence;
+  row.median_distance_m = g.median_distance_m;
+  row.median_gsd_m = g.median_gsd_m;
+  row.speed_mps = g.speed_mps;
+  row.v_max_mps = g.v_max_mps;
+  row.exposure_us = exposure_us;
+  row.gain_db = gain_db;
+  row.saved = saved;
+  return row;
 }
 
 }  // namespace fathom

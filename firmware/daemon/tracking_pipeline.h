@@ -16,6 +16,8 @@
 
 namespace fathom {
 
+struct GuidanceOutput;  // firmware/guidance/guidance.h
+
 struct TrackingPipelineOptions {
   int tracking_width = 0;  // 0 = track at full resolution
   int features = 1000;
@@ -101,5 +103,12 @@ class TrackingPipeline {
   FrameReport report_;
   TrackingTimings timings_;
 };
+
+// The trajectory.csv row of a trusted frame: its pose, the tracker's state and confidence, the
+// guidance figures and the exposure the pair was taken with; fathomd and `fathom replay` write
+// the same rows.
+TrajectoryRow MakeTrajectoryRow(int64_t t_ns, const Rigid3d& world_from_cam0,
+                                const FrameReport& report, const GuidanceOutput& g,
+                                double exposure_us, double gain_db, bool saved);
 
 }  // namespace fathom
