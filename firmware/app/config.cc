@@ -186,6 +186,7 @@ std::vector<Key> Schema(FathomConfig* c) {
       IntKey("tracking.features", &c->tracking.features, 100, 20000),
       IntKey("tracking.pyramid_levels", &c->tracking.pyramid_levels, 1, 16),
       DoubleKey("tracking.scale_factor", &c->tracking.scale_factor, 1.05, 2.0),
+      BoolKey("tracking.threaded_mapping", &c->tracking.threaded_mapping),
 
       DoubleKey("survey.gsd_min_mm", &c->survey.gsd_min_mm, 0.01, 1000.0),
       DoubleKey("survey.gsd_max_mm", &c->survey.gsd_max_mm, 0.01, 1000.0),

@@ -62,6 +62,9 @@ struct TrackingConfig {
   int features = 1000;
   int pyramid_levels = 8;
   double scale_factor = 1.2;
+  // Local mapping on its own thread (the device). false runs it after each keyframe on the
+  // tracking thread: slower, but a replay then gives the same trajectory every run.
+  bool threaded_mapping = true;
 };
 
 struct SurveyConfig {

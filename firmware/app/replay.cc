@@ -269,6 +269,7 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
   pipeline_options.features = config.tracking.features;
   pipeline_options.pyramid_levels = config.tracking.pyramid_levels;
   pipeline_options.scale_factor = config.tracking.scale_factor;
+  pipeline_options.threaded_mapping = config.tracking.threaded_mapping;
   std::unique_ptr<TrackingPipeline> pipeline =
       TrackingPipeline::Create(rig, pipeline_options, nullptr, error);
   if (!pipeline) return false;

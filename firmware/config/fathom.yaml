@@ -51,6 +51,8 @@ tracking:
   features: 1000                # ORB features per image, [100, 20000]
   pyramid_levels: 8             # [1, 16]
   scale_factor: 1.2             # between pyramid levels, [1.05, 2]
+  threaded_mapping: true        # local mapping on its own thread; false: on the tracking
+                                # thread (slower, a replay then repeats exactly)
 
 survey:
   gsd_min_mm: 1.0               # wanted ground sample distance range, [0.01, 1000] mm/pixel;

@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
@@ -71,6 +72,32 @@ TEST(ReplayAccuracyTest, RenderedTunnelIsTrackedEveryFrameWithinTheAteBound) {
   EXPECT_GT(ate.path_length_m, 1.0);
   EXPECT_LT(ate.rmse_percent_of_path, FATHOM_ATE_BOUND_PERCENT) << AteResultJson(ate);
   EXPECT_LT(ate.scale_error_percent, 0.3) << AteResultJson(ate);
+}
+
+// tracking.threaded_mapping: false maps on the tracking thread, so a replay repeats exactly:
+// two runs write the same trajectory, line for line (threaded, the mapper's timing against the
+// tracker changes which keyframes it has bundle-adjusted when a frame is tracked).
+TEST(ReplayAccuracyTest, UnthreadedMappingRepeatsExactly) {
+  const fs::path dataset = FATHOM_FIXTURE_DIR;
+  ASSERT_TRUE(fs::exists(dataset / "groundtruth.tum")) << dataset << " is missing";
+  const fs::path root = fs::path(FATHOM_BINARY_DIR) / "tests/slam/replay_unthreaded";
+  fs::remove_all(root);
+  fs::create_directories(root);
+  std::ofstream(root / "fathom.yaml") << "tracking:\n  threaded_mapping: false\n";
+  std::string trajectories[2];
+  for (int run = 0; run < 2; ++run) {
+    const fs::path out = root / ("run" + std::to_string(run));
+    std::string output;
+    ASSERT_EQ(RunCommand(std::string(FATHOM_BIN) + " replay " + dataset.string() + " --out " +
+                             out.string() + " --config " + (root / "fathom.yaml").string() +
+                             " --no-survey --max-frames 60 --quiet",
+                         &output),
+              0)
+        << output;
+    trajectories[run] = ReadFile(out / "trajectory.tum");
+    EXPECT_GE(std::count(trajectories[run].begin(), trajectories[run].end(), '\n'), 55);
+  }
+  EXPECT_EQ(trajectories[0], trajectories[1]);
 }
 
 // --loop-to repeats the dataset (here its first 30 pairs) with each lap's timestamps shifted by

@@ -260,13 +260,11 @@ TEST_F(ReplaySurveyTest, ABayerDatasetGivesColourPhotographs) {
 // the dataset replayed twice over (--loop-to: the second lap is the same images again, after a
 // 3 m jump back to the start) saves its pairs in the first lap and none or one in the second,
 // though the SLAM triangulates fresh duplicates of the old points there (before the rule
-// looked at where the new points are, the second lap saved 9 pairs to the first's 26). In about
-// one run in four the SLAM loses track at the jump and maps the second lap afresh (times_lost
-// 1, twice the keyframes): every point is then new to the map, which is no revisit for the
-// rule, so such a run is replaced by another (up to five). Under a loaded CI machine the loss
-// is more likely (the local mapper skips bundle adjustment when it falls behind); if every run
-// loses track the rule is not exercised here and the test says so and skips (the rule's logic
-// keeps its unit test in firmware/guidance/capture_policy_test).
+// looked at where the new points are, the second lap saved 9 pairs to the first's 26). The
+// replay maps on the tracking thread (tracking.threaded_mapping: false) so it repeats
+// exactly: threaded, the SLAM lost track at the jump in about one run in four (more under load)
+// and mapped the second lap afresh, where every point is new to the map and no revisit for the
+// rule.
 TEST_F(ReplaySurveyTest, NewPointsRuleSavesOnNewSurfaceNotOnARevisit) {
   ASSERT_EQ(code_, 0) << *output_;
   Survey first;
@@ -275,23 +273,17 @@ TEST_F(ReplaySurveyTest, NewPointsRuleSavesOnNewSurfaceNotOnARevisit) {
   ASSERT_FALSE(first.trajectory.empty());
   const int64_t lap_end_ns = first.trajectory.back().t_ns;
   const fs::path config = *root_ / "new_points.yaml";
-  std::ofstream(config) << "survey:\n  capture_mode: new_points\n";
+  std::ofstream(config) << "survey:\n  capture_mode: new_points\n"
+                         << "tracking:\n  threaded_mapping: false\n";
   const fs::path dir = *root_ / "new_points";
-  bool tracked_through = false;
-  for (int attempt = 0; attempt < 5 && !tracked_through; ++attempt) {
-    std::string output;
-    ASSERT_EQ(
-        RunCommand(Fathom() + " replay " + std::string(FATHOM_FIXTURE_DIR) + " --out " +
-                       dir.string() + " --config " + config.string() + " --loop-to 300 --quiet",
-                   &output),
-        0)
-        << output;
-    tracked_through = ReadJson(dir / "stats.json")["times_lost"] == 0;
-  }
-  if (!tracked_through) {
-    GTEST_SKIP() << "the SLAM lost track at the 3 m jump back in five runs: the revisit was "
-                    "mapped afresh, so the new-points rule was not exercised";
-  }
+  std::string output;
+  ASSERT_EQ(
+      RunCommand(Fathom() + " replay " + std::string(FATHOM_FIXTURE_DIR) + " --out " +
+                     dir.string() + " --config " + config.string() + " --loop-to 300 --quiet",
+                 &output),
+      0)
+      << output;
+  ASSERT_EQ(ReadJson(dir / "stats.json")["times_lost"], 0) << "tracked through the jump back";
   Survey survey;
   ASSERT_TRUE(ReadSurvey(dir.string(), &survey, nullptr, &error)) << error;
   int first_lap = 0, second_lap = 0;
