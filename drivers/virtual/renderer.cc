@@ -409,9 +409,10 @@ namespace {
 // current best takes it. Written without branches so that it vectorises; returns the largest
 // best distance left in the tile (a pixel without a bearing counts 0: it never hits).
 FATHOM_VECTOR_CLONES float IntersectTile(const float* __restrict bx, const float* __restrict by,
-                    const float* __restrict bz, const float n[3], float d, const float ua[3],
-                    float a0, const float va[3], float b0, float sum_max, int32_t id,
-                    float* __restrict best_t, int32_t* __restrict best_id) {
+                                         const float* __restrict bz, const float n[3], float d,
+                                         const float ua[3], float a0, const float va[3], float b0,
+                                         float sum_max, int32_t id, float* __restrict best_t,
+                                         int32_t* __restrict best_id) {
   const float nx = n[0], ny = n[1], nz = n[2];
   const float ux = ua[0], uy = ua[1], uz = ua[2];
   const float vx = va[0], vy = va[1], vz = va[2];
@@ -458,10 +459,11 @@ inline float ExpNegative(float x) {
 // One row through the sensor: electrons, noise, full well, gain, 8 bits (a loop the compiler
 // vectorises). The noise is Gaussian to a good approximation: the sum of the four bytes of a
 // hash of the pixel (Irwin–Hall, σ = 147.8), reproducible from the seed, no table, no branch.
-FATHOM_VECTOR_CLONES void SensorRow(const float* __restrict value, const float* __restrict cos4, int w,
-               uint32_t first_pixel, uint32_t seed, float electrons_per_radiance, float vignetting,
-               float read_variance, float noise_scale, float full_well, float dn_per_electron,
-               uint8_t* __restrict out) {
+FATHOM_VECTOR_CLONES void SensorRow(const float* __restrict value, const float* __restrict cos4,
+                                    int w, uint32_t first_pixel, uint32_t seed,
+                                    float electrons_per_radiance, float vignetting,
+                                    float read_variance, float noise_scale, float full_well,
+                                    float dn_per_electron, uint8_t* __restrict out) {
   for (int x = 0; x < w; ++x) {
     const float vig = cos4[x] == cos4[x] ? 1.0f - vignetting * (1.0f - cos4[x]) : 0.0f;
     float e = value[x] * electrons_per_radiance * vig;
@@ -479,12 +481,11 @@ FATHOM_VECTOR_CLONES void SensorRow(const float* __restrict value, const float* 
 
 }  // namespace
 
-FATHOM_VECTOR_CLONES void CameraRenderer::SurfaceCoordinates(const float* __restrict bx, const float* __restrict by,
-                                        const float* __restrict bz, const FramePiece& fp,
-                                        int32_t id, float texels_per_radian,
-                                        const float* __restrict best_t,
-                                        const int32_t* __restrict best_id, float* __restrict s,
-                                        float* __restrict t, float* __restrict footprint) {
+FATHOM_VECTOR_CLONES void CameraRenderer::SurfaceCoordinates(
+    const float* __restrict bx, const float* __restrict by, const float* __restrict bz,
+    const FramePiece& fp, int32_t id, float texels_per_radian, const float* __restrict best_t,
+    const int32_t* __restrict best_id, float* __restrict s, float* __restrict t,
+    float* __restrict footprint) {
   const float nx = fp.n[0], ny = fp.n[1], nz = fp.n[2];
   const float sx = fp.ts[0], sy = fp.ts[1], sz = fp.ts[2], s0 = fp.s0;
   const float tx = fp.tt[0], ty = fp.tt[1], tz = fp.tt[2], t0 = fp.t0;
@@ -641,8 +642,8 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
   }
 }
 
-FATHOM_VECTOR_CLONES void CameraRenderer::PixelMotion(const Rigid3d& start_from_cam, const Rigid3d& end_from_cam,
-                                 float* motion) {
+FATHOM_VECTOR_CLONES void CameraRenderer::PixelMotion(const Rigid3d& start_from_cam,
+                                                      const Rigid3d& end_from_cam, float* motion) {
   // A point p = t·b moves by δ = (R_e − R_s)·p + (c_e − c_s) between the poses; its image
   // moves by J·δ/t with J the projection's Jacobian at distance 1 (constant over a tile).
   const Eigen::Matrix3d dr = end_from_cam.RotationMatrix() - start_from_cam.RotationMatrix();

@@ -31,7 +31,7 @@ struct VirtualRigOptions {
   PixelFormat format = PixelFormat::kMono8;  // initial PixelFormat register
   std::string ground_truth_path;             // side file: one line per served frame (see README)
   std::string calibration_path;  // written at start (once frames come without delay): rig YAML
-  bool add_addresses = true;  // add missing 127.0.0.x to `lo` (needs root); removed at stop
+  bool add_addresses = true;     // add missing 127.0.0.x to `lo` (needs root); removed at stop
   bool noise = true;
 };
 

@@ -189,8 +189,7 @@ void SurveySink::OnFrame(const ReplayFrame& frame) {
     // Offline nothing is gained by dropping: wait for the writer instead.
     if (writer_->WaitForPairSlot()) {
       saved = writer_->SavePair(WrapMat(*frame.raw_left, frame.raw_format),
-                                WrapMat(*frame.raw_right, frame.raw_format), row,
-                                observations_);
+                                WrapMat(*frame.raw_right, frame.raw_format), row, observations_);
     }
     if (saved) {
       ++pairs_saved_;
@@ -200,7 +199,7 @@ void SurveySink::OnFrame(const ReplayFrame& frame) {
   }
 
   writer_->AddFrame(MakeTrajectoryRow(frame.t_ns, frame.world_from_cam0, report, g, exposure_us_,
-                                     gain_db_, saved));
+                                      gain_db_, saved));
 }
 
 bool SurveySink::End(std::string* error) {

@@ -147,8 +147,8 @@ class Tracker {
   bool have_velocity_ = false;
   KeyframeId reference_kf_ = kNoId;
   KeyframeId last_kf_ = kNoId;
-  Rigid3d reference_pose_;     // pose of the reference keyframe when last read
-  int reference_tracked_ = 0;  // tracked points of the reference keyframe when it was made
+  Rigid3d reference_pose_;             // pose of the reference keyframe when last read
+  int reference_tracked_ = 0;          // tracked points of the reference keyframe when it was made
   int64_t reference_frame_index_ = 0;  // frame the reference keyframe was made from
   int64_t frame_count_ = 0;
   int64_t last_relocalization_frame_ = -1000;

@@ -270,13 +270,13 @@ int Main(int argc, char** argv) {
     std::vector<std::pair<int64_t, const Keyframe*>> ordered;
     for (const auto& [id, kf] : map.keyframes()) ordered.emplace_back(kf->t_ns, kf.get());
     std::sort(ordered.begin(), ordered.end());
-    const Rigid3d cam0_from_rect0_pose(Eigen::Quaterniond(cam0_from_rect0), Eigen::Vector3d::Zero());
+    const Rigid3d cam0_from_rect0_pose(Eigen::Quaterniond(cam0_from_rect0),
+                                       Eigen::Vector3d::Zero());
     for (size_t k = 1; k < ordered.size(); ++k) {
       Rigid3d a, b;
       if (!gt_at(ordered[k - 1].first, &a) || !gt_at(ordered[k].first, &b)) continue;
       const double true_d = (a.translation() - b.translation()).norm();
-      const double est_d =
-          (ordered[k - 1].second->Centre() - ordered[k].second->Centre()).norm();
+      const double est_d = (ordered[k - 1].second->Centre() - ordered[k].second->Centre()).norm();
       if (true_d > 0.05) kf_scale.Add(est_d / true_d - 1.0);
     }
   }

@@ -225,17 +225,15 @@ TEST_F(ReplaySurveyTest, ABayerDatasetGivesColourPhotographs) {
                        &output),
             0)
       << output;
-  const cv::Mat mosaic = cv::imread((rendered / "mav0/cam0/data").string() + "/" +
-                                        fs::directory_iterator(rendered / "mav0/cam0/data")
-                                            ->path()
-                                            .filename()
-                                            .string(),
-                                    cv::IMREAD_UNCHANGED);
+  const cv::Mat mosaic = cv::imread(
+      (rendered / "mav0/cam0/data").string() + "/" +
+          fs::directory_iterator(rendered / "mav0/cam0/data")->path().filename().string(),
+      cv::IMREAD_UNCHANGED);
   ASSERT_EQ(mosaic.channels(), 1);  // what a Bayer camera delivers
-  ASSERT_EQ(RunCommand(Fathom() + " replay " + rendered.string() + " --out " + out.string() +
-                           " --quiet",
-                       &output),
-            0)
+  ASSERT_EQ(
+      RunCommand(Fathom() + " replay " + rendered.string() + " --out " + out.string() + " --quiet",
+                 &output),
+      0)
       << output;
   Survey survey;
   std::string error;
@@ -274,14 +272,13 @@ TEST_F(ReplaySurveyTest, NewPointsRuleSavesOnNewSurfaceNotOnARevisit) {
   const int64_t lap_end_ns = first.trajectory.back().t_ns;
   const fs::path config = *root_ / "new_points.yaml";
   std::ofstream(config) << "survey:\n  capture_mode: new_points\n"
-                         << "tracking:\n  threaded_mapping: false\n";
+                        << "tracking:\n  threaded_mapping: false\n";
   const fs::path dir = *root_ / "new_points";
   std::string output;
-  ASSERT_EQ(
-      RunCommand(Fathom() + " replay " + std::string(FATHOM_FIXTURE_DIR) + " --out " +
-                     dir.string() + " --config " + config.string() + " --loop-to 300 --quiet",
-                 &output),
-      0)
+  ASSERT_EQ(RunCommand(Fathom() + " replay " + std::string(FATHOM_FIXTURE_DIR) + " --out " +
+                           dir.string() + " --config " + config.string() + " --loop-to 300 --quiet",
+                       &output),
+            0)
       << output;
   ASSERT_EQ(ReadJson(dir / "stats.json")["times_lost"], 0) << "tracked through the jump back";
   Survey survey;

@@ -57,8 +57,7 @@ bool ReadRenderedPixelFormat(const fs::path& root, PixelFormat* format, std::str
     if (text.substr(0, kKey.size()) != kKey) continue;
     const std::string_view name = Trim(text.substr(kKey.size()));
     PixelFormat parsed;
-    if (!ParsePixelFormat(name, &parsed) ||
-        (parsed != PixelFormat::kMono8 && !IsBayer(parsed))) {
+    if (!ParsePixelFormat(name, &parsed) || (parsed != PixelFormat::kMono8 && !IsBayer(parsed))) {
       return SetError(error, file.string() + ": pixel_format: expected Mono8 or a Bayer 8-bit " +
                                  "format (BayerRG8, BayerGR8, BayerGB8, BayerBG8), got '" +
                                  std::string(name) + "'.");
