@@ -1,6 +1,7 @@
 // End to end: `fathom replay` on a rendered sequence with exact ground truth, scored with the
 // ATE tool; and the replay's error for a folder that is not a dataset.
 #include "tests/eval/trajectory_eval.h"
+#include "tests/support/run_command.h"
 
 #include <gtest/gtest.h>
 
@@ -16,16 +17,6 @@ namespace fathom {
 namespace {
 
 namespace fs = std::filesystem;
-
-int RunCommand(const std::string& command, std::string* output) {
-  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
-  if (pipe == nullptr) return -1;
-  char buffer[512];
-  output->clear();
-  while (fgets(buffer, sizeof(buffer), pipe) != nullptr) *output += buffer;
-  const int status = pclose(pipe);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
 
 std::string ReadFile(const fs::path& path) {
   std::ifstream in(path);

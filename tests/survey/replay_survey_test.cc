@@ -3,6 +3,7 @@
 // folder replays again as a dataset, and a folder that is not a replay's is never overwritten.
 #include "firmware/survey/survey_format.h"
 #include "slam/camera/rig_io.h"
+#include "tests/support/run_command.h"
 
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -19,16 +20,6 @@ namespace {
 
 namespace fs = std::filesystem;
 constexpr const char* kColmap = "/usr/bin/colmap";
-
-int RunCommand(const std::string& command, std::string* output) {
-  FILE* pipe = popen((command + " 2>&1").c_str(), "r");
-  if (pipe == nullptr) return -1;
-  char buffer[512];
-  output->clear();
-  while (fgets(buffer, sizeof(buffer), pipe) != nullptr) *output += buffer;
-  const int status = pclose(pipe);
-  return WIFEXITED(status) ? WEXITSTATUS(status) : -1;
-}
 
 std::string Fathom() { return FATHOM_BIN; }
 
