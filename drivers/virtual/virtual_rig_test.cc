@@ -231,11 +231,20 @@ TEST(VirtualRigTest, ExecutableServesAndStopsCleanlyOnSigterm) {
     Client client;
     EXPECT_TRUE(client.Open("127.0.0.2", 1000.0, 0, &error)) << error;
     if (client.stream != nullptr) {
-      client.Trigger();
-      ArvBuffer* buffer = arv_stream_timeout_pop_buffer(client.stream, 5000000);
-      ASSERT_NE(buffer, nullptr);
-      EXPECT_EQ(arv_buffer_get_image_width(buffer), 320);
-      arv_stream_push_buffer(client.stream, buffer);
+      // Packet resend is off, so on a loaded machine a frame can arrive incomplete (CI saw one):
+      // up to five triggers for one whole frame. A missing frame (timeout) still fails.
+      int whole = 0;
+      for (int attempt = 0; attempt < 5 && whole == 0; ++attempt) {
+        client.Trigger();
+        ArvBuffer* buffer = arv_stream_timeout_pop_buffer(client.stream, 5000000);
+        ASSERT_NE(buffer, nullptr) << "no frame for trigger " << attempt;
+        if (arv_buffer_get_status(buffer) == ARV_BUFFER_STATUS_SUCCESS) {
+          ++whole;
+          EXPECT_EQ(arv_buffer_get_image_width(buffer), 320);
+        }
+        arv_stream_push_buffer(client.stream, buffer);
+      }
+      EXPECT_EQ(whole, 1) << "five triggers, no complete frame";
     }
   }
   kill(pid, SIGTERM);
