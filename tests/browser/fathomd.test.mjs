@@ -170,7 +170,7 @@ test('the map point count grows and the page holds the daemon\'s map', async () 
   const later = await until('more points', async () => {
     const n = await page.evaluate(() => window.fathom.pointCount);
     return n > first ? n : 0;
-  }, 600);
+  }, 1500);  // new points come with keyframes: on a heavily loaded machine that took over 60 s once
   assert.ok(later > first);
   await until('in sync', () => page.evaluate(() => document.body.dataset.synced === 'yes'));
   // In sync means the page holds what the daemon's mirror holds (within what changed since).
