@@ -45,34 +45,44 @@ inline int FloorToInt(float x) {
   return i - (static_cast<float>(i) > x);
 }
 
+// floor(x) for |x| < 2²², and x − floor(x) in `fraction`, from the bits of x + 1.5·2²³ (which
+// rounds x to an integer in the mantissa): the same values as FloorToInt, but with no float to
+// int conversion, so it vectorises under a select and any input (NaN, inf) is defined.
+inline int32_t FloorBits(float x, float* fraction) {
+  constexpr float kMagic = 12582912.0f;  // 1.5 · 2²³
+  const float rounded = x + kMagic;
+  int32_t bits;
+  std::memcpy(&bits, &rounded, sizeof bits);
+  const float nearest = rounded - kMagic;
+  const int32_t down = nearest > x ? 1 : 0;
+  const int32_t floor = bits - 0x4b400000 - down;
+  *fraction = x - (nearest - static_cast<float>(down));
+  return floor;
+}
+
 inline float Dot(const float* a, const float* b) { return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]; }
 
-// The four texels (indices into mip `level`, with wrap-around) and the fractions of a bilinear
-// sample at s, t in level-0 texels.
+// The four texels (indices into one mip level, with wrap-around) and the fractions of a
+// bilinear sample; from the sample's position in that level's texels, split into its floor
+// (`is`, `it`) and fraction (`ax`, `ay`) by the vectorised surface pass.
 struct BilinearTaps {
   int a, b, c, d;  // (x0, y0), (x1, y0), (x0, y1), (x1, y1)
   float ax, ay;
 };
-inline BilinearTaps TapsAt(const Texture& texture, int level, float s, float t) {
-  const int log2 = texture.log2_size() - level;
+inline BilinearTaps TapsAt(int log2_size, int level, int is, int it, float ax, float ay) {
+  const int log2 = log2_size - level;
   const int mask = (1 << log2) - 1;
-  const float scale = 1.0f / static_cast<float>(1 << level);
-  const float sl = s * scale - 0.5f, tl = t * scale - 0.5f;
-  const int is = FloorToInt(sl), it = FloorToInt(tl);
   const int x0 = is & mask, y0 = it & mask;
   const int x1 = (x0 + 1) & mask, y1 = (y0 + 1) & mask;
-  return {(y0 << log2) + x0, (y0 << log2) + x1,           (y1 << log2) + x0,
-          (y1 << log2) + x1, sl - static_cast<float>(is), tl - static_cast<float>(it)};
+  return {(y0 << log2) + x0, (y0 << log2) + x1, (y1 << log2) + x0, (y1 << log2) + x1, ax, ay};
 }
 
-// Bilinear sample of one mip level with wrap-around; s, t in level-0 texels. `rgb` gets 4
-// floats (the fourth is alpha × weights, unused). With SSE2 the four channels go through one
-// vector; the arithmetic (each product, then the sums in the order a, b, c, d) is the scalar
-// path's, so the pixels do not depend on which one is compiled.
-inline void SampleBilinear(const Texture& texture, int level, float s, float t, float* rgb) {
-  const BilinearTaps k = TapsAt(texture, level, s, t);
+// Bilinear sample of packed RGBA texels. `rgb` gets 4 floats (the fourth is alpha × weights,
+// unused). With SSE2 the four channels go through one vector; the arithmetic (each product,
+// then the sums in the order a, b, c, d) is the scalar path's, so the pixels do not depend on
+// which one is compiled.
+inline void SampleBilinear(const uint32_t* texels, const BilinearTaps& k, float* rgb) {
   const float ax = k.ax, ay = k.ay;
-  const uint32_t* texels = texture.level(level);
   const uint32_t a = texels[k.a], b = texels[k.b];
   const uint32_t c = texels[k.c], d = texels[k.d];
   const float wa = (1 - ax) * (1 - ay), wb = ax * (1 - ay), wc = (1 - ax) * ay, wd = ax * ay;
@@ -98,6 +108,15 @@ inline void SampleBilinear(const Texture& texture, int level, float s, float t, 
 #endif
 }
 
+// Bilinear sample of one byte a texel, `stride` bytes apart: the luminance levels (stride 1),
+// or one channel of the packed RGBA levels (stride 4, `bytes` offset by the channel).
+inline float SampleBilinearByte(const uint8_t* bytes, int stride, const BilinearTaps& k) {
+  const float a = bytes[k.a * stride], b = bytes[k.b * stride];
+  const float c = bytes[k.c * stride], d = bytes[k.d * stride];
+  const float top = a + k.ax * (b - a), bottom = c + k.ax * (d - c);
+  return top + k.ay * (bottom - top);
+}
+
 // Luminance of a linear RGB triple (the Mono8 sensor's response).
 inline float Luma(const Eigen::Vector3f& rgb) {
   return 0.299f * rgb[0] + 0.587f * rgb[1] + 0.114f * rgb[2];
@@ -108,16 +127,6 @@ inline int FloorLog2(float x) {
   uint32_t bits;
   std::memcpy(&bits, &x, sizeof bits);
   return static_cast<int>((bits >> 23) & 0xffu) - 127;
-}
-
-// Bilinear sample of the luminance of one mip level (see SampleBilinear).
-inline float SampleBilinearLuma(const Texture& texture, int level, float s, float t) {
-  const BilinearTaps k = TapsAt(texture, level, s, t);
-  const uint8_t* texels = texture.luma(level);
-  const float a = texels[k.a], b = texels[k.b];
-  const float c = texels[k.c], d = texels[k.d];
-  const float top = a + k.ax * (b - a), bottom = c + k.ax * (d - c);
-  return top + k.ay * (bottom - top);
 }
 
 // The bearing of `pixel` of a pinhole camera by Newton steps on its projection of (x, y, 1),
@@ -481,25 +490,52 @@ FATHOM_VECTOR_CLONES void SensorRow(const float* __restrict value, const float* 
 
 }  // namespace
 
+// Where each pixel of a tile samples its texture: mip level, and the sample's position in
+// that level's texels as floor and fraction.
+struct CameraRenderer::TexelCoordinates {
+  alignas(64) int32_t level[kTilePixels];
+  alignas(64) int32_t s[kTilePixels];
+  alignas(64) int32_t t[kTilePixels];
+  alignas(64) float ax[kTilePixels];
+  alignas(64) float ay[kTilePixels];
+};
+
 FATHOM_VECTOR_CLONES void CameraRenderer::SurfaceCoordinates(
     const float* __restrict bx, const float* __restrict by, const float* __restrict bz,
     const FramePiece& fp, int32_t id, float texels_per_radian, const float* __restrict best_t,
-    const int32_t* __restrict best_id, float* __restrict s, float* __restrict t,
-    float* __restrict footprint) {
+    const int32_t* __restrict best_id, TexelCoordinates* __restrict out) {
   const float nx = fp.n[0], ny = fp.n[1], nz = fp.n[2];
   const float sx = fp.ts[0], sy = fp.ts[1], sz = fp.ts[2], s0 = fp.s0;
   const float tx = fp.tt[0], ty = fp.tt[1], tz = fp.tt[2], t0 = fp.t0;
+  const int32_t top_level = fp.texture->levels() - 1;
   for (int i = 0; i < kTilePixels; ++i) {
     const float distance = best_t[i];
     const float si = distance * (sx * bx[i] + sy * by[i] + sz * bz[i]) + s0;
     const float ti = distance * (tx * bx[i] + ty * by[i] + tz * bz[i]) + t0;
     const float cosine = std::fabs(nx * bx[i] + ny * by[i] + nz * bz[i]);
-    const float fi = distance * texels_per_radian / std::sqrt(cosine);
+    // The pixel's footprint on the surface in texels (geometric mean of the foreshortened and
+    // the unforeshortened axis) picks the mip level: round(log2(footprint)).
+    const float footprint = distance * texels_per_radian / std::sqrt(cosine);
+    // (Selects rather than std::min/max and branches, so that the loop vectorises.)
+    const int32_t log2 = FloorLog2(footprint * 1.41421356f);
+    int32_t level = log2 < top_level ? log2 : top_level;
+    level = footprint > 1.41421356f ? level : 0;
+    // 1 / 2^level, exactly, from the exponent bits.
+    const int32_t scale_bits = (127 - level) << 23;
+    float scale;
+    std::memcpy(&scale, &scale_bits, sizeof scale);
+    const float sl = si * scale - 0.5f, tl = ti * scale - 0.5f;
+    float ax, ay;
+    const int32_t is = FloorBits(sl, &ax), it = FloorBits(tl, &ay);
     const bool mine = best_id[i] == id;
-    const float old_s = s[i], old_t = t[i], old_footprint = footprint[i];
-    s[i] = mine ? si : old_s;
-    t[i] = mine ? ti : old_t;
-    footprint[i] = mine ? fi : old_footprint;
+    // (Loads first: a select between two lvalues would be a branch.)
+    const int32_t old_level = out->level[i], old_s = out->s[i], old_t = out->t[i];
+    const float old_ax = out->ax[i], old_ay = out->ay[i];
+    out->level[i] = mine ? level : old_level;
+    out->s[i] = mine ? is : old_s;
+    out->t[i] = mine ? it : old_t;
+    out->ax[i] = mine ? ax : old_ax;
+    out->ay[i] = mine ? ay : old_ay;
   }
 }
 
@@ -525,9 +561,7 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
   }
   alignas(64) float best_t[kTilePixels];
   alignas(64) int32_t best_id[kTilePixels];
-  alignas(64) float tex_s[kTilePixels];
-  alignas(64) float tex_t[kTilePixels];
-  alignas(64) float footprint[kTilePixels];
+  TexelCoordinates texel;
   alignas(64) float transmission[kTilePixels];
   constexpr int kMaxUsed = 64;
   uint32_t used[kMaxUsed];
@@ -579,8 +613,7 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
         for (int u = 0; u < n_used; ++u) {
           const FramePiece& fp = frame_pieces_[used[u]];
           SurfaceCoordinates(bx, by, bz, fp, static_cast<int32_t>(used[u]),
-                             pixel_angle_rad_ * fp.inv_texel, best_t, best_id, tex_s, tex_t,
-                             footprint);
+                             pixel_angle_rad_ * fp.inv_texel, best_t, best_id, &texel);
         }
         if (haze_beta > 0.0f) {
           for (int i = 0; i < kTilePixels; ++i) {
@@ -599,29 +632,24 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
                 value[k] = best_t[i] > 0.0f ? background[k] : 0.0f;
             } else {
               const FramePiece* best = &frame_pieces_[best_id[i]];
-              // The pixel's footprint on the surface in texels (geometric mean of the
-              // foreshortened and the unforeshortened axis) picks the mip level:
-              // round(log2(footprint)).
-              int level = 0;
-              if (footprint[i] > 1.41421356f) {
-                level =
-                    std::min(FloorLog2(footprint[i] * 1.41421356f), best->texture->levels() - 1);
-              }
+              const BilinearTaps taps = TapsAt(best->texture->log2_size(), texel.level[i],
+                                               texel.s[i], texel.t[i], texel.ax[i], texel.ay[i]);
               if (kChannels == 1) {
-                value[0] = SampleBilinearLuma(*best->texture, level, tex_s[i], tex_t[i]) *
+                value[0] = SampleBilinearByte(best->texture->luma(texel.level[i]), 1, taps) *
                            best->tint_luma * weight;
               } else {
-                float texel[4];
-                SampleBilinear(*best->texture, level, tex_s[i], tex_t[i], texel);
+                float texel_rgb[4];
+                SampleBilinear(best->texture->level(texel.level[i]), taps, texel_rgb);
 #if defined(__SSE2__)
                 // tint[3] and tint_luma are adjacent: lanes 0–2 are the scalar products.
                 float tinted[4];
-                _mm_storeu_ps(tinted,
-                              _mm_mul_ps(_mm_mul_ps(_mm_loadu_ps(texel), _mm_loadu_ps(best->tint)),
-                                         _mm_set1_ps(weight)));
+                _mm_storeu_ps(tinted, _mm_mul_ps(_mm_mul_ps(_mm_loadu_ps(texel_rgb),
+                                                            _mm_loadu_ps(best->tint)),
+                                                 _mm_set1_ps(weight)));
                 for (int k = 0; k < kChannels; ++k) value[k] = tinted[k];
 #else
-                for (int k = 0; k < kChannels; ++k) value[k] = texel[k] * best->tint[k] * weight;
+                for (int k = 0; k < kChannels; ++k)
+                  value[k] = texel_rgb[k] * best->tint[k] * weight;
 #endif
               }
               if (haze_beta > 0.0f) {

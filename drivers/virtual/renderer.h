@@ -95,7 +95,8 @@ class CameraRenderer {
     Frustum frustum;
     float jacobian[2][3];  // d(pixel)/d(point) at the tile centre for a point at distance 1
   };
-  struct FramePiece;  // a piece in camera coordinates, ready for the pixel loop
+  struct FramePiece;        // a piece in camera coordinates, ready for the pixel loop
+  struct TexelCoordinates;  // per pixel of a tile: mip level and position in its texels
 
   template <int kChannels>
   void RenderTiles(float weight, bool accumulate, float* rgb);
@@ -103,12 +104,12 @@ class CameraRenderer {
   void PreparePieces(const Rigid3d& world_from_cam);
   // True when no ray of `frustum` can hit piece `fp` (all its corners are outside one plane).
   static bool Culled(const Frustum& frustum, const FramePiece& fp);
-  // Texture coordinates and footprint (texels a pixel) of the pixels of a tile whose nearest
-  // hit is piece `id`; the other pixels keep their values.
+  // The mip level (from the footprint, texels a pixel) and the texel position of the pixels of
+  // a tile whose nearest hit is piece `id`; the other pixels keep their values.
   static void SurfaceCoordinates(const float* bx, const float* by, const float* bz,
                                  const FramePiece& fp, int32_t id, float texels_per_radian,
-                                 const float* best_t, const int32_t* best_id, float* s, float* t,
-                                 float* footprint);
+                                 const float* best_t, const int32_t* best_id,
+                                 TexelCoordinates* out);
 
   std::shared_ptr<const Scene> scene_;
   CameraModel camera_;
