@@ -59,6 +59,7 @@ class ImagePyramid {
 
  private:
   cv::Mat buffer_;
+  std::vector<uint8_t> row_scratch_;  // one resampled row (the 1.2 resampler)
   std::vector<cv::Mat> levels_;
   std::vector<float> scales_;
 };

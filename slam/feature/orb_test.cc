@@ -54,6 +54,31 @@ TEST(ImagePyramidTest, LevelSizesAndScales) {
   EXPECT_EQ(pyramid.level(3).data, data);
 }
 
+// The default 1.2 scale has its own resampler: each level must stay within a grey level of
+// cv::resize (INTER_LINEAR) of the level above, on a real image and at sizes whose rows and
+// columns are not multiples of the vector width.
+TEST(ImagePyramidTest, SixFifthsResamplerMatchesCvResize) {
+  for (const cv::Size size : {cv::Size(1280, 1024), cv::Size(641, 333)}) {
+    const cv::Mat image = LoadGray(kAloe, size);
+    ASSERT_FALSE(image.empty());
+    ImagePyramid pyramid;
+    pyramid.Build(image, 8, 1.2f);
+    for (int l = 1; l < 8; ++l) {
+      cv::Mat expected;  // the pyramid's level sizes and geometry: fx = 1 / 1.2, not the size ratio
+      const double inv_scale = 1.0 / 1.2f;
+      cv::resize(pyramid.level(l - 1), expected, cv::Size(), inv_scale, inv_scale,
+                 cv::INTER_LINEAR);
+      ASSERT_EQ(expected.size(), pyramid.level(l).size()) << size << " level " << l;
+      cv::Mat diff;
+      cv::absdiff(expected, pyramid.level(l), diff);
+      double max_diff = 0.0;
+      cv::minMaxLoc(diff, nullptr, &max_diff);
+      EXPECT_LE(max_diff, 1.0) << size << " level " << l;
+      EXPECT_LT(cv::mean(diff)[0], 0.4) << size << " level " << l;
+    }
+  }
+}
+
 TEST(OrbExtractorTest, LevelTargetsSumToTheCount) {
   OrbOptions options;
   options.num_features = 1000;
@@ -280,6 +305,37 @@ TEST(OrbExtractorTest, DescriptorsAreRotationInvariant) {
   ASSERT_GT(same_place, 30);
   EXPECT_GT(matched, 0.8 * same_place);
   EXPECT_GT(angle_ok, 0.95 * same_place);
+}
+
+// The orientation is the intensity centroid of the disc of radius 15 (half-width
+// floor(sqrt(225 − v² + 0.5)) per row), computed here pixel by pixel: the vector moments must
+// give the same angle exactly, at every level.
+TEST(OrbExtractorTest, OrientationIsTheDiscCentroid) {
+  const cv::Mat image = LoadGray(kAloe, {752, 480});
+  ASSERT_FALSE(image.empty());
+  OrbExtractor extractor;
+  OrbFeatures f;
+  extractor.Extract(image, &f);
+  ASSERT_GT(f.size(), 500);
+  for (const Keypoint& kp : f.keypoints) {
+    const float s = f.pyramid.scale(kp.level);
+    const int lx = static_cast<int>(std::lround((kp.x + 0.5f) / s - 0.5f));
+    const int ly = static_cast<int>(std::lround((kp.y + 0.5f) / s - 0.5f));
+    const cv::Mat& level = f.pyramid.level(kp.level);
+    int m10 = 0, m01 = 0;
+    for (int v = -15; v <= 15; ++v) {
+      const int half = static_cast<int>(std::floor(std::sqrt(225 - v * v + 0.5)));
+      for (int u = -half; u <= half; ++u) {
+        const int value = level.at<uint8_t>(ly + v, lx + u);
+        m10 += u * value;
+        m01 += v * value;
+      }
+    }
+    float angle = std::atan2(static_cast<float>(m01), static_cast<float>(m10));
+    if (angle < 0.0f) angle += 2.0f * std::numbers::pi_v<float>;
+    ASSERT_EQ(kp.angle_rad, angle)
+        << "keypoint at " << kp.x << ", " << kp.y << " level " << kp.level;
+  }
 }
 
 TEST(StereoFrontEndTest, ParallelAndSerialAgree) {
