@@ -214,16 +214,19 @@ std::vector<StereoRectifier::InteriorRun> StereoRectifier::FindInteriorRuns(cons
 // fraction index fy·32 + fx), with the same arithmetic as cv::remap: the four weights are
 // (32 − fx)(32 − fy), fx(32 − fy), (32 − fx)fy and fx·fy, exact, so the weighted sum
 // rounded by 2^10 gives cv::remap's pixels bit for bit (taps outside the image count as 0,
-// BORDER_CONSTANT). Inside the interior runs, 8 pixels at a time with universal intrinsics:
-// the taps are gathered as byte pairs (left, right neighbour) of the two rows, and both
-// interpolation steps are a multiply-add of 16-bit pairs (v_dotprod). A rectification map
-// is smooth, but its taps are not a fixed stride apart, so the gather stays scalar.
+// BORDER_CONSTANT). Inside the interior runs, 8 pixels at a time with universal intrinsics,
+// from a copy of the raw image with each row interleaved with the next (pairs[y][2x] =
+// raw(x, y), pairs[y][2x + 1] = raw(x, y + 1)): one 32-bit load at 2x then fetches all four
+// taps of a pixel, so the gather — scalar, as a rectification map is smooth but its taps are
+// not a fixed stride apart — costs one load per pixel instead of two, and the offsets
+// 2x + y·pair_stride come from a 16-bit multiply-add of the xy table. Both interpolation steps
+// are multiply-adds of 16-bit pairs (v_dotprod): vertical (top, bottom) first, then
+// horizontal (left, right); the integer sum is the same in either order.
 void StereoRectifier::RemapGrey(const cv::Mat& raw, const cv::Mat& xy, const cv::Mat& fraction,
                                 const std::vector<InteriorRun>& runs, cv::Mat* out) {
   out->create(xy.rows, xy.cols, CV_8UC1);
   const uint8_t* src = raw.data;
   const ptrdiff_t stride = static_cast<ptrdiff_t>(raw.step[0]);
-  const int istride = static_cast<int>(stride);  // images are far smaller than 2 GB
   const int w = raw.cols, h = raw.rows;
   auto checked = [&](const int16_t* m, const uint16_t* f, uint8_t* d, int from, int to) {
     for (int u = from; u < to; ++u) {
@@ -237,6 +240,33 @@ void StereoRectifier::RemapGrey(const cv::Mat& raw, const cv::Mat& xy, const cv:
       d[u] = static_cast<uint8_t>((top * (32 - fy) + bottom * fy + 512) >> 10);
     }
   };
+#if CV_SIMD128
+  // The interleaved row pairs, per calling thread (Rectify may run on several at once).
+  // 2·w must fit the 16-bit multiply-add of the offsets.
+  const bool interleave = 2 * w <= 32767 && h >= 2;
+  thread_local std::vector<uint8_t> pairs_buffer;
+  const int pair_stride = 2 * w;
+  if (interleave) {
+    pairs_buffer.resize(static_cast<size_t>(pair_stride) * (h - 1) + 16);
+    for (int y = 0; y + 1 < h; ++y) {
+      const uint8_t* r0 = src + y * stride;
+      const uint8_t* r1 = r0 + stride;
+      uint8_t* dst = pairs_buffer.data() + static_cast<size_t>(y) * pair_stride;
+      int x = 0;
+      for (; x + 16 <= w; x += 16) {
+        cv::v_uint8x16 lo, hi;
+        cv::v_zip(cv::v_load(r0 + x), cv::v_load(r1 + x), lo, hi);
+        cv::v_store(dst + 2 * x, lo);
+        cv::v_store(dst + 2 * x + 16, hi);
+      }
+      for (; x < w; ++x) {
+        dst[2 * x] = r0[x];
+        dst[2 * x + 1] = r1[x];
+      }
+    }
+  }
+  const uint8_t* pairs = pairs_buffer.data();
+#endif
   size_t next_run = 0;
   for (int v = 0; v < xy.rows; ++v) {
     const int16_t* m = xy.ptr<int16_t>(v);
@@ -248,53 +278,54 @@ void StereoRectifier::RemapGrey(const cv::Mat& raw, const cv::Mat& xy, const cv:
       checked(m, f, d, u, run.begin);
       u = run.begin;
 #if CV_SIMD128
-      const cv::v_uint16x8 mask5 = cv::v_setall_u16(31), k32 = cv::v_setall_u16(32);
-      const cv::v_int32x4 round = cv::v_setall_s32(512);
-      for (; u + 8 <= run.end; u += 8) {
-        // Tap pairs packed four to a 64-bit word in general registers (a vector built
-        // through memory would stall on store forwarding).
-        uint64_t top_words[2], bottom_words[2];
-        auto taps = [&](int j, int k) {  // pixel j's pairs, shifted into lane k of a word
-          const uint8_t* p = src + (m[2 * j + 1] * istride + m[2 * j]);
-          uint16_t t, b;
-          std::memcpy(&t, p, 2);
-          std::memcpy(&b, p + istride, 2);
-          return std::pair<uint64_t, uint64_t>(static_cast<uint64_t>(t) << (16 * k),
-                                               static_cast<uint64_t>(b) << (16 * k));
-        };
-        for (int half = 0; half < 2; ++half) {  // written out: constant shifts
-          const int j = u + 4 * half;
-          const auto [t0, b0] = taps(j, 0);
-          const auto [t1, b1] = taps(j + 1, 1);
-          const auto [t2, b2] = taps(j + 2, 2);
-          const auto [t3, b3] = taps(j + 3, 3);
-          top_words[half] = t0 | t1 | t2 | t3;
-          bottom_words[half] = b0 | b1 | b2 | b3;
-        }
-        const cv::v_uint8x16 top_pairs =
-            cv::v_reinterpret_as_u8(cv::v_uint64x2(top_words[0], top_words[1]));
-        const cv::v_uint8x16 bottom_pairs =
-            cv::v_reinterpret_as_u8(cv::v_uint64x2(bottom_words[0], bottom_words[1]));
-        const cv::v_uint16x8 idx = cv::v_load(f + u);
-        const cv::v_uint16x8 fx = idx & mask5, fy = idx >> 5;
-        cv::v_uint16x8 wx0, wx1, wy0, wy1;  // (32 − f, f) pairs for pixels 0-3 and 4-7
-        cv::v_zip(k32 - fx, fx, wx0, wx1);
-        cv::v_zip(k32 - fy, fy, wy0, wy1);
-        cv::v_uint16x8 t0, t1, b0, b1;  // (left, right) tap pairs as 16-bit lanes
-        cv::v_expand(top_pairs, t0, t1);
-        cv::v_expand(bottom_pairs, b0, b1);
+      if (interleave) {
+        const cv::v_uint16x8 mask5 = cv::v_setall_u16(31), k32 = cv::v_setall_u16(32);
+        const cv::v_int32x4 round = cv::v_setall_s32(512);
+        const cv::v_int16x8 offset_weights = cv::v_reinterpret_as_s16(
+            cv::v_setall_u32(2u | (static_cast<uint32_t>(pair_stride) << 16)));
         using cv::v_reinterpret_as_s16;
-        const cv::v_int16x8 top =
-            cv::v_pack(cv::v_dotprod(v_reinterpret_as_s16(t0), v_reinterpret_as_s16(wx0)),
-                       cv::v_dotprod(v_reinterpret_as_s16(t1), v_reinterpret_as_s16(wx1)));
-        const cv::v_int16x8 bottom =
-            cv::v_pack(cv::v_dotprod(v_reinterpret_as_s16(b0), v_reinterpret_as_s16(wx0)),
-                       cv::v_dotprod(v_reinterpret_as_s16(b1), v_reinterpret_as_s16(wx1)));
-        cv::v_int16x8 z0, z1;
-        cv::v_zip(top, bottom, z0, z1);
-        const cv::v_int32x4 s0 = (cv::v_dotprod(z0, v_reinterpret_as_s16(wy0)) + round) >> 10;
-        const cv::v_int32x4 s1 = (cv::v_dotprod(z1, v_reinterpret_as_s16(wy1)) + round) >> 10;
-        cv::v_pack_u_store(d + u, cv::v_pack(s0, s1));
+        using cv::v_reinterpret_as_u32;
+        for (; u + 8 <= run.end; u += 8) {
+          alignas(16) int32_t offsets[8];
+          cv::v_store_aligned(offsets, cv::v_dotprod(cv::v_load(m + 2 * u), offset_weights));
+          cv::v_store_aligned(offsets + 4,
+                              cv::v_dotprod(cv::v_load(m + 2 * u + 8), offset_weights));
+          // Taps (top-left, bottom-left, top-right, bottom-right) of two pixels per word,
+          // assembled in general registers (through memory they would stall on store
+          // forwarding).
+          uint64_t words[4];
+          for (int k = 0; k < 4; ++k) {
+            uint32_t a, b;
+            std::memcpy(&a, pairs + offsets[2 * k], 4);
+            std::memcpy(&b, pairs + offsets[2 * k + 1], 4);
+            words[k] = a | (static_cast<uint64_t>(b) << 32);
+          }
+          const cv::v_uint8x16 taps_lo =
+              cv::v_reinterpret_as_u8(cv::v_uint64x2(words[0], words[1]));  // pixels 0-3
+          const cv::v_uint8x16 taps_hi =
+              cv::v_reinterpret_as_u8(cv::v_uint64x2(words[2], words[3]));  // pixels 4-7
+          const cv::v_uint16x8 idx = cv::v_load(f + u);
+          const cv::v_uint16x8 fx = idx & mask5, fy = idx >> 5;
+          cv::v_uint16x8 wx0, wx1, wy0, wy1;  // (32 − f, f) pairs for pixels 0-3 and 4-7
+          cv::v_zip(k32 - fx, fx, wx0, wx1);
+          cv::v_zip(k32 - fy, fy, wy0, wy1);
+          // Each pixel's vertical pair twice: for its left and its right column.
+          cv::v_uint32x4 wy00, wy01, wy10, wy11;
+          cv::v_zip(v_reinterpret_as_u32(wy0), v_reinterpret_as_u32(wy0), wy00, wy01);
+          cv::v_zip(v_reinterpret_as_u32(wy1), v_reinterpret_as_u32(wy1), wy10, wy11);
+          auto blend = [&](const cv::v_uint8x16& taps, const cv::v_uint32x4& wy_a,
+                           const cv::v_uint32x4& wy_b, const cv::v_uint16x8& wx) {
+            cv::v_uint16x8 t0, t1;  // (top, bottom) pairs of the left and right columns
+            cv::v_expand(taps, t0, t1);
+            const cv::v_int16x8 columns =
+                cv::v_pack(cv::v_dotprod(v_reinterpret_as_s16(t0), v_reinterpret_as_s16(wy_a)),
+                           cv::v_dotprod(v_reinterpret_as_s16(t1), v_reinterpret_as_s16(wy_b)));
+            return (cv::v_dotprod(columns, v_reinterpret_as_s16(wx)) + round) >> 10;
+          };
+          const cv::v_int32x4 s0 = blend(taps_lo, wy00, wy01, wx0);
+          const cv::v_int32x4 s1 = blend(taps_hi, wy10, wy11, wx1);
+          cv::v_pack_u_store(d + u, cv::v_pack(s0, s1));
+        }
       }
 #endif
       for (; u < run.end; ++u) {

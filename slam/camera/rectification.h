@@ -70,8 +70,8 @@ class StereoRectifier {
   // `rectified`, bilinear; pixels that see nothing are 0. Reuses `rectified`'s buffer when it
   // already has the right size and type. False (and `rectified` untouched) when `raw` is not
   // 8-bit or not the calibrated size. Grey images go through a fixed-point kernel of our own
-  // (RemapGrey, bit-identical to cv::remap with these tables, ~2.5x faster); colour through
-  // cv::remap.
+  // (RemapGrey, bit-identical to cv::remap with these tables, ~3x faster); colour through
+  // cv::remap. The grey kernel keeps a scratch copy of the raw image per calling thread.
   bool Rectify(int i, const cv::Mat& raw, cv::Mat* rectified,
                RectifiedResolution resolution = RectifiedResolution::kTracking) const;
   // A raw pixel of camera `i` in rectified coordinates; false when it cannot be undistorted.
