@@ -1,6 +1,8 @@
 // Tests for local bundle adjustment on a synthetic window with fixed boundary keyframes.
 #include "slam/optimize/local_ba.h"
 
+#include "slam/optimize/local_ba_synthetic.h"
+
 #include <gtest/gtest.h>
 
 #include <random>
@@ -106,6 +108,51 @@ TEST(LocalBaTest, ConvergesWithFixedBoundaryAndFlagsOutliers) {
   EXPECT_GE(caught, gross_count * 9 / 10);
   EXPECT_LT(false_rejects, static_cast<int>(s.observations.size()) / 20);
   EXPECT_EQ(result.outliers, caught + false_rejects);
+}
+
+// The hand-written solver against Ceres (its oracle, auto-diff and analytic Jacobians) on a
+// realistic window: the same final cost, the same outliers, truth recovered.
+TEST(LocalBaTest, MatchesCeresOnACorridorWindow) {
+  SyntheticBaOptions options;
+  options.points = 800;
+  const SyntheticBaProblem s = MakeSyntheticBaProblem(options);
+  std::vector<BaKeyframe> kf_schur = s.keyframes, kf_ceres = s.keyframes, kf_analytic = s.keyframes;
+  std::vector<BaPoint> pt_schur = s.points, pt_ceres = s.points, pt_analytic = s.points;
+  std::vector<uint8_t> out_schur, out_ceres, out_analytic;
+  const LocalBaResult schur =
+      SolveLocalBa(s.camera, &kf_schur, &pt_schur, s.observations, &out_schur);
+  const LocalBaResult ceres =
+      SolveLocalBaCeres(s.camera, &kf_ceres, &pt_ceres, s.observations, &out_ceres);
+  CeresBaOptions analytic_options;
+  analytic_options.analytic_jacobians = true;
+  const LocalBaResult analytic = SolveLocalBaCeres(
+      s.camera, &kf_analytic, &pt_analytic, s.observations, &out_analytic, {}, analytic_options);
+  ASSERT_TRUE(schur.solved && ceres.solved && analytic.solved);
+  EXPECT_NEAR(schur.initial_cost, ceres.initial_cost, 1e-9 * ceres.initial_cost);
+  const double cost_schur = BaCost(s.camera, kf_schur, pt_schur, s.observations, out_schur);
+  const double cost_ceres = BaCost(s.camera, kf_ceres, pt_ceres, s.observations, out_ceres);
+  const double cost_analytic =
+      BaCost(s.camera, kf_analytic, pt_analytic, s.observations, out_analytic);
+  EXPECT_LT(cost_schur, 1.001 * cost_ceres);
+  EXPECT_NEAR(cost_analytic, cost_ceres, 1e-3 * cost_ceres);
+  EXPECT_LT(cost_ceres, 0.1 * ceres.initial_cost);
+  int differ = 0, caught = 0, gross = 0;
+  for (size_t i = 0; i < s.observations.size(); ++i) {
+    differ += out_schur[i] != out_ceres[i];
+    gross += s.gross[i];
+    caught += s.gross[i] && out_schur[i];
+  }
+  EXPECT_LE(differ, 3);
+  EXPECT_GE(caught, gross * 95 / 100);
+  // Both reach the same optimum; truth is as near as the noise allows.
+  for (int k = options.fixed_keyframes; k < static_cast<int>(s.keyframes.size()); ++k) {
+    const Rigid3d apart = kf_schur[k].cam_from_world * kf_ceres[k].cam_from_world.Inverse();
+    EXPECT_LT(apart.translation().norm(), 1e-3) << "keyframe " << k;
+    EXPECT_LT(apart.AngleRad(), 1e-4) << "keyframe " << k;
+    const Rigid3d error = kf_schur[k].cam_from_world * s.truth_poses[k].Inverse();
+    EXPECT_LT(error.translation().norm(), 0.02) << "keyframe " << k;
+    EXPECT_LT(error.AngleRad(), 5e-3) << "keyframe " << k;
+  }
 }
 
 TEST(LocalBaTest, EmptyProblemIsNotSolved) {

@@ -102,6 +102,12 @@ void LocalMapper::WaitIdle() {
   idle_cv_.wait(lock, [this] { return queue_.empty() && !busy_.load(); });
 }
 
+void LocalMapper::WaitQueueAtMost(size_t n) {
+  if (!thread_.joinable()) return;
+  std::unique_lock lock(queue_mutex_);
+  idle_cv_.wait(lock, [this, n] { return queue_.size() + (busy_.load() ? 1 : 0) <= n; });
+}
+
 void LocalMapper::Run() {
   // Named so that per-thread CPU figures (fathom replay's stats.json, top -H) can tell it apart.
   pthread_setname_np(pthread_self(), "fathom-mapper");
@@ -136,14 +142,10 @@ void LocalMapper::ProcessKeyframe(KeyframeId id) {
     std::lock_guard lock(map_->mutex());
     Keyframe* kf = map_->keyframe(id);
     if (kf == nullptr) return;
+    // The appearance of the points this keyframe observes is refreshed once, after fusion.
     for (size_t i = 0; i < kf->point_ids.size(); ++i) {
       MapPoint* p = kf->point_ids[i] == kNoId ? nullptr : map_->point(kf->point_ids[i]);
-      if (p == nullptr) continue;
-      if (p->first_keyframe == id) {
-        recent_points_.push_back(p->id);
-      } else {
-        map_->UpdatePointAppearance(p);
-      }
+      if (p != nullptr && p->first_keyframe == id) recent_points_.push_back(p->id);
     }
     map_->UpdateCovisibility(kf);
     CullRecentPoints(kf);
@@ -156,7 +158,7 @@ void LocalMapper::ProcessKeyframe(KeyframeId id) {
     std::lock_guard lock(queue_mutex_);
     queue_empty = queue_.empty();
   }
-  if (queue_empty && options_.run_ba) LocalBundleAdjustment(id);
+  if (options_.run_ba && (queue_empty || !options_.skip_ba_when_busy)) LocalBundleAdjustment(id);
   {
     std::lock_guard lock(map_->mutex());
     CullKeyframes(id);

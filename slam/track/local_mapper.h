@@ -29,6 +29,9 @@ struct LocalMapperOptions {
   int max_keyframes_culled_per_step = 2;
   double close_depth_m = 10.0;  // stereo points beyond this are not "close" (redundancy)
   bool run_ba = true;
+  // Skip local BA while more keyframes wait (live: the queue must drain); false runs it after
+  // every keyframe, as a replay that never drops frames can afford.
+  bool skip_ba_when_busy = true;
   LocalBaOptions ba;
 };
 
@@ -67,6 +70,9 @@ class LocalMapper {
   // Blocks until the queue is empty and nothing is being processed (for replays that want
   // determinism at the end).
   void WaitIdle();
+  // Blocks until at most `n` keyframes are queued or being processed (a replay's bound on how
+  // far mapping may lag tracking). Returns at once when the thread is not started.
+  void WaitQueueAtMost(size_t n);
 
   LocalMapperStats Stats() const;
 
