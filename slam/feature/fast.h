@@ -32,6 +32,11 @@ struct Roi {
 int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_rows,
            int16_t* candidates, int row_cap, Corner* corners, int capacity);
 
+// The score Detect gives a corner, for any pixel at least 3 pixels inside the image: the
+// largest t for which max(min(arc) − centre, centre − max(arc)) over the 16 arcs of 9 exceeds
+// t − 1, i.e. that value (0 when no arc is brighter or darker than the centre). Scalar.
+int Score(const Image& image, int x, int y);
+
 // The kernels behind Detect, public for tests that compare them.
 namespace baseline {
 int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_rows,

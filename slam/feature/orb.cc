@@ -605,8 +605,21 @@ void OrbExtractor::DetectLevel(const cv::Mat& image, int level, float scale,
             [](const Corner& a, const Corner& b) { return a.y != b.y ? a.y < b.y : a.x < b.x; });
   for (const Corner& c : s.selected) {
     Keypoint kp;
-    kp.x = (c.x + 0.5f) * scale - 0.5f;
-    kp.y = (c.y + 0.5f) * scale - 0.5f;
+    float dx = 0.0f, dy = 0.0f;
+    if (options_.subpixel) {
+      // The peak of a parabola through the scores at −1, 0, +1 (c's is the largest of its 3×3
+      // neighbourhood, except across a cell border; clamped so that the keypoint still rounds
+      // to c, where orientation and descriptor are computed).
+      auto peak = [&c](int minus, int plus) {
+        const int curvature = minus + plus - 2 * static_cast<int>(c.score);
+        if (curvature >= 0) return 0.0f;
+        return std::clamp(0.5f * static_cast<float>(minus - plus) / curvature, -0.49f, 0.49f);
+      };
+      dx = peak(fast::Score(fast_image, c.x - 1, c.y), fast::Score(fast_image, c.x + 1, c.y));
+      dy = peak(fast::Score(fast_image, c.x, c.y - 1), fast::Score(fast_image, c.x, c.y + 1));
+    }
+    kp.x = (c.x + dx + 0.5f) * scale - 0.5f;
+    kp.y = (c.y + dy + 0.5f) * scale - 0.5f;
     kp.response = c.score;
     kp.level = level;
     out->push_back(kp);

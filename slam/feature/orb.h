@@ -23,14 +23,19 @@ struct OrbOptions {
   int high_fast_threshold = 40;
   int min_fast_threshold = 7;  // cells left empty by the first pass are searched again with this
   int cell_size_px = 32;       // grid cell (in level pixels) for the even selection
+  // Sub-pixel keypoints: a parabola through the FAST scores of the corner and of its 4
+  // neighbours, per axis, moves x and y by up to ±0.49 level pixels (the rounded position is
+  // still the detection pixel). Off: keypoints on their level's pixel grid.
+  bool subpixel = true;
   // Smoothing before the BRIEF tests: taps of a binomial kernel (odd; 0 = none; 7 = 1 6 15 20
   // 15 6 1 / 64, by rounding averages; 3 and 5 by fixed-point multiply-adds).
   int blur_kernel = 7;
 };
 
 // One keypoint. Coordinates are level-0 pixels with (0, 0) at the centre of the top-left pixel;
-// the position at its own level is (x + 0.5) / scale(level) − 0.5 (an integer: corners are
-// detected on the level's pixel grid), scale as in ImagePyramid::scale.
+// the position at its own level is (x + 0.5) / scale(level) − 0.5, scale as in
+// ImagePyramid::scale; rounded, that is the level pixel it was detected at (an integer
+// without OrbOptions::subpixel).
 struct Keypoint {
   float x = 0.0f;
   float y = 0.0f;

@@ -100,17 +100,35 @@ TEST(OrbExtractorTest, ReachesTheTargetEvenlyAndDeterministically) {
   EXPECT_GE(a.size(), 1400);
   EXPECT_LE(a.size(), 1500);
   ASSERT_EQ(a.descriptors.size(), a.keypoints.size());
-  // Every level contributes, and keypoints sit on their level's pixel grid.
+  // Every level contributes, and keypoints sit within 0.49 level pixels of a level pixel
+  // (sub-pixel refinement), most of them off it.
   std::vector<int> per_level(8, 0);
+  int off_grid = 0;
   for (const Keypoint& kp : a.keypoints) {
     ++per_level[kp.level];
     const float s = a.pyramid.scale(kp.level);
-    const float lx = (kp.x + 0.5f) / s - 0.5f;
-    EXPECT_NEAR(lx, std::round(lx), 1e-3);
+    const float lx = (kp.x + 0.5f) / s - 0.5f, ly = (kp.y + 0.5f) / s - 0.5f;
+    EXPECT_LE(std::abs(lx - std::round(lx)), 0.491f);
+    EXPECT_LE(std::abs(ly - std::round(ly)), 0.491f);
+    off_grid += std::abs(lx - std::round(lx)) > 1e-3f || std::abs(ly - std::round(ly)) > 1e-3f;
     EXPECT_GE(kp.angle_rad, 0.0f);
     EXPECT_LT(kp.angle_rad, 2.0f * std::numbers::pi_v<float>);
   }
   for (int l = 0; l < 8; ++l) EXPECT_GT(per_level[l], 0) << "level " << l;
+  EXPECT_GT(off_grid, a.size() / 2);
+  // Without the refinement, every keypoint is on its level's grid.
+  OrbOptions on_grid = options;
+  on_grid.subpixel = false;
+  OrbExtractor grid_extractor(on_grid);
+  OrbFeatures g;
+  grid_extractor.Extract(image, &g);
+  ASSERT_EQ(g.size(), a.size());
+  for (int i = 0; i < g.size(); ++i) {
+    const float s = g.pyramid.scale(g.keypoints[i].level);
+    const float lx = (g.keypoints[i].x + 0.5f) / s - 0.5f;
+    EXPECT_NEAR(lx, std::round(lx), 1e-3);
+    EXPECT_NEAR(g.keypoints[i].x, a.keypoints[i].x, 0.5f * s);
+  }
   // Spatially even: most blocks of an 8×8 grid hold features.
   int occupied = 0;
   std::vector<int> blocks(64, 0);

@@ -6,10 +6,21 @@
 
 namespace fathom {
 
+namespace {
+
+// The right keypoints only serve as stereo candidates (their x comes from the SAD fit), so they
+// skip the sub-pixel step.
+OrbOptions RightOptions(OrbOptions options) {
+  options.subpixel = false;
+  return options;
+}
+
+}  // namespace
+
 StereoFrontEnd::StereoFrontEnd(const OrbOptions& orb_options, const StereoGeometry& geometry,
                                const StereoMatcherOptions& matcher_options, bool parallel)
     : left_extractor_(orb_options),
-      right_extractor_(orb_options),
+      right_extractor_(RightOptions(orb_options)),
       matcher_(geometry, matcher_options),
       parallel_(parallel) {
   if (parallel_) worker_ = std::thread([this] { WorkerLoop(); });

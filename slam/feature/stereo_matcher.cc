@@ -354,7 +354,10 @@ void StereoMatcher::Match(StereoFeatures* frame) {
     const SadFit fit = FitSad(image_l.ptr<uint8_t>(yl) + xl, image_r.ptr<uint8_t>(yl) + xr0,
                               stride_l, w, search, sad_values);
     if (!fit.ok) continue;
-    float x_right = (static_cast<float>(xr0) + fit.offset + 0.5f) * scale - 0.5f;
+    // The fit matched the left level pixel xl; a sub-pixel keypoint sits off it along the row
+    // by kl.x − xl (level 0), and so does its match.
+    const float xl0 = (static_cast<float>(xl) + 0.5f) * scale - 0.5f;
+    float x_right = (static_cast<float>(xr0) + fit.offset + 0.5f) * scale - 0.5f + (kl.x - xl0);
     // Keypoints of coarse levels: refine once more on level 0, where a level pixel's error
     // would be scale_factor^level times smaller.
     if (kl.level > 0 && options_.refine_on_level0) {

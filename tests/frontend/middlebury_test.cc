@@ -2,6 +2,7 @@
 // ships: aloe (opencv-doc) and motorcycle (python3-skimage). Also runs cv::ORB's features through
 // the same matcher, so the two detectors/descriptors are compared on equal terms.
 #include "slam/feature/orb.h"
+#include "slam/feature/stereo_front_end.h"
 #include "slam/feature/stereo_matcher.h"
 #include "tests/frontend/npz.h"
 
@@ -99,12 +100,11 @@ StereoMatcher MakeMatcher(const Scene& scene) {
 Quality RunOurs(const Scene& scene, int num_features) {
   OrbOptions options;
   options.num_features = num_features;
-  OrbExtractor extractor(options);
-  StereoFeatures frame;
-  extractor.Extract(scene.left, &frame.left);
-  extractor.Extract(scene.right, &frame.right);
   StereoMatcher matcher = MakeMatcher(scene);
-  matcher.Match(&frame);
+  // What the tracker gets: StereoFrontEnd on one thread (sub-pixel left keypoints).
+  StereoFrontEnd front_end(options, matcher.geometry(), matcher.options(), false);
+  StereoFeatures frame;
+  front_end.Process(scene.left, scene.right, &frame);
   return Score(scene, frame);
 }
 
