@@ -4,7 +4,11 @@
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
 
+#include <algorithm>
+#include <array>
 #include <cmath>
+#include <cstdlib>
+#include <utility>
 #include <vector>
 
 namespace fathom {
@@ -180,6 +184,44 @@ TEST(RadiometryBlurTest, PixelMotionBlurMatchesSubframeBlur) {
   EXPECT_LE(worst, 0.1 * (bright - dark));
   // And the motion really blurs: the sharp frame at rest has a much narrower edge.
   EXPECT_GT(spread_a, 1.5 * EdgeSpread(fast.Render(0, 0.0, settings, 1)));
+}
+
+// A Bayer frame is rendered as the mosaic itself (one channel a pixel): each photosite holds
+// its colour of the RGB frame of the same pose, for all four Bayer orders.
+TEST(RadiometryBayerTest, MosaicPhotositesHoldTheirChannelOfTheColourFrame) {
+  cv::Mat colour(256, 256, CV_8UC3);
+  cv::randu(colour, cv::Scalar::all(0), cv::Scalar::all(255));
+  SensorModel sensor;
+  sensor.noise = false;
+  RigRenderer renderer(WallScene(colour, 0.9f), sensor);
+  ExposureSettings settings;
+  settings.exposure_us = 3000;
+  settings.format = PixelFormat::kRgb8;
+  const Image rgb = renderer.Render(0, 0.0, settings, 1);  // at rest: no blur
+  const cv::Mat rgb_mat = rgb.Mat();
+  // RGGB, GRBG, GBRG, BGGR: the channel (R 0, G 1, B 2) of (even, even), (odd, even) ...
+  const std::pair<PixelFormat, std::array<int, 4>> orders[] = {
+      {PixelFormat::kBayerRG8, {0, 1, 1, 2}},
+      {PixelFormat::kBayerGR8, {1, 0, 2, 1}},
+      {PixelFormat::kBayerGB8, {1, 2, 0, 1}},
+      {PixelFormat::kBayerBG8, {2, 1, 1, 0}}};
+  for (const auto& [format, channels] : orders) {
+    settings.format = format;
+    const Image mosaic_image = renderer.Render(0, 0.0, settings, 1);
+    const cv::Mat mosaic = mosaic_image.Mat();
+    int worst = 0;
+    double spread = 0.0;  // the colour frame's channels differ, so a wrong channel shows
+    for (int y = 0; y < kHeight; ++y) {
+      for (int x = 0; x < kWidth; ++x) {
+        const cv::Vec3b pixel = rgb_mat.at<cv::Vec3b>(y, x);
+        const int ch = channels[((y & 1) << 1) | (x & 1)];
+        worst = std::max(worst, std::abs(mosaic.at<uint8_t>(y, x) - pixel[ch]));
+        spread += std::abs(pixel[0] - pixel[1]) + std::abs(pixel[1] - pixel[2]);
+      }
+    }
+    EXPECT_LE(worst, 1) << "format " << static_cast<int>(format);
+    EXPECT_GT(spread / (kWidth * kHeight), 10.0);
+  }
 }
 
 }  // namespace

@@ -263,7 +263,8 @@ TEST(RenderGeometryTest, RenderedDistancesMatchABruteForceRayCast) {
     std::vector<float> radiance(static_cast<size_t>(width) * height);
     for (double t_s : {3.0, 11.0}) {
       const Rigid3d world_from_cam = rig.WorldFromCam(0, t_s);
-      renderer.RenderRadiance(world_from_cam, 1.0f, false, radiance.data(), true);
+      renderer.RenderRadiance(world_from_cam, 1.0f, false, radiance.data(),
+                              CameraRenderer::Radiance::kLuminance);
       int checked = 0, hits = 0, disagree = 0;
       for (int y = 1; y < height; y += 5) {
         for (int x = 2; x < width; x += 5) {

@@ -4,6 +4,7 @@
 #include <Eigen/LU>
 
 #include <algorithm>
+#include <bit>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -11,6 +12,9 @@
 
 #if defined(__SSE2__)
 #include <emmintrin.h>
+#endif
+#if defined(__x86_64__) && defined(__GNUC__)
+#include <immintrin.h>
 #endif
 
 // The vectorised pixel loops get an AVX2 clone next to the baseline one, picked at load time
@@ -403,12 +407,31 @@ void CameraRenderer::PreparePieces(const Rigid3d& world_from_cam) {
 }
 
 void CameraRenderer::RenderRadiance(const Rigid3d& world_from_cam, float weight, bool accumulate,
-                                    float* rgb, bool luminance_only) {
+                                    float* out, Radiance radiance, const MosaicPattern& mosaic) {
   PreparePieces(world_from_cam);
-  if (luminance_only) {
-    RenderTiles<1>(weight, accumulate, rgb);
-  } else {
-    RenderTiles<3>(weight, accumulate, rgb);
+  switch (radiance) {
+    case Radiance::kLuminance:
+      RenderTiles<Radiance::kLuminance>(weight, accumulate, out, mosaic);
+      break;
+    case Radiance::kMosaic:
+      RenderTiles<Radiance::kMosaic>(weight, accumulate, out, mosaic);
+      break;
+    default:
+      RenderTiles<Radiance::kRgb>(weight, accumulate, out, mosaic);
+      break;
+  }
+}
+
+CameraRenderer::MosaicPattern CameraRenderer::BayerPattern(PixelFormat format) {
+  switch (format) {
+    case PixelFormat::kBayerGR8:
+      return {1, 0, 2, 1};
+    case PixelFormat::kBayerGB8:
+      return {1, 2, 0, 1};
+    case PixelFormat::kBayerBG8:
+      return {2, 1, 1, 0};
+    default:  // RG
+      return {0, 1, 1, 2};
   }
 }
 
@@ -488,6 +511,177 @@ FATHOM_VECTOR_CLONES void SensorRow(const float* __restrict value, const float* 
   }
 }
 
+// One row of the motion blur (RigRenderer::Render): what a pixel of it integrates is the
+// mean of K samples of the sharp frame along its motion, centred on it, at most 1 px apart
+// (bilinear; K = 1, the sharp value, under 1 px). A mosaic's samples interpolate the
+// photosites of the pixel's own colour: the lattice of pixels `pitch` 2 apart with the
+// pixel's parity (else every pixel, pitch 1).
+struct BlurRow {
+  const float* sharp;   // the whole frame, `channels` floats a pixel
+  const float* motion;  // this row's, 2 floats a pixel
+  int w, y, channels, c;
+  int pitch;
+  float inv_pitch;
+  int oy, ny;  // the lattice's row parity and its number of rows
+  int down;    // floats from one lattice row to the next
+  int right;   // floats from one lattice column to the next
+};
+
+// Pixel x of the row: its blurred value, or `sharp` when it moves under 1 px.
+inline float BlurredValue(const BlurRow& r, int x, float sharp) {
+  const float mx = r.motion[2 * x], my = r.motion[2 * x + 1];
+  const float length2 = mx * mx + my * my;
+  // Under 1 px of motion K = 1: the one sample is the pixel itself (the sharp value).
+  if (!(length2 >= 1.0f)) return sharp;
+  const int k_samples = std::min(48, 1 + FloorToInt(std::sqrt(length2)));
+  const float step = 1.0f / static_cast<float>(k_samples);
+  const int ox = r.pitch == 2 ? x & 1 : 0;
+  const int nx = (r.w - ox + r.pitch - 1) / r.pitch;
+  const float lattice_max_x = static_cast<float>(nx - 1);
+  const float lattice_max_y = static_cast<float>(r.ny - 1);
+  // Sample positions in lattice units (for pitch 1 the pixel's, exactly).
+  float sx =
+      (static_cast<float>(x) - 0.5f * (1.0f - step) * mx - static_cast<float>(ox)) * r.inv_pitch;
+  float sy = (static_cast<float>(r.y) - 0.5f * (1.0f - step) * my - static_cast<float>(r.oy)) *
+             r.inv_pitch;
+  const float dx = step * mx * r.inv_pitch, dy = step * my * r.inv_pitch;
+  const float* lattice = &r.sharp[(static_cast<size_t>(r.oy) * r.w + ox) * r.channels + r.c];
+  const size_t down = static_cast<size_t>(r.down);
+  const int right = r.right;
+  float sum = 0.0f;
+  for (int k = 0; k < k_samples; ++k, sx += dx, sy += dy) {
+    const float cx = std::clamp(sx, 0.0f, lattice_max_x);
+    const float cy = std::clamp(sy, 0.0f, lattice_max_y);
+    const int x0 = static_cast<int>(cx), y0 = static_cast<int>(cy);
+    const int x1 = std::min(x0 + 1, nx - 1);
+    const size_t below = y0 + 1 < r.ny ? down : 0;
+    const float ax = cx - static_cast<float>(x0), ay = cy - static_cast<float>(y0);
+    const float* p0 = lattice + static_cast<size_t>(y0) * down + x0 * right;
+    const float* p1 = p0 + (x1 - x0) * right;
+    const float top = p0[0] + ax * (p1[0] - p0[0]);
+    const float bottom = p0[below] + ax * (p1[below] - p0[below]);
+    sum += top + ay * (bottom - top);
+  }
+  return sum * step;
+}
+
+#if defined(__x86_64__) && defined(__GNUC__)
+// Eight pixels [x, x + 8) of BlurredValue at once with AVX2 gathers, for the pixels whose
+// samples all lie inside the image (the clamps there change nothing, and every sample has its
+// right and lower neighbours); the others go to BlurredValue. Lane by lane the same operations
+// in the same order as BlurredValue, so the same bits.
+__attribute__((target("avx2"))) void BlurEight(const BlurRow& r, int x, float* value) {
+  alignas(32) float mxs[8], mys[8];
+  for (int j = 0; j < 8; ++j) {
+    mxs[j] = r.motion[2 * (x + j)];
+    mys[j] = r.motion[2 * (x + j) + 1];
+  }
+  const __m256 mx = _mm256_load_ps(mxs), my = _mm256_load_ps(mys);
+  const __m256 length2 = _mm256_add_ps(_mm256_mul_ps(mx, mx), _mm256_mul_ps(my, my));
+  const __m256 one = _mm256_set1_ps(1.0f);
+  // Lanes that move 1 px or more, and not absurdly far (those take the scalar path).
+  const __m256 moving = _mm256_cmp_ps(length2, one, _CMP_GE_OQ);
+  const int moving_bits = _mm256_movemask_ps(moving);
+  if (moving_bits == 0) return;
+  const __m256 sane = _mm256_cmp_ps(length2, _mm256_set1_ps(1e6f), _CMP_LE_OQ);
+  // k = min(48, 1 + floor(sqrt(length2))): truncation is the floor of a positive value.
+  const __m256 root = _mm256_min_ps(_mm256_sqrt_ps(length2), _mm256_set1_ps(1e3f));
+  __m256i k = _mm256_add_epi32(_mm256_set1_epi32(1), _mm256_cvttps_epi32(root));
+  k = _mm256_min_epi32(k, _mm256_set1_epi32(48));
+  const __m256 kf = _mm256_cvtepi32_ps(k);
+  const __m256 step = _mm256_div_ps(one, kf);
+  const __m256i lane = _mm256_setr_epi32(0, 1, 2, 3, 4, 5, 6, 7);
+  const __m256i xs = _mm256_add_epi32(_mm256_set1_epi32(x), lane);
+  const __m256i ox =
+      r.pitch == 2 ? _mm256_and_si256(xs, _mm256_set1_epi32(1)) : _mm256_setzero_si256();
+  // nx = (w − ox + pitch − 1) / pitch, for pitch 1 or 2.
+  __m256i nx = _mm256_sub_epi32(_mm256_set1_epi32(r.w + r.pitch - 1), ox);
+  if (r.pitch == 2) nx = _mm256_srli_epi32(nx, 1);
+  const __m256 lattice_max_x = _mm256_cvtepi32_ps(_mm256_sub_epi32(nx, _mm256_set1_epi32(1)));
+  const __m256 lattice_max_y = _mm256_set1_ps(static_cast<float>(r.ny - 1));
+  const __m256 inv_pitch = _mm256_set1_ps(r.inv_pitch);
+  const __m256 half_span = _mm256_mul_ps(_mm256_set1_ps(0.5f), _mm256_sub_ps(one, step));
+  __m256 sx = _mm256_mul_ps(
+      _mm256_sub_ps(_mm256_sub_ps(_mm256_cvtepi32_ps(xs), _mm256_mul_ps(half_span, mx)),
+                    _mm256_cvtepi32_ps(ox)),
+      inv_pitch);
+  __m256 sy = _mm256_mul_ps(_mm256_sub_ps(_mm256_sub_ps(_mm256_set1_ps(static_cast<float>(r.y)),
+                                                        _mm256_mul_ps(half_span, my)),
+                                          _mm256_set1_ps(static_cast<float>(r.oy))),
+                            inv_pitch);
+  const __m256 dx = _mm256_mul_ps(_mm256_mul_ps(step, mx), inv_pitch);
+  const __m256 dy = _mm256_mul_ps(_mm256_mul_ps(step, my), inv_pitch);
+  const __m256 k_minus_1 = _mm256_sub_ps(kf, one);
+  const __m256 last_x = _mm256_add_ps(sx, _mm256_mul_ps(k_minus_1, dx));
+  const __m256 last_y = _mm256_add_ps(sy, _mm256_mul_ps(k_minus_1, dy));
+  // The margin covers the rounding of the incremental positions against the last estimated.
+  const __m256 margin = _mm256_set1_ps(0.01f);
+  __m256 inside = _mm256_cmp_ps(_mm256_min_ps(sx, last_x), margin, _CMP_GE_OQ);
+  inside = _mm256_and_ps(inside, _mm256_cmp_ps(_mm256_max_ps(sx, last_x),
+                                               _mm256_sub_ps(lattice_max_x, margin), _CMP_LE_OQ));
+  inside = _mm256_and_ps(inside, _mm256_cmp_ps(_mm256_min_ps(sy, last_y), margin, _CMP_GE_OQ));
+  inside = _mm256_and_ps(inside, _mm256_cmp_ps(_mm256_max_ps(sy, last_y),
+                                               _mm256_sub_ps(lattice_max_y, margin), _CMP_LE_OQ));
+  const __m256 fast = _mm256_and_ps(_mm256_and_ps(inside, sane), moving);
+  const int fast_bits = _mm256_movemask_ps(fast);
+  if (fast_bits != 0) {
+    // The lattice's first float for each lane, then a sample's four taps from it.
+    const __m256i base = _mm256_add_epi32(_mm256_set1_epi32(r.oy * r.w * r.channels + r.c),
+                                          _mm256_mullo_epi32(ox, _mm256_set1_epi32(r.channels)));
+    const __m256i down = _mm256_set1_epi32(r.down), right = _mm256_set1_epi32(r.right);
+    alignas(32) int32_t ks[8];
+    _mm256_store_si256(reinterpret_cast<__m256i*>(ks), k);
+    int k_max = 0;
+    for (int j = 0; j < 8; ++j) {
+      if ((fast_bits >> j) & 1) k_max = std::max(k_max, ks[j]);
+    }
+    const __m256 zero = _mm256_setzero_ps();
+    __m256 sum = zero;
+    for (int s = 0; s < k_max; ++s) {
+      const __m256 active =
+          _mm256_and_ps(fast, _mm256_castsi256_ps(_mm256_cmpgt_epi32(k, _mm256_set1_epi32(s))));
+      const __m256i x0 = _mm256_cvttps_epi32(sx), y0 = _mm256_cvttps_epi32(sy);
+      const __m256 ax = _mm256_sub_ps(sx, _mm256_cvtepi32_ps(x0));
+      const __m256 ay = _mm256_sub_ps(sy, _mm256_cvtepi32_ps(y0));
+      const __m256i i00 = _mm256_add_epi32(
+          base, _mm256_add_epi32(_mm256_mullo_epi32(y0, down), _mm256_mullo_epi32(x0, right)));
+      const __m256i i01 = _mm256_add_epi32(i00, right);
+      const __m256i i10 = _mm256_add_epi32(i00, down);
+      const __m256i i11 = _mm256_add_epi32(i10, right);
+      const __m256 p00 = _mm256_mask_i32gather_ps(zero, r.sharp, i00, active, 4);
+      const __m256 p01 = _mm256_mask_i32gather_ps(zero, r.sharp, i01, active, 4);
+      const __m256 p10 = _mm256_mask_i32gather_ps(zero, r.sharp, i10, active, 4);
+      const __m256 p11 = _mm256_mask_i32gather_ps(zero, r.sharp, i11, active, 4);
+      const __m256 top = _mm256_add_ps(p00, _mm256_mul_ps(ax, _mm256_sub_ps(p01, p00)));
+      const __m256 bottom = _mm256_add_ps(p10, _mm256_mul_ps(ax, _mm256_sub_ps(p11, p10)));
+      const __m256 v = _mm256_add_ps(top, _mm256_mul_ps(ay, _mm256_sub_ps(bottom, top)));
+      sum = _mm256_blendv_ps(sum, _mm256_add_ps(sum, v), active);
+      sx = _mm256_add_ps(sx, dx);
+      sy = _mm256_add_ps(sy, dy);
+    }
+    const __m256 blurred = _mm256_mul_ps(sum, step);
+    _mm256_storeu_ps(value + x, _mm256_blendv_ps(_mm256_loadu_ps(value + x), blurred, fast));
+  }
+  const int slow_bits = moving_bits & ~fast_bits;
+  for (int j = 0; j < 8; ++j) {
+    if ((slow_bits >> j) & 1) value[x + j] = BlurredValue(r, x + j, value[x + j]);
+  }
+}
+#endif
+
+// A row of values (the sharp ones on entry) blurred: eight pixels at a time with AVX2 where
+// the CPU has it, else (and for the rest) one by one.
+void BlurRowValues(const BlurRow& r, float* value) {
+  int x = 0;
+#if defined(__x86_64__) && defined(__GNUC__)
+  static const bool avx2 = __builtin_cpu_supports("avx2");
+  if (avx2) {
+    for (; x + 8 <= r.w; x += 8) BlurEight(r, x, value);
+  }
+#endif
+  for (; x < r.w; ++x) value[x] = BlurredValue(r, x, value[x]);
+}
+
 }  // namespace
 
 // Where each pixel of a tile samples its texture: mip level, and the sample's position in
@@ -539,13 +733,17 @@ FATHOM_VECTOR_CLONES void CameraRenderer::SurfaceCoordinates(
   }
 }
 
-template <int kChannels>
-void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
+template <CameraRenderer::Radiance kRadiance>
+void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb,
+                                 const MosaicPattern& mosaic) {
+  constexpr int kChannels = kRadiance == Radiance::kRgb ? 3 : 1;
+  // The mosaic reads one byte of the packed 0xAABBGGRR texels: R is byte 0 in memory.
+  static_assert(std::endian::native == std::endian::little);
   const int w = camera_.width;
   const SceneLight& light = scene_->light;
   const float haze_beta = light.haze_beta_per_m;
-  float background[3], haze[3];
-  if (kChannels == 1) {
+  float background[3] = {}, haze[3] = {};
+  if (kRadiance == Radiance::kLuminance) {
     background[0] = Luma(light.background) * weight;
     haze[0] = Luma(light.haze_colour) * weight;
   } else {
@@ -626,17 +824,23 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
             const size_t index = static_cast<size_t>(y) * w + x;
             float* out = &rgb[index * kChannels];
             float value[kChannels];
+            // The first channel this pixel holds (the photosite's, for a mosaic).
+            const int ch = kRadiance == Radiance::kMosaic ? mosaic[((y & 1) << 1) | (x & 1)] : 0;
             distances_[index] = best_t[i];
             if (best_id[i] < 0) {
               for (int k = 0; k < kChannels; ++k)
-                value[k] = best_t[i] > 0.0f ? background[k] : 0.0f;
+                value[k] = best_t[i] > 0.0f ? background[ch + k] : 0.0f;
             } else {
               const FramePiece* best = &frame_pieces_[best_id[i]];
               const BilinearTaps taps = TapsAt(best->texture->log2_size(), texel.level[i],
                                                texel.s[i], texel.t[i], texel.ax[i], texel.ay[i]);
-              if (kChannels == 1) {
+              if (kRadiance == Radiance::kLuminance) {
                 value[0] = SampleBilinearByte(best->texture->luma(texel.level[i]), 1, taps) *
                            best->tint_luma * weight;
+              } else if (kRadiance == Radiance::kMosaic) {
+                const uint8_t* bytes =
+                    reinterpret_cast<const uint8_t*>(best->texture->level(texel.level[i]));
+                value[0] = SampleBilinearByte(bytes + ch, 4, taps) * best->tint[ch] * weight;
               } else {
                 float texel_rgb[4];
                 SampleBilinear(best->texture->level(texel.level[i]), taps, texel_rgb);
@@ -654,7 +858,7 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb) {
               }
               if (haze_beta > 0.0f) {
                 for (int k = 0; k < kChannels; ++k) {
-                  value[k] = value[k] * transmission[i] + haze[k] * (1.0f - transmission[i]);
+                  value[k] = value[k] * transmission[i] + haze[ch + k] * (1.0f - transmission[i]);
                 }
               }
             }
@@ -812,7 +1016,16 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
   std::vector<float>& radiance = radiance_[index];
   const double exposure_s = settings.exposure_us * 1e-6;
   const bool mono = settings.format == PixelFormat::kMono8;
-  const int channels = mono ? 1 : 3;
+  const bool rgb_out =
+      settings.format == PixelFormat::kRgb8 || settings.format == PixelFormat::kBgr8;
+  const bool bgr = settings.format == PixelFormat::kBgr8;
+  // A Bayer sensor's pixels need one channel each: the radiance is rendered as the mosaic.
+  const bool mosaic = !mono && !rgb_out;
+  const CameraRenderer::Radiance radiance_kind = mono     ? CameraRenderer::Radiance::kLuminance
+                                                 : mosaic ? CameraRenderer::Radiance::kMosaic
+                                                          : CameraRenderer::Radiance::kRgb;
+  const CameraRenderer::MosaicPattern pattern = CameraRenderer::BayerPattern(settings.format);
+  const int channels = rgb_out ? 3 : 1;
   const int w = camera.width, h = camera.height;
   radiance.resize(static_cast<size_t>(w) * h * channels);  // allocates on the first frame only
   const float* sharp = radiance.data();
@@ -822,11 +1035,11 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
     for (int k = 0; k < k_frames; ++k) {
       const double t = t_s + ((k + 0.5) / k_frames - 0.5) * exposure_s;
       renderer.RenderRadiance(WorldFromCam(index, t), 1.0f / static_cast<float>(k_frames), k > 0,
-                              radiance.data(), mono);
+                              radiance.data(), radiance_kind, pattern);
     }
   } else {
     const Rigid3d world_from_cam = WorldFromCam(index, t_s);
-    renderer.RenderRadiance(world_from_cam, 1.0f, false, radiance.data(), mono);
+    renderer.RenderRadiance(world_from_cam, 1.0f, false, radiance.data(), radiance_kind, pattern);
     // Each pixel integrates its own surface's motion over the exposure: K samples of the sharp
     // frame along the pixel's motion vector, centred on it (K as SubframesForBlur).
     const Rigid3d start_from_cam =
@@ -843,7 +1056,6 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
     blur = largest >= 0.7f;
   }
   const float* motion = motion_[index].data();
-  const float max_x = static_cast<float>(w - 1), max_y = static_cast<float>(h - 1);
 
   // Sensor: radiance → electrons → noise → full well → gain → 8 bits.
   const uint32_t seed =
@@ -859,70 +1071,32 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
   const float vignetting = static_cast<float>(sensor_.vignetting);
   const float noise_scale = sensor_.noise ? 1.0f : 0.0f;
   const float* cos4 = renderer.cos4();
-  const bool rgb_out =
-      settings.format == PixelFormat::kRgb8 || settings.format == PixelFormat::kBgr8;
-  const bool bgr = settings.format == PixelFormat::kBgr8;
   std::vector<float>& values = row_values_[index];
   values.resize(static_cast<size_t>(w));
   std::vector<uint8_t>& dns = row_dn_[index];
   dns.resize(static_cast<size_t>(w));
   for (int y = 0; y < h; ++y) {
     uint8_t* row = out + static_cast<ptrdiff_t>(y) * stride;
-    // The colour each photosite of this row sees, for even and odd x (Bayer), else 0.
-    int channel[2] = {0, 0};
-    if (!mono && !rgb_out) {
-      const int yo = y & 1;
-      for (int xo = 0; xo < 2; ++xo) {
-        switch (settings.format) {
-          case PixelFormat::kBayerGR8:
-            channel[xo] = (xo == yo) ? 1 : (yo == 0 ? 0 : 2);
-            break;
-          case PixelFormat::kBayerGB8:
-            channel[xo] = (xo == yo) ? 1 : (yo == 0 ? 2 : 0);
-            break;
-          case PixelFormat::kBayerBG8:
-            channel[xo] = (xo != yo) ? 1 : (yo == 0 ? 2 : 0);
-            break;
-          default:  // RG
-            channel[xo] = (xo != yo) ? 1 : (yo == 0 ? 0 : 2);
-            break;
-        }
-      }
-    }
     const size_t row_start = static_cast<size_t>(y) * w;
     for (int c = 0; c < (rgb_out ? 3 : 1); ++c) {
-      // 1. The radiance each photosite integrates: sharp, or the mean of K samples of the
-      // sharp frame along the pixel's motion, centred on it, at most 1 px apart (bilinear).
+      // 1. The radiance each photosite integrates (BlurredValue).
       float* value = values.data();
-      for (int x = 0; x < w; ++x) {
-        const int ch = rgb_out ? c : channel[x & 1];
-        const size_t i = row_start + x;
-        value[x] = sharp[i * channels + ch];
-        if (!blur) continue;
-        const float mx = motion[2 * i], my = motion[2 * i + 1];
-        const float length2 = mx * mx + my * my;
-        // Under 1 px of motion K = 1: the one sample is the pixel itself (the sharp value).
-        if (!(length2 >= 1.0f)) continue;
-        const int k_samples = std::min(48, 1 + FloorToInt(std::sqrt(length2)));
-        const float step = 1.0f / static_cast<float>(k_samples);
-        float sx = static_cast<float>(x) - 0.5f * (1.0f - step) * mx;
-        float sy = static_cast<float>(y) - 0.5f * (1.0f - step) * my;
-        const float dx = step * mx, dy = step * my;
-        float sum = 0.0f;
-        for (int k = 0; k < k_samples; ++k, sx += dx, sy += dy) {
-          const float cx = std::clamp(sx, 0.0f, max_x), cy = std::clamp(sy, 0.0f, max_y);
-          const int x0 = static_cast<int>(cx), y0 = static_cast<int>(cy);
-          const int x1 = std::min(x0 + 1, w - 1);
-          const size_t down = y0 + 1 < h ? static_cast<size_t>(w) * channels : 0;
-          const float ax = cx - static_cast<float>(x0), ay = cy - static_cast<float>(y0);
-          const float* p0 = &sharp[(static_cast<size_t>(y0) * w + x0) * channels + ch];
-          const float* p1 = p0 + (x1 - x0) * channels;
-          const float top = p0[0] + ax * (p1[0] - p0[0]);
-          const float bottom = p0[down] + ax * (p1[down] - p0[down]);
-          sum += top + ay * (bottom - top);
-        }
-        value[x] = sum * step;
-      }
+      BlurRow r;
+      r.sharp = sharp;
+      r.motion = motion + 2 * row_start;
+      r.w = w;
+      r.y = y;
+      r.channels = channels;
+      r.c = c;
+      r.pitch = mosaic ? 2 : 1;
+      r.inv_pitch = mosaic ? 0.5f : 1.0f;
+      r.oy = mosaic ? y & 1 : 0;
+      r.ny = (h - r.oy + r.pitch - 1) / r.pitch;
+      r.down = r.pitch * w * channels;
+      r.right = r.pitch * channels;
+      const float* sharp_row = sharp + row_start * channels + c;
+      for (int x = 0; x < w; ++x) value[x] = sharp_row[static_cast<size_t>(x) * channels];
+      if (blur) BlurRowValues(r, value);
       // 2. The sensor.
       SensorRow(value, cos4 + row_start, w, static_cast<uint32_t>(row_start) * 3u + c, seed,
                 electrons_per_radiance, vignetting, read_variance, noise_scale, full_well,

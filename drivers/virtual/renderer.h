@@ -65,12 +65,23 @@ class CameraRenderer {
   // bearing), for vignetting.
   const float* cos4() const { return cos4_.data(); }
 
-  // Linear RGB radiance (3 floats a pixel, row-major, width×height) seen from
-  // `world_from_cam`; `weight` scales it, and `accumulate` adds to `rgb` instead of writing.
-  // With `luminance_only`, one float a pixel: texel luminance × tint luminance (what a Mono8
-  // sensor sees; exact for grey tints), about twice as fast.
-  void RenderRadiance(const Rigid3d& world_from_cam, float weight, bool accumulate, float* rgb,
-                      bool luminance_only = false);
+  // What RenderRadiance writes for each pixel.
+  enum class Radiance {
+    kRgb,        // linear RGB, 3 floats
+    kLuminance,  // 1 float: texel luminance × tint luminance (what a Mono8 sensor sees; exact
+                 // for grey tints), about twice as fast as kRgb
+    kMosaic,     // 1 float: the colour channel of the pixel's photosite only (a Bayer sensor)
+  };
+  // The colour channel (0 R, 1 G, 2 B) of the photosites at (even x, even y), (odd, even),
+  // (even, odd), (odd, odd): a Bayer mosaic.
+  using MosaicPattern = std::array<uint8_t, 4>;
+  static MosaicPattern BayerPattern(PixelFormat format);
+
+  // The radiance seen from `world_from_cam` (row-major, width×height, `radiance` says how many
+  // floats a pixel); `weight` scales it, and `accumulate` adds to `out` instead of writing.
+  // `mosaic` is the photosites' channels for Radiance::kMosaic.
+  void RenderRadiance(const Rigid3d& world_from_cam, float weight, bool accumulate, float* out,
+                      Radiance radiance = Radiance::kRgb, const MosaicPattern& mosaic = {});
   // The distance (metres along the ray) of every pixel's hit in the last RenderRadiance
   // (row-major; +inf where the ray hits nothing, 0 where the pixel has no bearing).
   const float* distances() const { return distances_.data(); }
@@ -98,8 +109,8 @@ class CameraRenderer {
   struct FramePiece;        // a piece in camera coordinates, ready for the pixel loop
   struct TexelCoordinates;  // per pixel of a tile: mip level and position in its texels
 
-  template <int kChannels>
-  void RenderTiles(float weight, bool accumulate, float* rgb);
+  template <Radiance kRadiance>
+  void RenderTiles(float weight, bool accumulate, float* out, const MosaicPattern& mosaic);
   bool BuildFrustum(int x0, int y0, int x1, int y1, Frustum* frustum) const;
   void PreparePieces(const Rigid3d& world_from_cam);
   // True when no ray of `frustum` can hit piece `fp` (all its corners are outside one plane).

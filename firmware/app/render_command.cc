@@ -32,7 +32,7 @@ std::string Stamp(const RenderArgs& a) {
     << " exposure=" << a.options.exposure_us << " gain=" << a.options.gain_db
     << " start=" << a.options.start_time_s << " format=" << a.format << " seed=" << a.options.seed
     << " blur=" << (a.options.subframe_blur ? "subframes" : "pixel")
-    << " renderer=2";  // bump when the renderer's pixels change
+    << " renderer=3";  // bump when the renderer's pixels change
   return s.str();
 }
 
