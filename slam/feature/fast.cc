@@ -14,18 +14,26 @@ namespace baseline {
 
 int Score(const Image& image, int x, int y) {
   const uint8_t* p = image.data + static_cast<ptrdiff_t>(y) * image.stride + x;
-  int q[16];
-  for (int k = 0; k < 16; ++k)
-    q[k] = p[baseline::kCircle[k][1] * image.stride + baseline::kCircle[k][0]];
+  // Extremes of every arc of 9 by doubling: pairs, quads, eights, then the ninth pixel.
+  int lo[16], hi[16];
+  for (int k = 0; k < 16; ++k) {
+    lo[k] = hi[k] = p[baseline::kCircle[k][1] * image.stride + baseline::kCircle[k][0]];
+  }
+  const int ninth[16] = {lo[8], lo[9], lo[10], lo[11], lo[12], lo[13], lo[14], lo[15],
+                         lo[0], lo[1], lo[2],  lo[3],  lo[4],  lo[5],  lo[6],  lo[7]};
+  for (int span = 1; span <= 4; span *= 2) {
+    int next_lo[16], next_hi[16];
+    for (int k = 0; k < 16; ++k) {
+      next_lo[k] = std::min(lo[k], lo[(k + span) & 15]);
+      next_hi[k] = std::max(hi[k], hi[(k + span) & 15]);
+    }
+    std::copy(next_lo, next_lo + 16, lo);
+    std::copy(next_hi, next_hi + 16, hi);
+  }
   const int c = p[0];
   int best = 0;
-  for (int k = 0; k < 16; ++k) {
-    int lo = 255, hi = 0;
-    for (int j = 0; j < 9; ++j) {
-      lo = std::min(lo, q[(k + j) & 15]);
-      hi = std::max(hi, q[(k + j) & 15]);
-    }
-    best = std::max({best, lo - c, c - hi});
+  for (int k = 0; k < 16; ++k) {  // arc k: pixels k..k + 7, then pixel k + 8
+    best = std::max({best, std::min(lo[k], ninth[k]) - c, c - std::max(hi[k], ninth[k])});
   }
   return best;
 }

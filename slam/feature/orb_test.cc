@@ -207,6 +207,12 @@ TEST(FastTest, KernelsMatchAPlainReference) {
     }
   }
   const fast::Image view{image.data, static_cast<int>(image.step[0]), image.cols, image.rows};
+  // fast::Score (the sub-pixel refinement's) is the same score at every pixel.
+  for (int y = roi.y; y < roi.y + roi.height; ++y) {
+    for (int x = roi.x; x < roi.x + roi.width; ++x) {
+      ASSERT_EQ(fast::Score(view, x, y), score.at<int>(y, x)) << x << ", " << y;
+    }
+  }
   std::vector<uint16_t> score_rows(3 * image.cols, 0);
   std::vector<int16_t> candidates(3 * image.cols);
   std::vector<fast::Corner> found(image.total() / 4);

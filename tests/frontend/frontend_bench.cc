@@ -56,6 +56,13 @@ OrbOptions Options(int size_index) {
   return options;
 }
 
+// The right image's extractor as StereoFrontEnd builds it (no sub-pixel refinement).
+OrbOptions RightOptions(int size_index) {
+  OrbOptions options = Options(size_index);
+  options.subpixel = false;
+  return options;
+}
+
 // aloe: baseline-like geometry; only the disparity range matters here.
 StereoGeometry Geometry(int size_index) {
   return StereoGeometry{kSizes[size_index].width * 0.8, 0.25, 0.0};
@@ -146,11 +153,11 @@ void BM_FastAndSelection(benchmark::State& state) {
   ImagePyramid pyramid[2];
   pyramid[0].Build(p.left, 8, 1.2f);
   pyramid[1].Build(p.right, 8, 1.2f);
-  OrbExtractor extractor(Options(s));
+  OrbExtractor extractor(Options(s)), right_extractor(RightOptions(s));
   std::vector<Keypoint> keypoints[2];
   for (auto _ : state) {
     extractor.Detect(pyramid[0], &keypoints[0]);
-    extractor.Detect(pyramid[1], &keypoints[1]);
+    right_extractor.Detect(pyramid[1], &keypoints[1]);
     benchmark::DoNotOptimize(keypoints[1].data());
   }
   state.counters["features"] = static_cast<double>(keypoints[0].size());
@@ -180,9 +187,9 @@ void BM_StereoMatching(benchmark::State& state) {
   const int s = static_cast<int>(state.range(0));
   const Pair& p = Images(s);
   StereoFeatures frame;
-  OrbExtractor extractor(Options(s));
+  OrbExtractor extractor(Options(s)), right_extractor(RightOptions(s));
   extractor.Extract(p.left, &frame.left);
-  extractor.Extract(p.right, &frame.right);
+  right_extractor.Extract(p.right, &frame.right);
   StereoMatcher matcher(Geometry(s));
   for (auto _ : state) {
     matcher.Match(&frame);
