@@ -21,17 +21,11 @@ using KeyframeId = int64_t;
 using PointId = int64_t;
 inline constexpr int64_t kNoId = -1;
 
-// Hamming distance of two ORB descriptors, inline because projection search calls it in its
-// innermost loop (the same value as slam/feature's HammingDistance).
+// Hamming distance of two ORB descriptors: slam/feature's HammingDistance, which counts bits
+// with a vector popcount where the x86-64 baseline has no POPCNT instruction (a plain
+// __builtin_popcountll there is a libgcc call, ~3 % of the mapper's time).
 inline int DescriptorDistance(const OrbDescriptor& a, const OrbDescriptor& b) {
-  int d = 0;
-  for (int k = 0; k < 32; k += 8) {
-    uint64_t x, y;
-    __builtin_memcpy(&x, a.data() + k, 8);
-    __builtin_memcpy(&y, b.data() + k, 8);
-    d += __builtin_popcountll(x ^ y);
-  }
-  return d;
+  return HammingDistance(a, b);
 }
 
 // A keypoint as the estimator keeps it: rectified left pixel, the right column expressed with
