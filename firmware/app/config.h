@@ -65,6 +65,10 @@ struct TrackingConfig {
   // Local mapping on its own thread (the device). false runs it after each keyframe on the
   // tracking thread: slower, but a replay then gives the same trajectory every run.
   bool threaded_mapping = true;
+  // `fathom replay` only (fathomd never waits): with threaded mapping, the tracker waits while
+  // local mapping holds more than this many keyframes, and local BA always runs; −1 lets
+  // mapping fall behind and skip BA as on the device (figures then vary with the load).
+  int replay_mapping_lag_keyframes = 2;
 };
 
 struct SurveyConfig {

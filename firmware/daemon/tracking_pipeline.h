@@ -23,8 +23,9 @@ struct TrackingPipelineOptions {
   int features = 1000;
   int pyramid_levels = 8;
   double scale_factor = 1.2;
-  bool parallel_front_end = true;  // right image's ORB on a second thread
-  bool threaded_mapping = true;    // local mapping on its own thread
+  bool parallel_front_end = true;      // right image's ORB on a second thread
+  bool threaded_mapping = true;        // local mapping on its own thread
+  int max_mapping_lag_keyframes = -1;  // StereoSlamOptions' (replays: ≥ 0)
 };
 
 // Per-stage times of the last frame, milliseconds.

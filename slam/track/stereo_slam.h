@@ -18,6 +18,11 @@ struct StereoSlamOptions {
   // false: local mapping runs on the caller's thread right after each keyframe (deterministic,
   // for tests); true: on the thread this object owns.
   bool threaded_mapping = true;
+  // Threaded only. ≥ 0: after each frame the tracker waits while local mapping holds more than
+  // this many keyframes (queued + in progress), and local BA is never skipped for a busy queue
+  // (a replay, which never drops frames: its accuracy then barely depends on the machine's
+  // load). −1: never wait, and BA gives way to a waiting keyframe (the device, live).
+  int max_mapping_lag_keyframes = -1;
 };
 
 // Feed it rectified stereo features, one pair at a time, from one thread. It does no I/O.

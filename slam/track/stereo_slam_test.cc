@@ -112,11 +112,12 @@ struct RunResult {
   Rigid3d last_world_from_cam;
 };
 
-RunResult RunSequence(int frames, bool still, bool threaded, uint32_t seed) {
+RunResult RunSequence(int frames, bool still, bool threaded, uint32_t seed, int mapping_lag = -1) {
   const StereoIntrinsics camera = Camera();
   const World world = MakeWorld(6000, seed);
   StereoSlamOptions options;
   options.threaded_mapping = threaded;
+  options.max_mapping_lag_keyframes = mapping_lag;
   StereoSlam slam(camera, 0.0, options);
   slam.SetInitialPose(PathPose(0, still).Inverse());  // world frame = ground truth's
   std::mt19937 rng(seed + 1);
@@ -158,6 +159,18 @@ TEST(StereoSlamTest, ThreadedMappingTracksToo) {
   const RunResult r = RunSequence(200, false, true, 2);
   EXPECT_EQ(r.tracked, r.frames);
   EXPECT_LT(r.ate.rmse_percent_of_path, 1.0) << AteResultJson(r.ate);
+}
+
+// A mapping lag of 0: the tracker waits for every keyframe's local mapping (BA included), so
+// the threaded run is the unthreaded one, pose for pose, whatever the scheduler does.
+TEST(StereoSlamTest, ThreadedMappingWithNoLagRepeatsTheUnthreadedRun) {
+  const RunResult unthreaded = RunSequence(120, false, false, 4);
+  const RunResult threaded = RunSequence(120, false, true, 4, 0);
+  EXPECT_EQ(threaded.tracked, unthreaded.tracked);
+  EXPECT_EQ(threaded.keyframes, unthreaded.keyframes);
+  EXPECT_EQ(threaded.ate.rmse_m, unthreaded.ate.rmse_m);
+  EXPECT_EQ(threaded.last_world_from_cam.translation(),
+            unthreaded.last_world_from_cam.translation());
 }
 
 TEST(StereoSlamTest, StandingStillAddsNoKeyframesAndDoesNotDrift) {

@@ -246,6 +246,7 @@ int Main(int argc, char** argv) {
 
   // The map: every observation's estimated depth in its keyframe against the true depth.
   Stats map_ratio, map_ratio_stereo, map_ratio_mono, kf_scale;
+  Stats repeat_u[8], repeat_v[8];  // keypoint error by level (pixels), below
   {
     Map& map = pipeline->slam().map();
     std::lock_guard lock(map.mutex());
@@ -264,6 +265,47 @@ int Main(int argc, char** argv) {
         if (std::abs(r) > 0.2) continue;
         map_ratio.Add(r);
         (m.right_u >= 0.0f ? map_ratio_stereo : map_ratio_mono).Add(r);
+      }
+    }
+    // Keypoint repeatability: the true surface point behind each keyframe observation of a map
+    // point (ray cast from that keyframe's ground-truth pose), and how far each observation lies
+    // from the others' mean projected with the true pose. With exact keypoints every
+    // observation of one point would hit the same surface point; the spread is the left
+    // keypoints' own error, the noise the pose optimisation weighs by level.
+    const Eigen::Matrix3d rect0_from_cam0 = cam0_from_rect0.transpose();
+    struct Hit {
+      Rigid3d world_from_cam0;
+      Eigen::Vector3d x_world;
+      double u, v;
+      int level;
+    };
+    std::vector<Hit> hits;
+    for (const auto& [pid, point] : map.points()) {
+      hits.clear();
+      for (const auto& [kf_id, feature] : point->observations) {
+        const Keyframe* kf = map.keyframe(kf_id);
+        Rigid3d pose;
+        if (kf == nullptr || !gt_at(kf->t_ns, &pose)) continue;
+        const MapFeature& m = kf->features[feature];
+        const double z = true_depth(pose, m.u, m.v);
+        if (z <= 0.0) continue;
+        const Eigen::Vector3d p_rect((m.u - rect.cx[0]) / rect.focal_px * z,
+                                     (m.v - rect.cy) / rect.focal_px * z, z);
+        hits.push_back({pose, pose * (cam0_from_rect0 * p_rect), m.u, m.v, m.level});
+      }
+      if (hits.size() < 3) continue;
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      for (const Hit& h : hits) sum += h.x_world;
+      for (const Hit& h : hits) {
+        const Eigen::Vector3d others = (sum - h.x_world) / static_cast<double>(hits.size() - 1);
+        const Eigen::Vector3d p = rect0_from_cam0 * (h.world_from_cam0.Inverse() * others);
+        if (p.z() <= 0.0) continue;
+        const double du = h.u - (rect.focal_px * p.x() / p.z() + rect.cx[0]);
+        const double dv = h.v - (rect.focal_px * p.y() / p.z() + rect.cy);
+        if (std::abs(du) > 10.0 || std::abs(dv) > 10.0) continue;  // a ray past a depth border
+        const int l = std::clamp(h.level, 0, 7);
+        repeat_u[l].Add(du);
+        repeat_v[l].Add(dv);
       }
     }
     // Keyframe-to-keyframe distances against the true ones (the trajectory's own scale).
@@ -289,6 +331,17 @@ int Main(int argc, char** argv) {
   pct("stereo observations", map_ratio_stereo);
   pct("mono observations", map_ratio_mono);
   pct("keyframe steps", kf_scale);
+  std::printf(
+      "keypoints: observation minus the true surface point of the point's other keyframe\n"
+      "observations, projected with the true pose (px; sigma against level scale 1.2^l):\n");
+  for (int l = 0; l < 8; ++l) {
+    if (repeat_u[l].values.empty()) continue;
+    std::printf(
+        "  level %d  n %6zu  u: median %+.3f sigma %.3f  v: median %+.3f sigma %.3f  "
+        "sigma / 1.2^l %.3f\n",
+        l, repeat_u[l].values.size(), repeat_u[l].Median(), repeat_u[l].Mad(), repeat_v[l].Median(),
+        repeat_v[l].Mad(), 0.5 * (repeat_u[l].Mad() + repeat_v[l].Mad()) / std::pow(1.2, l));
+  }
   return 0;
 }
 
