@@ -367,6 +367,8 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
     MemorySample m;
     m.frame = stats->frames_in;
     m.rss_mb = CurrentRssMb();
+    m.keyframes_created = slam.tracker().stats().keyframes_created;
+    m.keyframes_culled = slam.mapper().Stats().keyframes_culled;
     std::lock_guard lock(slam.map().mutex());
     m.keyframes = static_cast<int64_t>(slam.map().NumKeyframes());
     m.map_points = static_cast<int64_t>(slam.map().NumPoints());
@@ -536,12 +538,13 @@ std::string ReplayStatsJson(const ReplayStats& s, const ReplayOptions& options) 
       << s.cpu.other_threads[i].second << "]";
   }
   o << "]},\n  \"loop_to_frames\": " << options.loop_to_frames << ",\n";
-  // [pairs so far, resident MB, keyframes, map points], every memory_sample_interval pairs.
+  // [pairs so far, resident MB, keyframes, map points, keyframes created so far, keyframes
+  // culled so far], every memory_sample_interval pairs.
   o << "  \"memory\": [";
   for (size_t i = 0; i < s.memory.size(); ++i) {
     const MemorySample& m = s.memory[i];
     o << (i == 0 ? "\n    [" : ",\n    [") << m.frame << ", " << m.rss_mb << ", " << m.keyframes
-      << ", " << m.map_points << "]";
+      << ", " << m.map_points << ", " << m.keyframes_created << ", " << m.keyframes_culled << "]";
   }
   o << (s.memory.empty() ? "]\n}" : "\n  ]\n}");
   return o.str();

@@ -86,6 +86,8 @@ struct MemorySample {
   double rss_mb = 0.0;
   int64_t keyframes = 0;
   int64_t map_points = 0;
+  int64_t keyframes_created = 0;  // so far, by the tracker
+  int64_t keyframes_culled = 0;   // so far, by the mapper as redundant
 };
 
 // CPU time per tracked pair by stage or thread (milliseconds of one core).

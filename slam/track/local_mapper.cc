@@ -203,6 +203,9 @@ void LocalMapper::Triangulate(Keyframe* kf) {
   }
   if (free_kf.empty()) return;
   std::vector<int> free_n;
+  // Normalised coordinates of the free features of a neighbour, computed once per neighbour
+  // for the epipolar test that every pair of free features goes through.
+  std::vector<Eigen::Vector2d> free_n_xy;
   std::vector<uint8_t> taken(kf->features.size(), 0);
   int created = 0;
   for (Keyframe* n : neighbours) {
@@ -210,8 +213,12 @@ void LocalMapper::Triangulate(Keyframe* kf) {
     const double baseline = n_from_kf.translation().norm();
     if (baseline < 0.5 * camera_.baseline_m) continue;  // stereo already sees as much
     free_n.clear();
+    free_n_xy.clear();
     for (size_t j = 0; j < n->features.size(); ++j) {
-      if (n->point_ids[j] == kNoId) free_n.push_back(static_cast<int>(j));
+      if (n->point_ids[j] != kNoId) continue;
+      free_n.push_back(static_cast<int>(j));
+      const MapFeature& b = n->features[j];
+      free_n_xy.emplace_back((b.u - camera_.cx) / camera_.fx, (b.v - camera_.cy) / camera_.fy);
     }
     const Eigen::Matrix3d r = n_from_kf.RotationMatrix();
     const Eigen::Vector3d t = n_from_kf.translation();
@@ -226,12 +233,14 @@ void LocalMapper::Triangulate(Keyframe* kf) {
       const double line_norm = std::hypot(line.x(), line.y());
       if (line_norm < 1e-12) continue;
       int best = -1, best_d = options_.fusion_max_hamming + 1;
-      for (int j : free_n) {
+      const double px_per_line_unit = camera_.fx / line_norm;
+      for (size_t jj = 0; jj < free_n.size(); ++jj) {
+        const int j = free_n[jj];
         const MapFeature& b = n->features[j];
         if (std::abs(b.level - a.level) > 1) continue;
-        const double bx = (b.u - camera_.cx) / camera_.fx, by = (b.v - camera_.cy) / camera_.fy;
+        const Eigen::Vector2d& bxy = free_n_xy[jj];
         const double dist_px =
-            std::abs(line.x() * bx + line.y() * by + line.z()) / line_norm * camera_.fx;
+            std::abs(line.x() * bxy.x() + line.y() * bxy.y() + line.z()) * px_per_line_unit;
         if (dist_px > 2.0 * map_->LevelScale(b.level)) continue;
         const int d = DescriptorDistance(kf->descriptors[i], n->descriptors[j]);
         if (d < best_d) {
@@ -283,7 +292,9 @@ void LocalMapper::Triangulate(Keyframe* kf) {
       recent_points_.push_back(point->id);
       taken[i] = 1;
       ++created;
-      free_n.erase(std::find(free_n.begin(), free_n.end(), best));
+      const auto used = std::find(free_n.begin(), free_n.end(), best);
+      free_n_xy.erase(free_n_xy.begin() + (used - free_n.begin()));
+      free_n.erase(used);
     }
   }
   std::lock_guard lock(stats_mutex_);
@@ -493,38 +504,44 @@ void LocalMapper::LocalBundleAdjustment(KeyframeId id) {
   PushRing(&stats_.ba_ms, static_cast<float>(MsSince(start)));
 }
 
+bool LocalMapper::IsRedundant(const Keyframe& n) const {
+  int total = 0, redundant = 0;
+  for (size_t i = 0; i < n.point_ids.size(); ++i) {
+    const MapPoint* p = n.point_ids[i] == kNoId ? nullptr : map_->point(n.point_ids[i]);
+    if (p == nullptr) continue;
+    const MapFeature& f = n.features[i];
+    if (f.depth > options_.close_depth_m || (f.right_u >= 0.0f && f.depth < 0.0f)) continue;
+    ++total;
+    if (p->observations.size() <= 3) continue;
+    int others = 0;
+    for (const auto& [okf, feature] : p->observations) {
+      if (okf == n.id) continue;
+      const Keyframe* o = map_->keyframe(okf);
+      if (o != nullptr && o->features[feature].level <= f.level + 1) ++others;
+      if (others >= 3) break;
+    }
+    redundant += others >= 3;
+  }
+  return total > 0 && redundant > options_.redundant_fraction * total;
+}
+
 void LocalMapper::CullKeyframes(KeyframeId id) {
   Keyframe* kf = map_->keyframe(id);
   if (kf == nullptr) return;
   std::vector<Keyframe*> neighbours;
   map_->BestCovisible(*kf, 1000, &neighbours);
+  // By id: erasing a keyframe frees it, and changes its neighbours' redundancy.
+  std::vector<KeyframeId> candidates;
+  candidates.reserve(neighbours.size());
+  for (const Keyframe* n : neighbours) candidates.push_back(n->id);
   int culled = 0;
-  for (Keyframe* n : neighbours) {
+  for (KeyframeId candidate : candidates) {
     if (culled >= options_.max_keyframes_culled_per_step) break;
-    if (n->id == map_->first_keyframe() || n->id == id) continue;
-    int total = 0, redundant = 0;
-    for (size_t i = 0; i < n->point_ids.size(); ++i) {
-      const MapPoint* p = n->point_ids[i] == kNoId ? nullptr : map_->point(n->point_ids[i]);
-      if (p == nullptr) continue;
-      const MapFeature& f = n->features[i];
-      if (f.depth > options_.close_depth_m || (f.right_u >= 0.0f && f.depth < 0.0f)) continue;
-      ++total;
-      if (p->observations.size() <= 3) continue;
-      int others = 0;
-      for (const auto& [okf, feature] : p->observations) {
-        if (okf == n->id) continue;
-        const Keyframe* o = map_->keyframe(okf);
-        if (o != nullptr && o->features[feature].level <= f.level + 1) ++others;
-        if (others >= 3) break;
-      }
-      redundant += others >= 3;
-    }
-    if (total > 0 && redundant > options_.redundant_fraction * total) {
-      const KeyframeId erase = n->id;
-      map_->EraseKeyframe(erase);
-      ++culled;
-      break;  // `neighbours` may now hold a dangling pointer
-    }
+    if (candidate == map_->first_keyframe() || candidate == id) continue;
+    const Keyframe* n = map_->keyframe(candidate);
+    if (n == nullptr || !IsRedundant(*n)) continue;
+    map_->EraseKeyframe(candidate);
+    ++culled;
   }
   std::lock_guard lock(stats_mutex_);
   stats_.keyframes_culled += culled;

@@ -84,6 +84,9 @@ class LocalMapper {
   void Fuse(Keyframe* kf);
   void LocalBundleAdjustment(KeyframeId id);
   void CullKeyframes(KeyframeId id);
+  // ORB-SLAM's test: more than redundant_fraction of the keyframe's close points are seen by at
+  // least three other keyframes at the same, finer or next-coarser pyramid level.
+  bool IsRedundant(const Keyframe& kf) const;
   void Publish();
 
   StereoIntrinsics camera_;

@@ -28,8 +28,8 @@ import json, sys
 s = json.load(open(sys.argv[1])); lap = int(sys.argv[2])
 print(f"tunnel lap of {lap} pairs looped to {s['frames_in']} pairs: tracked {s['frames_tracked']}, "
       f"lost {s['times_lost']} times, {s['pairs_per_second']:.1f} pairs/s, peak {s['peak_rss_mb']:.0f} MB")
-print(f"{'pairs':>7} {'lap':>5} {'rss_MB':>8} {'keyframes':>10} {'points':>8}")
-for frame, rss, kf, pts in s["memory"]:
-    print(f"{frame:7d} {frame / lap:5.2f} {rss:8.1f} {kf:10d} {pts:8d}")
+print(f"{'pairs':>7} {'lap':>5} {'rss_MB':>8} {'keyframes':>10} {'points':>8} {'kf_created':>10} {'kf_culled':>9}")
+for frame, rss, kf, pts, created, culled in s["memory"]:
+    print(f"{frame:7d} {frame / lap:5.2f} {rss:8.1f} {kf:10d} {pts:8d} {created:10d} {culled:9d}")
 PY
 echo "machine: $(nproc) cores, load $(cut -d' ' -f1-3 /proc/loadavg)" | tee -a "$root/curve.txt"
