@@ -13,8 +13,7 @@
 // byte min/max/saturating subtraction (native everywhere): the best 9-arc's min comes from
 // running minima over blocks of 9 (BestArc9, 57 operations per polarity), instead of the
 // per-threshold segment test and a separate score. Two pretests reject vectors first: the
-// compass (pixels 0, 4, 8, 12) and, at high thresholds, the 8 even pixels; both per polarity,
-// so a vector that can only hold bright (or only dark) corners computes one arc extreme.
+// compass (pixels 0, 4, 8, 12) and, at high thresholds, the 8 even pixels.
 // The 16-pixel Bresenham circle of radius 3, clockwise from the top.
 constexpr int kCircle[16][2] = {{0, -3}, {1, -3},  {2, -2},  {3, -1}, {3, 0},  {3, 1},
                                 {2, 2},  {1, 3},   {0, 3},   {-1, 3}, {-2, 2}, {-3, 1},
@@ -120,19 +119,13 @@ int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_ro
       const int lane_from = done_until - x;
       done_until = x + kLanes;
       // A 9-arc holds two neighbouring compass pixels (of 0, 4, 8, 12): one of 0, 8 and one of
-      // 4, 12. Rejects most vectors of flat areas with 4 loads. Each polarity is kept apart:
-      // about half the vectors that reach the full test can only hold one, and then only its
-      // arc extreme is computed (the other polarity's score is ≤ t in every lane, so it can
-      // neither make a corner nor raise a corner's score).
-      bool may_bright, may_dark;
+      // 4, 12. Rejects most vectors of flat areas with 4 loads.
       {
         const v_uint8 p0 = cv::vx_load(p + offsets[0]), p4 = cv::vx_load(p + offsets[4]);
         const v_uint8 p8 = cv::vx_load(p + offsets[8]), p12 = cv::vx_load(p + offsets[12]);
         const v_uint8 bright = cv::v_min(cv::v_max(p0, p8), cv::v_max(p4, p12)) - hi;
         const v_uint8 dark = lo - cv::v_max(cv::v_min(p0, p8), cv::v_min(p4, p12));
         if (cv::v_check_all((bright | dark) == zero)) continue;
-        may_bright = !cv::v_check_all(bright == zero);
-        may_dark = !cv::v_check_all(dark == zero);
       }
       // A 9-arc also holds four consecutive even pixels (0, 2, ..., 14; five when it starts on
       // an even one): the 8-point version of the same necessary condition. Costs 4 more loads
@@ -152,21 +145,13 @@ int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_ro
           best_min = cv::v_max(best_min, cv::v_min(mn2[k], mn2[(k + 2) & 7]));
           best_max = cv::v_min(best_max, cv::v_max(mx2[k], mx2[(k + 2) & 7]));
         }
-        may_bright = may_bright && !cv::v_check_all((best_min - hi) == zero);
-        may_dark = may_dark && !cv::v_check_all((lo - best_max) == zero);
-        if (!may_bright && !may_dark) continue;
+        if (cv::v_check_all(((best_min - hi) | (lo - best_max)) == zero)) continue;
       }
       v_uint8 q[16];
       for (int k = 0; k < 16; ++k) q[k] = cv::vx_load(p + offsets[k]);
-      // The brightest arc's darkest pixel and the darkest arc's brightest pixel (saturating).
-      v_uint8 score;
-      if (may_bright && may_dark) {
-        score = cv::v_max(BestArc9(q, VMin{}, VMax{}) - c, c - BestArc9(q, VMax{}, VMin{}));
-      } else if (may_bright) {
-        score = BestArc9(q, VMin{}, VMax{}) - c;
-      } else {
-        score = c - BestArc9(q, VMax{}, VMin{});
-      }
+      const v_uint8 arc_min = BestArc9(q, VMin{}, VMax{});  // brightest arc's darkest pixel
+      const v_uint8 arc_max = BestArc9(q, VMax{}, VMin{});  // darkest arc's brightest pixel
+      const v_uint8 score = cv::v_max(arc_min - c, c - arc_max);  // saturating
       uint32_t bits = static_cast<uint32_t>(cv::v_signmask(score > t));
       bits &= ~0u << lane_from;
       if (x + kLanes > x_end) bits &= (1u << (x_end - x)) - 1;
