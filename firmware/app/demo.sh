@@ -18,9 +18,9 @@ if [[ ! -x "$bin/fathom-virtual-rig" ]]; then
 fi
 mkdir -p /tmp/fathom-virtual
 rm -f /tmp/fathom-virtual/rig.yaml
-# 640x512 keeps the rendered rig live on a 2-core machine (1280x1024 renders at ~2 Hz here).
-"$bin/fathom-virtual-rig" --scene tunnel --time realtime --rate 10 --width 640 --height 512 \
-  --calibration-out /tmp/fathom-virtual/rig.yaml &
+# 1280x1024 colour Bayer, like the reference camera, at 10 Hz (drivers/virtual/README.md).
+"$bin/fathom-virtual-rig" --scene tunnel --time realtime --rate 10 --width 1280 --height 1024 \
+  --format BayerRG8 --calibration-out /tmp/fathom-virtual/rig.yaml &
 pids+=($!)
 for _ in $(seq 50); do [[ -f /tmp/fathom-virtual/rig.yaml ]] && break; sleep 0.2; done
 if [[ ! -x "$bin/fathomd" ]]; then

@@ -14,12 +14,23 @@ cameras:
   right:
     id: FATHOM-VR1              # serial of the virtual right camera (at 127.0.0.2)
   pixel_format: BayerRG8
-  width: 640
-  height: 512
+  width: 1280
+  height: 1024
   rate_hz: 10
   exposure_us: 4000
   gain_db: 0
-  packet_size: 0                # negotiate (loopback)
+  packet_size: 8192             # loopback: jumbo packets, 6x fewer than the negotiated 1400 B
   timeout_ms: 1000
   # written by `fathom-virtual-rig --calibration-out` when it starts (make demo does this)
   calibration: /tmp/fathom-virtual/rig.yaml
+
+tracking:
+  # 1280x1024 pairs are tracked at 640x512 (saved at full size): the rendered rig and fathomd
+  # share this machine's two cores (drivers/virtual/README.md, "make demo").
+  width: 640
+
+survey:
+  # The scene's 4000 us, never changed: under auto exposure the tunnel's exposure climbs (no
+  # speed yet, so no blur cap) and a 1280x1024 frame with many pixels of blur renders too
+  # slowly for 10 Hz here (drivers/virtual/README.md, "make demo").
+  exposure_mode: fixed
