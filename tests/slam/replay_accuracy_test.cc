@@ -62,7 +62,7 @@ TEST(ReplayAccuracyTest, RenderedTunnelIsTrackedEveryFrameWithinTheAteBound) {
   std::printf("tunnel 752x480: %s\n", AteResultJson(ate).c_str());
   EXPECT_GT(ate.path_length_m, 1.0);
   EXPECT_LT(ate.rmse_percent_of_path, FATHOM_ATE_BOUND_PERCENT) << AteResultJson(ate);
-  EXPECT_LT(ate.scale_error_percent, 0.3) << AteResultJson(ate);
+  EXPECT_LT(ate.scale_error_percent, FATHOM_SCALE_BOUND_PERCENT) << AteResultJson(ate);
 }
 
 // tracking.threaded_mapping: false maps on the tracking thread, so a replay repeats exactly:
