@@ -53,6 +53,8 @@ tracking:
   scale_factor: 1.2             # between pyramid levels, [1.05, 2]
   threaded_mapping: true        # local mapping on its own thread; false: on the tracking
                                 # thread (slower, a replay then repeats exactly)
+  replay_mapping_lag_keyframes: 2  # fathom replay, threaded: the tracker waits while mapping
+                                # holds more keyframes, BA always runs; -1: as live, [-1, 8]
 
 survey:
   gsd_min_mm: 1.0               # wanted ground sample distance range, [0.01, 1000] mm/pixel;
