@@ -4,7 +4,6 @@
 #include <Eigen/LU>
 
 #include <algorithm>
-#include <bit>
 #include <cmath>
 #include <cstring>
 #include <limits>
@@ -112,11 +111,11 @@ inline void SampleBilinear(const uint32_t* texels, const BilinearTaps& k, float*
 #endif
 }
 
-// Bilinear sample of one byte a texel, `stride` bytes apart: the luminance levels (stride 1),
-// or one channel of the packed RGBA levels (stride 4, `bytes` offset by the channel).
-inline float SampleBilinearByte(const uint8_t* bytes, int stride, const BilinearTaps& k) {
-  const float a = bytes[k.a * stride], b = bytes[k.b * stride];
-  const float c = bytes[k.c * stride], d = bytes[k.d * stride];
+// Bilinear sample of a level stored one byte a texel: the luminance (Mono8) or one colour
+// channel (a Bayer mosaic).
+inline float SampleBilinearByte(const uint8_t* bytes, const BilinearTaps& k) {
+  const float a = bytes[k.a], b = bytes[k.b];
+  const float c = bytes[k.c], d = bytes[k.d];
   const float top = a + k.ax * (b - a), bottom = c + k.ax * (d - c);
   return top + k.ay * (bottom - top);
 }
@@ -737,8 +736,6 @@ template <CameraRenderer::Radiance kRadiance>
 void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb,
                                  const MosaicPattern& mosaic) {
   constexpr int kChannels = kRadiance == Radiance::kRgb ? 3 : 1;
-  // The mosaic reads one byte of the packed 0xAABBGGRR texels: R is byte 0 in memory.
-  static_assert(std::endian::native == std::endian::little);
   const int w = camera_.width;
   const SceneLight& light = scene_->light;
   const float haze_beta = light.haze_beta_per_m;
@@ -835,12 +832,11 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb,
               const BilinearTaps taps = TapsAt(best->texture->log2_size(), texel.level[i],
                                                texel.s[i], texel.t[i], texel.ax[i], texel.ay[i]);
               if (kRadiance == Radiance::kLuminance) {
-                value[0] = SampleBilinearByte(best->texture->luma(texel.level[i]), 1, taps) *
+                value[0] = SampleBilinearByte(best->texture->luma(texel.level[i]), taps) *
                            best->tint_luma * weight;
               } else if (kRadiance == Radiance::kMosaic) {
-                const uint8_t* bytes =
-                    reinterpret_cast<const uint8_t*>(best->texture->level(texel.level[i]));
-                value[0] = SampleBilinearByte(bytes + ch, 4, taps) * best->tint[ch] * weight;
+                value[0] = SampleBilinearByte(best->texture->channel(texel.level[i], ch), taps) *
+                           best->tint[ch] * weight;
               } else {
                 float texel_rgb[4];
                 SampleBilinear(best->texture->level(texel.level[i]), taps, texel_rgb);

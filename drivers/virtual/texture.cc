@@ -4,6 +4,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include <algorithm>
+#include <array>
 #include <cassert>
 
 namespace fathom {
@@ -74,12 +75,16 @@ Texture Texture::FromMat(const cv::Mat& image, int size) {
   }
   for (const std::vector<uint32_t>& level : texture.levels_) {
     std::vector<uint8_t> luma(level.size());
+    std::array<std::vector<uint8_t>, 3> planes;
+    for (std::vector<uint8_t>& plane : planes) plane.resize(level.size());
     for (size_t i = 0; i < level.size(); ++i) {
       luma[i] = static_cast<uint8_t>((299 * Channel(level[i], 0) + 587 * Channel(level[i], 1) +
                                       114 * Channel(level[i], 2) + 500) /
                                      1000);
+      for (int ch = 0; ch < 3; ++ch) planes[ch][i] = static_cast<uint8_t>(Channel(level[i], ch));
     }
     texture.luma_.push_back(std::move(luma));
+    texture.channels_.push_back(std::move(planes));
   }
   return texture;
 }

@@ -3,6 +3,7 @@
 
 #include <opencv2/core/mat.hpp>
 
+#include <array>
 #include <cstdint>
 #include <string>
 #include <vector>
@@ -32,12 +33,15 @@ class Texture {
   // The same level as luminance (0.299 R + 0.587 G + 0.114 B), one byte a texel, for Mono8
   // rendering (a quarter of the memory traffic of RGBA).
   const uint8_t* luma(int level) const { return luma_[level].data(); }
+  // One colour channel (0 R, 1 G, 2 B) of the same level, one byte a texel, for Bayer mosaics.
+  const uint8_t* channel(int level, int ch) const { return channels_[level][ch].data(); }
   // Whether the source had colour (a greyscale source gives R = G = B).
   bool is_colour() const { return is_colour_; }
 
  private:
   std::vector<std::vector<uint32_t>> levels_;
   std::vector<std::vector<uint8_t>> luma_;
+  std::vector<std::array<std::vector<uint8_t>, 3>> channels_;
   int log2_size_ = 0;
   bool is_colour_ = false;
 };
