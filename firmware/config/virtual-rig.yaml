@@ -30,7 +30,7 @@ tracking:
   width: 640
 
 survey:
-  # The scene's 4000 us, never changed: under auto exposure the tunnel's exposure climbs (no
-  # speed yet, so no blur cap) and a 1280x1024 frame with many pixels of blur renders too
-  # slowly for 10 Hz here (drivers/virtual/README.md, "make demo").
+  # The scene's 4000 us, never changed: auto also runs at 10 Hz on a quiet machine, but on a
+  # loaded one it stalled the rig (drivers/virtual/README.md, "make demo"); fixed degrades to
+  # fewer pairs a second instead.
   exposure_mode: fixed
