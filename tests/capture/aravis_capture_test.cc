@@ -3,6 +3,7 @@
 // cameras found by user id, and frames lent without copying.
 #include "drivers/camera/aravis/aravis_source.h"
 #include "drivers/camera/aravis/fake_gige_rig.h"
+#include "drivers/camera/capture_stats.h"
 #include "drivers/camera/stereo_source.h"
 
 #include <gtest/gtest.h>
@@ -205,20 +206,35 @@ TEST_F(AravisCaptureTest, KilledCameraIsReportedReopenedAndPairsFlowAgain) {
       std::chrono::duration<double>(std::chrono::steady_clock::now() - killed_at).count();
   std::printf("loss reported after %.3f s\n", report_s);
 
+  // Pairing after the reconnect, by causality rather than by counts or timing: a fake fills the
+  // frame of a trigger only once that trigger's command reached it, and the source commands
+  // left then right, trigger after trigger. So the right frame of a pair is never older than
+  // the pair's trigger time (the midpoint of the two commands), and the left frame never older
+  // than the previous pair's trigger (or the restart). A stale frame matched to a new trigger
+  // (left over from before the loss or from a trigger given up) breaks that. Fill counts cannot
+  // tell: they diverge legitimately when one camera misses a trigger and the source resyncs.
+  int64_t previous_trigger_ns = MonotonicNowNs();
   std::string why;
   ASSERT_TRUE(rig_.Restart(1, &why)) << why;
   int pairs_after = 0;
-  int64_t count_offset = 0;
+  uint64_t last_sequence = 0;
   for (int i = 0; i < 600 && pairs_after < 20; ++i) {
     CaptureStatus status = source->NextPair(milliseconds(100), &frame);
     if (!status.ok()) continue;
     FakeFrameStamp left, right;
     ASSERT_TRUE(ReadFakeFrameStamp(frame.left, &left));
     ASSERT_TRUE(ReadFakeFrameStamp(frame.right, &right));
-    // The restarted fake counts from 1 again: pairing shows as a constant count offset.
-    const int64_t offset = static_cast<int64_t>(left.count) - static_cast<int64_t>(right.count);
-    if (pairs_after == 0) count_offset = offset;
-    EXPECT_EQ(offset, count_offset) << "mis-paired after the reconnect";
+    EXPECT_GE(right.fill_ns, frame.trigger_time_ns)
+        << "mis-paired after the reconnect: right frame " << right.count
+        << " was filled before the trigger of pair " << frame.sequence;
+    EXPECT_GT(left.fill_ns, previous_trigger_ns)
+        << "mis-paired after the reconnect: left frame " << left.count
+        << " was filled before the previous pair's trigger (pair " << frame.sequence << ")";
+    if (pairs_after > 0) {
+      EXPECT_GT(frame.sequence, last_sequence);
+    }
+    last_sequence = frame.sequence;
+    previous_trigger_ns = frame.trigger_time_ns;
     ++pairs_after;
   }
   EXPECT_EQ(pairs_after, 20) << "pairs did not flow again after the camera came back";

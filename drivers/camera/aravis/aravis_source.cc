@@ -148,8 +148,13 @@ class AravisStereoSource final : public StereoSource {
     std::array<SideState, 2> state{};
     std::array<Image, 2> image;
     std::array<int64_t, 2> device_ns{};
+    // When each side's trigger command was sent, on the clock Aravis stamps a frame's arrival
+    // with (arv_buffer_get_system_timestamp: real time): a frame whose leader came in earlier
+    // cannot be this trigger's.
+    std::array<int64_t, 2> command_real_ns{};
   };
   static constexpr int kMaxPending = 16;
+  static constexpr int64_t kReopenFlushNs = 300'000'000;
   static constexpr int kQueueCapacity = 3;
 
   static void OnStreamEvent(void* user_data, ArvStreamCallbackType type, ArvBuffer*) {
@@ -588,7 +593,11 @@ void AravisStereoSource::CaptureLoop() {
       if (settings_dirty_ && pending_count_ == 0) ApplySettings();
       if (!settings_dirty_) {
         Trigger(now);
-        next_trigger_ns_ = period_ns > 0 ? std::max(next_trigger_ns_ + period_ns, now) : now;
+        // Behind schedule (a stalled thread), catch up gradually, never back to back: a camera
+        // ignores or merges a trigger that comes while it is still busy with the last one, which
+        // shifts the pairing, and the timestamp check has next to no tolerance between the two.
+        next_trigger_ns_ =
+            period_ns > 0 ? std::max(next_trigger_ns_ + period_ns, now + period_ns / 2) : now;
         continue;
       }
     }
@@ -641,6 +650,7 @@ void AravisStereoSource::Trigger(int64_t now) {
   int64_t call_ns[2] = {0, 0};
   for (int side = 0; side < 2; ++side) {
     GError* error = nullptr;
+    p.command_real_ns[side] = g_get_real_time() * 1000;
     call_ns[side] = MonotonicNowNs();
     trigger_call_side_ = side;
     trigger_call_start_ns_ = call_ns[side];
@@ -701,6 +711,15 @@ bool AravisStereoSource::HandleBuffer(Camera* cam, ArvBuffer* buffer) {
   if (!cam->have_id) {
     for (int k = 0; k < pending_count_ && match < 0; ++k) {
       if (pending_[(pending_head_ + k) % kMaxPending].state[side] == SideState::kPending) match = k;
+    }
+    // The first frame after a (re)start is matched to the oldest waiting trigger, unless it
+    // arrived before that trigger was even sent: then it is a late frame of a trigger given up
+    // (or, from a reopened camera, of a trigger latched before the loss). Only a complete frame
+    // has a received leader, hence a meaningful arrival time.
+    if (match >= 0 && arv_buffer_get_status(buffer) == ARV_BUFFER_STATUS_SUCCESS &&
+        static_cast<int64_t>(arv_buffer_get_system_timestamp(buffer)) <
+            pending_[(pending_head_ + match) % kMaxPending].command_real_ns[side]) {
+      return false;
     }
   } else {
     const int64_t step = FrameIdDelta(frame_id, cam->last_id);
@@ -924,7 +943,9 @@ void AravisStereoSource::ServiceReconnects(int64_t now) {
     exposure_us_ = -1.0;
     gain_db_ = -1e9;
     settings_dirty_ = true;
-    resume_after_ns_ = MonotonicNowNs() + 100'000'000;  // flush what the survivor still sends
+    // Flush what the survivor still sends, and whatever the reopened camera still answers from
+    // before the loss (a trigger command retried into it may be latched until it streams).
+    resume_after_ns_ = MonotonicNowNs() + kReopenFlushNs;
     next_trigger_ns_ = resume_after_ns_;
     last_trigger_ns_ = 0;
     disconnected_ = !(cams_[0].connected && cams_[1].connected);

@@ -8,6 +8,7 @@
 
 #include <cstdlib>
 #include <cstring>
+#include <ctime>
 
 namespace fathom {
 namespace {
@@ -27,6 +28,9 @@ void FillStamped(ArvBuffer* buffer, void* data, guint32 exposure_us, guint32 gai
   stamp.count = counter->count.fetch_add(1) + 1;
   stamp.exposure_us = exposure_us;
   stamp.gain_raw = gain;
+  timespec now{};
+  clock_gettime(CLOCK_MONOTONIC, &now);
+  stamp.fill_ns = static_cast<int64_t>(now.tv_sec) * 1'000'000'000 + now.tv_nsec;
   const size_t bytes = static_cast<size_t>(width) * height * bpp;
   // A ramp (texture for anyone looking), then the stamp in the first bytes.
   for (int y = 0; y < height; ++y) {

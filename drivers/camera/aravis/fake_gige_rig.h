@@ -20,6 +20,9 @@ struct FakeFrameStamp {
   uint64_t count = 0;        // frames this fake camera has filled since it (re)started
   uint32_t exposure_us = 0;  // ExposureTimeAbs register at fill time
   uint32_t gain_raw = 0;     // GainRaw register at fill time
+  // CLOCK_MONOTONIC at fill time (the clock of MonotonicNowNs() and StereoFrame::trigger_time_ns):
+  // a fake fills a triggered frame only after the trigger command reached it.
+  int64_t fill_ns = 0;
 };
 inline constexpr uint32_t kFakeFrameMagic = 0x46544d31;  // "FTM1"
 
