@@ -491,6 +491,13 @@ void Tracker::UpdateLocalMap() {
     const Eigen::Vector3d axis = world_from_cam.rotation() * Eigen::Vector3d::UnitZ();
     const double r2 = options_.nearby_radius_m * options_.nearby_radius_m;
     for (const auto& [id, kf] : map_->keyframes()) {
+      // Only keyframes the covisibility graph did not bring: on a revisit the keyframes just
+      // made are the nearest, and if they filled the list the earlier pass's keyframes would
+      // never join, so the tracker would map a new layer on every lap.
+      if (std::find(local_keyframes_.begin(), local_keyframes_.end(), id) !=
+          local_keyframes_.end()) {
+        continue;
+      }
       const Rigid3d kf_world_from_cam = kf->cam_from_world.Inverse();
       const double d2 = (kf_world_from_cam.translation() - centre).squaredNorm();
       if (d2 > r2) continue;
