@@ -3,7 +3,6 @@
 // cameras found by user id, and frames lent without copying.
 #include "drivers/camera/aravis/aravis_source.h"
 #include "drivers/camera/aravis/fake_gige_rig.h"
-#include "drivers/camera/capture_stats.h"
 #include "drivers/camera/stereo_source.h"
 
 #include <gtest/gtest.h>
@@ -190,12 +189,16 @@ TEST_F(AravisCaptureTest, KilledCameraIsReportedReopenedAndPairsFlowAgain) {
     CaptureStatus status = source->NextPair(milliseconds(2000), &frame);
     ASSERT_TRUE(status.ok()) << status.message;
   }
+  // A pair triggered before the kill can still come out after the restart (its frames were on
+  // the way), so the left frame's bound below starts from the last pair seen.
+  int64_t previous_trigger_ns = frame.trigger_time_ns;
   frame = StereoFrame();
   rig_.Kill(1);
   const auto killed_at = std::chrono::steady_clock::now();
   bool reported = false;
   for (int i = 0; i < 100 && !reported; ++i) {
     CaptureStatus status = source->NextPair(milliseconds(100), &frame);
+    if (status.ok()) previous_trigger_ns = frame.trigger_time_ns;
     reported = status.code == CaptureErrorCode::kDisconnected;
     if (reported) {
       EXPECT_NE(status.message.find("right camera"), std::string::npos) << status.message;
@@ -210,10 +213,9 @@ TEST_F(AravisCaptureTest, KilledCameraIsReportedReopenedAndPairsFlowAgain) {
   // frame of a trigger only once that trigger's command reached it, and the source commands
   // left then right, trigger after trigger. So the right frame of a pair is never older than
   // the pair's trigger time (the midpoint of the two commands), and the left frame never older
-  // than the previous pair's trigger (or the restart). A stale frame matched to a new trigger
+  // than the previous pair's trigger. A stale frame matched to a new trigger
   // (left over from before the loss or from a trigger given up) breaks that. Fill counts cannot
   // tell: they diverge legitimately when one camera misses a trigger and the source resyncs.
-  int64_t previous_trigger_ns = MonotonicNowNs();
   std::string why;
   ASSERT_TRUE(rig_.Restart(1, &why)) << why;
   int pairs_after = 0;
