@@ -49,10 +49,7 @@ struct Stats {
   double TrimmedMean() const {
     if (values.empty()) return 0.0;
     const double m = Median();
-    std::vector<double> dev;
-    for (double v : values) dev.push_back(std::abs(v - m));
-    std::nth_element(dev.begin(), dev.begin() + dev.size() / 2, dev.end());
-    const double limit = 3.0 * 1.4826 * std::max(dev[dev.size() / 2], 1e-6);
+    const double limit = 3.0 * std::max(Mad(), 1.4826 * 1e-6);
     double s = 0.0;
     int n = 0;
     for (double v : values) {
