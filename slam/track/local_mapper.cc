@@ -202,23 +202,40 @@ void LocalMapper::Triangulate(Keyframe* kf) {
     if (kf->point_ids[i] == kNoId) free_kf.push_back(static_cast<int>(i));
   }
   if (free_kf.empty()) return;
-  std::vector<int> free_n;
-  // Normalised coordinates of the free features of a neighbour, computed once per neighbour
-  // for the epipolar test that every pair of free features goes through.
-  std::vector<Eigen::Vector2d> free_n_xy;
+  // The free features of a neighbour, sorted by pyramid level (by index within a level) as
+  // flat arrays (normalised coordinates, the epipolar tolerance in pixels), built once per
+  // neighbour: a feature of `kf` at level l only meets those at levels l − 1 … l + 1, one
+  // contiguous range, and its epipolar distances to them are computed as one vector expression.
+  const int num_levels = map_->options().num_levels;
+  std::vector<int> free_n, level_begin;
+  Eigen::ArrayXd free_n_x, free_n_y, free_n_tolerance_px, dist_px;
   std::vector<uint8_t> taken(kf->features.size(), 0);
   int created = 0;
   for (Keyframe* n : neighbours) {
     const Rigid3d n_from_kf = n->cam_from_world * world_from_kf;
     const double baseline = n_from_kf.translation().norm();
     if (baseline < 0.5 * camera_.baseline_m) continue;  // stereo already sees as much
-    free_n.clear();
-    free_n_xy.clear();
+    level_begin.assign(num_levels + 1, 0);
+    for (size_t j = 0; j < n->features.size(); ++j) {
+      if (n->point_ids[j] == kNoId)
+        ++level_begin[std::clamp(n->features[j].level, 0, num_levels - 1) + 1];
+    }
+    for (int l = 0; l < num_levels; ++l) level_begin[l + 1] += level_begin[l];
+    const int num_free_n = level_begin[num_levels];
+    free_n.resize(num_free_n);
+    free_n_x.resize(num_free_n);
+    free_n_y.resize(num_free_n);
+    free_n_tolerance_px.resize(num_free_n);
+    dist_px.resize(num_free_n);
+    std::vector<int> fill(level_begin.begin(), level_begin.end() - 1);
     for (size_t j = 0; j < n->features.size(); ++j) {
       if (n->point_ids[j] != kNoId) continue;
-      free_n.push_back(static_cast<int>(j));
       const MapFeature& b = n->features[j];
-      free_n_xy.emplace_back((b.u - camera_.cx) / camera_.fx, (b.v - camera_.cy) / camera_.fy);
+      const int jj = fill[std::clamp(b.level, 0, num_levels - 1)]++;
+      free_n[jj] = static_cast<int>(j);
+      free_n_x[jj] = (b.u - camera_.cx) / camera_.fx;
+      free_n_y[jj] = (b.v - camera_.cy) / camera_.fy;
+      free_n_tolerance_px[jj] = 2.0 * map_->LevelScale(b.level);
     }
     const Eigen::Matrix3d r = n_from_kf.RotationMatrix();
     const Eigen::Vector3d t = n_from_kf.translation();
@@ -232,18 +249,22 @@ void LocalMapper::Triangulate(Keyframe* kf) {
       const Eigen::Vector3d line = t.cross(r * ray_a);
       const double line_norm = std::hypot(line.x(), line.y());
       if (line_norm < 1e-12) continue;
-      int best = -1, best_d = options_.fusion_max_hamming + 1;
       const double px_per_line_unit = camera_.fx / line_norm;
-      for (size_t jj = 0; jj < free_n.size(); ++jj) {
+      const int level_a = std::clamp(a.level, 0, num_levels - 1);
+      const int begin = level_begin[std::max(level_a - 1, 0)];
+      const int end = level_begin[std::min(level_a + 2, num_levels)];
+      dist_px.segment(begin, end - begin) =
+          (line.x() * free_n_x.segment(begin, end - begin) +
+           line.y() * free_n_y.segment(begin, end - begin) + line.z())
+              .abs() *
+          px_per_line_unit;
+      // The nearest descriptor on the line; ties go to the lowest feature index.
+      int best = -1, best_d = options_.fusion_max_hamming + 1;
+      for (int jj = begin; jj < end; ++jj) {
+        if (dist_px[jj] > free_n_tolerance_px[jj]) continue;
         const int j = free_n[jj];
-        const MapFeature& b = n->features[j];
-        if (std::abs(b.level - a.level) > 1) continue;
-        const Eigen::Vector2d& bxy = free_n_xy[jj];
-        const double dist_px =
-            std::abs(line.x() * bxy.x() + line.y() * bxy.y() + line.z()) * px_per_line_unit;
-        if (dist_px > 2.0 * map_->LevelScale(b.level)) continue;
         const int d = DescriptorDistance(kf->descriptors[i], n->descriptors[j]);
-        if (d < best_d) {
+        if (d < best_d || (d == best_d && j < best)) {
           best_d = d;
           best = j;
         }
@@ -292,9 +313,8 @@ void LocalMapper::Triangulate(Keyframe* kf) {
       recent_points_.push_back(point->id);
       taken[i] = 1;
       ++created;
-      const auto used = std::find(free_n.begin(), free_n.end(), best);
-      free_n_xy.erase(free_n_xy.begin() + (used - free_n.begin()));
-      free_n.erase(used);
+      // The neighbour's feature is taken: a negative tolerance keeps it off every line.
+      free_n_tolerance_px[std::find(free_n.begin(), free_n.end(), best) - free_n.begin()] = -1.0;
     }
   }
   std::lock_guard lock(stats_mutex_);
