@@ -100,8 +100,12 @@ class SchurProblem {
         lambda *= std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * rho - 1.0, 3));
         nu = 2.0;
         const bool converged = cost - new_cost < options_.function_tolerance * cost;
+        // The last step needs no linearisation: the cost at the new state is new_cost.
+        if (converged || it + 1 == max_iterations) {
+          cost = new_cost;
+          break;
+        }
         cost = Linearize();
-        if (converged) break;
       } else {
         poses_.swap(saved_poses);
         positions_.swap(saved_positions);

@@ -441,41 +441,49 @@ void LocalMapper::LocalBundleAdjustment(KeyframeId id) {
     std::vector<Keyframe*> window;
     map_->BestCovisible(*kf, options_.ba_window - 1, &window);
     window.insert(window.begin(), kf);
-    std::unordered_map<KeyframeId, int> kf_index;
+    // Keyframe id → (index in `keyframes`, keyframe), point pointers beside their ids: one hash
+    // lookup per point and per observation.
+    std::unordered_map<KeyframeId, std::pair<int, const Keyframe*>> kf_index;
     for (Keyframe* w : window) {
-      kf_index[w->id] = static_cast<int>(kf_ids.size());
+      kf_index.emplace(w->id, std::make_pair(static_cast<int>(kf_ids.size()), w));
       kf_ids.push_back(w->id);
       keyframes.push_back(BaKeyframe{w->cam_from_world, w->id == map_->first_keyframe()});
     }
-    std::unordered_map<PointId, int> point_index;
+    std::unordered_set<PointId> in_window;
+    std::vector<const MapPoint*> window_points;
+    size_t num_observations = 0;
     for (Keyframe* w : window) {
       for (PointId pid : w->point_ids) {
-        if (pid == kNoId || point_index.count(pid)) continue;
-        MapPoint* p = map_->point(pid);
-        if (p == nullptr) continue;
-        point_index[pid] = static_cast<int>(point_ids.size());
+        if (pid == kNoId || !in_window.insert(pid).second) continue;
+        const MapPoint* p = map_->point(pid);
+        if (p == nullptr) {
+          in_window.erase(pid);
+          continue;
+        }
         point_ids.push_back(pid);
+        window_points.push_back(p);
         points.push_back(BaPoint{p->position_world});
+        num_observations += p->observations.size();
       }
     }
+    observations.reserve(num_observations);
+    observation_ids.reserve(num_observations);
     int fixed = 0;
     for (size_t pi = 0; pi < point_ids.size(); ++pi) {
-      const MapPoint* p = map_->point(point_ids[pi]);
-      for (const auto& [okf, feature] : p->observations) {
+      for (const auto& [okf, feature] : window_points[pi]->observations) {
         auto it = kf_index.find(okf);
         if (it == kf_index.end()) {
           if (fixed >= options_.ba_max_fixed) continue;
-          Keyframe* f = map_->keyframe(okf);
+          const Keyframe* f = map_->keyframe(okf);
           if (f == nullptr) continue;
-          it = kf_index.emplace(okf, static_cast<int>(kf_ids.size())).first;
+          it = kf_index.emplace(okf, std::make_pair(static_cast<int>(kf_ids.size()), f)).first;
           kf_ids.push_back(okf);
           keyframes.push_back(BaKeyframe{f->cam_from_world, true});
           ++fixed;
         }
-        const Keyframe* o = map_->keyframe(okf);
-        const MapFeature& m = o->features[feature];
+        const MapFeature& m = it->second.second->features[feature];
         BaObservation b;
-        b.keyframe = it->second;
+        b.keyframe = it->second.first;
         b.point = static_cast<int>(pi);
         b.pixel = Eigen::Vector2d(m.u, m.v);
         b.right_u = m.right_u;
