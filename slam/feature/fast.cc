@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <bit>
 #include <cstddef>
+#include <cstring>
 
 namespace fathom::fast {
 
@@ -38,14 +39,15 @@ int Score(const Image& image, int x, int y) {
   return best;
 }
 
-int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_rows,
-           int16_t* candidates, int row_cap, Corner* corners, int capacity) {
+int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, Corner* corners,
+           int capacity) {
+  static const bool use_avx512 = avx512::Available();
   static const bool use_avx2 = avx2::Available();
+  if (use_avx512) return avx512::Detect(image, roi, threshold, scratch, corners, capacity);
   if (use_avx2) {
-    return avx2::Detect(image, roi, threshold, score_rows, candidates, row_cap, corners, capacity);
+    return avx2::Detect(image, roi, threshold, scratch, corners, capacity);
   }
-  return baseline::Detect(image, roi, threshold, score_rows, candidates, row_cap, corners,
-                          capacity);
+  return baseline::Detect(image, roi, threshold, scratch, corners, capacity);
 }
 
 }  // namespace fathom::fast

@@ -25,12 +25,17 @@ struct Roi {
   int x = 0, y = 0, width = 0, height = 0;
 };
 
-// FAST-9 at `threshold` (1..254) on `roi` with 3×3 non-maximum suppression inside the roi.
-// Writes up to `capacity` corners in raster order and returns how many. `score_rows`: 3 ×
-// image.width zeros (zeros again on return); `candidates`: room for 3 × row_cap (row_cap ≥ the
-// widest roi). Deterministic, and the same on every instruction set.
-int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_rows,
-           int16_t* candidates, int row_cap, Corner* corners, int capacity);
+// Bytes between the score rows of Detect's scratch, and the scratch's size, for an image
+// `width` pixels wide (room for a 32-byte vector load past the row's end).
+constexpr int ScratchRowStride(int width) { return (width + 64 + 63) & ~63; }
+constexpr int ScratchBytes(int width) { return 4 * ScratchRowStride(width); }
+
+// FAST-9 at `threshold` (1..254) on `roi` with 3×3 non-maximum suppression inside the roi
+// (strict against neighbours before it in raster order, non-strict after): writes up to
+// `capacity` corners in raster order and returns how many. `scratch`: ScratchBytes(width)
+// bytes, any contents. Deterministic, and the same on every instruction set.
+int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, Corner* corners,
+           int capacity);
 
 // The score Detect gives a corner, for any pixel at least 3 pixels inside the image: the
 // largest t for which max(min(arc) − centre, centre − max(arc)) over the 16 arcs of 9 exceeds
@@ -39,14 +44,20 @@ int Score(const Image& image, int x, int y);
 
 // The kernels behind Detect, public for tests that compare them.
 namespace baseline {
-int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_rows,
-           int16_t* candidates, int row_cap, Corner* corners, int capacity);
+int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, Corner* corners,
+           int capacity);
 }
 namespace avx2 {
 // True when this build has the AVX2 kernel and the CPU runs it.
 bool Available();
-int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_rows,
-           int16_t* candidates, int row_cap, Corner* corners, int capacity);
+int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, Corner* corners,
+           int capacity);
 }  // namespace avx2
+namespace avx512 {
+// True when this build has the AVX-512 kernel (F, BW, DQ, VL, CD) and the CPU runs it.
+bool Available();
+int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, Corner* corners,
+           int capacity);
+}  // namespace avx512
 
 }  // namespace fathom::fast

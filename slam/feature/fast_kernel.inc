@@ -4,16 +4,19 @@
 // differs per instruction set, after <opencv2/core/hal/intrin.hpp>, and nowhere else.
 
 // FAST-9 on `roi` of `image` (roi at least 3 pixels inside the image) with 3×3 non-maximum
-// suppression inside the roi; writes up to `capacity` corners (returns how many), scored by the largest threshold at which they
-// would still be corners (+1, so ≥ 1): min(arc) − centre for a bright arc, centre − max(arc)
-// for a dark one, maximised over the 16 arcs of 9. `score_rows` holds 3 × image.width zeros on
-// entry and on exit; `candidates` has room for 3 × row_cap.
+// suppression inside the roi; writes up to `capacity` corners in raster order (returns how
+// many), scored by the largest threshold at which they would still be corners (+1, so ≥ 1):
+// min(arc) − centre for a bright arc, centre − max(arc) for a dark one, maximised over the 16
+// arcs of 9. `scratch`: ScratchBytes(image.width) bytes, any contents.
 //
-// A vector of pixels at a time (16 with SSE2 and NEON, 32 with AVX2), with nothing but unsigned
+// A vector of pixels at a time (16 with SSE2 and NEON, 32 with AVX2, 64 with AVX-512), with nothing but unsigned
 // byte min/max/saturating subtraction (native everywhere): the best 9-arc's min comes from
 // running minima over blocks of 9 (BestArc9, 57 operations per polarity), instead of the
 // per-threshold segment test and a separate score. Two pretests reject vectors first: the
-// compass (pixels 0, 4, 8, 12) and, at high thresholds, the 8 even pixels.
+// compass (pixels 0, 4, 8, 12) and, at high thresholds, the 8 even pixels. Every row's scores
+// (0 where no corner) are stored whole, a vector at a time, into a ring of three rows, and the
+// suppression compares a vector of scores with its 8 neighbour vectors at once: only the
+// surviving corners are ever handled one by one.
 // The 16-pixel Bresenham circle of radius 3, clockwise from the top.
 constexpr int kCircle[16][2] = {{0, -3}, {1, -3},  {2, -2},  {3, -1}, {3, 0},  {3, 1},
                                 {2, 2},  {1, 3},   {0, 3},   {-1, 3}, {-2, 2}, {-3, 1},
@@ -55,14 +58,22 @@ inline cv::v_uint8 BestArc9(const cv::v_uint8 (&q)[16], Inner inner, Outer outer
   return best;
 }
 
-int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_rows,
-           int16_t* candidates, int row_cap, Corner* corners, int capacity) {
+// Bit i set where lane i of `mask` (all ones or zeros per lane) is set: up to 64 lanes.
+inline uint64_t LaneBits(const cv::v_uint8& mask) {
+  if constexpr (cv::v_uint8::nlanes == 64) {
+    return static_cast<uint64_t>(cv::v_signmask(mask));
+  } else {
+    return static_cast<uint32_t>(cv::v_signmask(mask));
+  }
+}
+
+int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, Corner* corners,
+           int capacity) {
   using cv::v_uint8;
   constexpr int kLanes = v_uint8::nlanes;
   const int stride = image.stride;
-  const int width = image.width;
+  const int row_stride = ScratchRowStride(image.width);
   int num_corners = 0;
-  int count[3] = {0, 0, 0};
   int offsets[16];
   for (int k = 0; k < 16; ++k) offsets[k] = kCircle[k][1] * stride + kCircle[k][0];
   const uint8_t t_u8 = static_cast<uint8_t>(std::clamp(threshold, 1, 254));
@@ -73,51 +84,53 @@ int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_ro
   const int x_end = roi.x + roi.width;
   const int y_end = roi.y + roi.height;
   // The last vector of a row starts here so that its lanes (+3 for the circle) stay inside the
-  // image; lanes before `x` that an earlier vector already did are masked out.
-  const int x_last = std::min(x_end, width - 3) - kLanes;
+  // image; a vector that reaches outside the roi has those lanes masked to zero.
+  const int x_last = std::min(x_end, image.width - 3) - kLanes;
+  // Four score rows: a ring of three (row y in slot y mod 3) and one of zeros (the rows above
+  // and below the roi). Every score outside the roi stays zero.
+  std::memset(scratch, 0, static_cast<size_t>(4) * row_stride);
+  const uint8_t* zero_row = scratch + 3 * row_stride;
+  // kLanes zeros, kLanes ones, kLanes zeros: read at an offset, the lanes ≥ a or < b of a vector.
+  alignas(64) uint8_t ramp[3 * kLanes];
+  for (int i = 0; i < 3 * kLanes; ++i) ramp[i] = (i >= kLanes && i < 2 * kLanes) ? 0xff : 0;
 
-  auto retire_row = [&](int y) {  // non-maximum suppression of row y, whose neighbours are done
-    const int slot = y % 3;
-    const uint16_t* up = score_rows + ((y + 2) % 3) * width;
-    const uint16_t* mid = score_rows + slot * width;
-    const uint16_t* down = score_rows + ((y + 1) % 3) * width;
-    const int16_t* xs = candidates + slot * row_cap;
-    for (int i = 0; i < count[slot]; ++i) {
-      const int x = xs[i];
-      const uint16_t s = mid[x];
-      // Strict against neighbours earlier in raster order, non-strict against later ones:
-      // exactly one corner of a tied pair survives.
-      if (s > up[x - 1] && s > up[x] && s > up[x + 1] && s > mid[x - 1] && s >= mid[x + 1] &&
-          s >= down[x - 1] && s >= down[x] && s >= down[x + 1]) {
-        if (num_corners < capacity) {
-          corners[num_corners++] = {static_cast<int16_t>(x), static_cast<int16_t>(y), s};
-        }
+  // Non-maximum suppression of one row against its neighbours, all 8 at once per vector:
+  // strict against neighbours earlier in raster order, non-strict against later ones, so
+  // exactly one corner of a tied pair survives. A score of 0 (no corner) never survives.
+  auto retire_row = [&](int y, const uint8_t* up, const uint8_t* mid, const uint8_t* down) {
+    for (int x = x_begin; x < x_end; x += kLanes) {
+      const v_uint8 s = cv::vx_load(mid + x);
+      if (cv::v_check_all(s == zero)) continue;
+      // s > a ⇔ s − a (saturating) ≠ 0; s ≥ b ⇔ b − s (saturating) = 0.
+      const v_uint8 strict =
+          cv::v_min(cv::v_min(s - cv::vx_load(up + x - 1), s - cv::vx_load(up + x)),
+                    cv::v_min(s - cv::vx_load(up + x + 1), s - cv::vx_load(mid + x - 1)));
+      const v_uint8 loose =
+          cv::v_max(cv::v_max(cv::vx_load(mid + x + 1) - s, cv::vx_load(down + x - 1) - s),
+                    cv::v_max(cv::vx_load(down + x) - s, cv::vx_load(down + x + 1) - s));
+      const v_uint8 keep = (strict != zero) & (loose == zero);
+      uint64_t bits = LaneBits(keep);
+      while (bits != 0) {
+        const int lane = std::countr_zero(bits);
+        bits &= bits - 1;
+        if (num_corners >= capacity) return;
+        corners[num_corners++] = {static_cast<int16_t>(x + lane), static_cast<int16_t>(y),
+                                  mid[x + lane]};
       }
     }
   };
-  auto clear_row = [&](int y) {
-    const int slot = y % 3;
-    uint16_t* row = score_rows + slot * width;
-    const int16_t* xs = candidates + slot * row_cap;
-    for (int i = 0; i < count[slot]; ++i) row[xs[i]] = 0;
-    count[slot] = 0;
-  };
 
   for (int y = roi.y; y < y_end; ++y) {
-    clear_row(y);  // the slot last held row y − 3
-    const int slot = y % 3;
-    uint16_t* score_row = score_rows + slot * width;
-    int16_t* xs = candidates + slot * row_cap;
+    uint8_t* score_row = scratch + (y % 3) * row_stride;
     const uint8_t* row = image.data + static_cast<ptrdiff_t>(y) * stride;
     int done_until = x_begin;
     for (int x0 = x_begin; done_until < x_end; x0 += kLanes) {
       const int x = std::max(3, std::min(x0, x_last));
       const uint8_t* p = row + x;
+      done_until = x + kLanes;
       const v_uint8 c = cv::vx_load(p);
       const v_uint8 hi = c + t;  // saturating
       const v_uint8 lo = c - t;
-      const int lane_from = done_until - x;
-      done_until = x + kLanes;
       // A 9-arc holds two neighbouring compass pixels (of 0, 4, 8, 12): one of 0, 8 and one of
       // 4, 12. Rejects most vectors of flat areas with 4 loads.
       {
@@ -125,13 +138,16 @@ int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_ro
         const v_uint8 p8 = cv::vx_load(p + offsets[8]), p12 = cv::vx_load(p + offsets[12]);
         const v_uint8 bright = cv::v_min(cv::v_max(p0, p8), cv::v_max(p4, p12)) - hi;
         const v_uint8 dark = lo - cv::v_max(cv::v_min(p0, p8), cv::v_min(p4, p12));
-        if (cv::v_check_all((bright | dark) == zero)) continue;
+        if (cv::v_check_all((bright | dark) == zero)) {
+          cv::v_store(score_row + x, zero);
+          continue;
+        }
       }
       // A 9-arc also holds four consecutive even pixels (0, 2, ..., 14; five when it starts on
       // an even one): the 8-point version of the same necessary condition. Costs 4 more loads
       // and 46 min/max; on Middlebury aloe at threshold 40 it rejects ~60% of the 32-pixel
-      // vectors the compass test lets through (the full test below costs ~160): the 40 pass
-      // over the pyramid 13% faster. At 20 most vectors hold a corner and it only costs (+10%).
+      // vectors the compass test lets through (the full test below costs ~160). At 20 most
+      // vectors hold a corner and it only costs (+10%).
       if (even_test) {
         v_uint8 e[8];
         for (int k = 0; k < 8; ++k) e[k] = cv::vx_load(p + offsets[2 * k]);
@@ -145,35 +161,32 @@ int Detect(const Image& image, const Roi& roi, int threshold, uint16_t* score_ro
           best_min = cv::v_max(best_min, cv::v_min(mn2[k], mn2[(k + 2) & 7]));
           best_max = cv::v_min(best_max, cv::v_max(mx2[k], mx2[(k + 2) & 7]));
         }
-        if (cv::v_check_all(((best_min - hi) | (lo - best_max)) == zero)) continue;
+        if (cv::v_check_all(((best_min - hi) | (lo - best_max)) == zero)) {
+          cv::v_store(score_row + x, zero);
+          continue;
+        }
       }
       v_uint8 q[16];
       for (int k = 0; k < 16; ++k) q[k] = cv::vx_load(p + offsets[k]);
       const v_uint8 arc_min = BestArc9(q, VMin{}, VMax{});  // brightest arc's darkest pixel
       const v_uint8 arc_max = BestArc9(q, VMax{}, VMin{});  // darkest arc's brightest pixel
       const v_uint8 score = cv::v_max(arc_min - c, c - arc_max);  // saturating
-      uint32_t bits = static_cast<uint32_t>(cv::v_signmask(score > t));
-      bits &= ~0u << lane_from;
-      if (x + kLanes > x_end) bits &= (1u << (x_end - x)) - 1;
-      if (bits == 0) continue;
-      alignas(32) uint8_t scores[kLanes];
-      cv::v_store_aligned(scores, score);
-      while (bits != 0) {
-        const int lane = std::countr_zero(bits);
-        bits &= bits - 1;
-        if (count[slot] >= row_cap) break;
-        score_row[x + lane] = scores[lane];
-        xs[count[slot]++] = static_cast<int16_t>(x + lane);
+      v_uint8 kept = score & (score > t);
+      if (x < x_begin || x + kLanes > x_end) {  // lanes outside the roi stay zero
+        const v_uint8 from = cv::vx_load(ramp + kLanes - std::max(0, x_begin - x));
+        const v_uint8 to = cv::vx_load(ramp + 2 * kLanes - std::min(kLanes, x_end - x));
+        kept = kept & from & to;
       }
+      cv::v_store(score_row + x, kept);
     }
-    if (y > roi.y) retire_row(y - 1);
+    if (y > roi.y) {
+      retire_row(y - 1, y - 1 > roi.y ? scratch + ((y - 2) % 3) * row_stride : zero_row,
+                 scratch + ((y - 1) % 3) * row_stride, score_row);
+    }
   }
-  // The last row: its lower neighbour row is outside the roi (and zero once cleared).
+  // The last row: its lower neighbour is outside the roi.
   const int last = y_end - 1;
-  clear_row(last + 1);
-  retire_row(last);
-  clear_row(last);
-  clear_row(last - 1);
+  retire_row(last, last > roi.y ? scratch + ((last - 1) % 3) * row_stride : zero_row,
+             scratch + (last % 3) * row_stride, zero_row);
   return num_corners;
 }
-

@@ -461,10 +461,8 @@ struct OrbExtractor::Scratch {
   std::vector<Corner> cells;    // kPerCell best corners per grid cell
   std::vector<uint8_t> cell_count;
   std::vector<Corner> selected;
-  std::vector<uint16_t> score_rows;     // 3 rows ring buffer of FAST scores
-  std::vector<int16_t> row_candidates;  // 3 rows of candidate x, kRowCap each
-  int row_cap = 0;
-  int row_count[3] = {0, 0, 0};
+  std::vector<uint8_t> fast_scratch;  // fast::Detect's score rows
+  std::vector<int16_t> cell_of_x;     // grid column of each level x
   int offsets_stride = -1;
   std::vector<int32_t> offsets;  // [bin][512] rotated test point offsets for `offsets_stride`
 };
@@ -512,25 +510,37 @@ void OrbExtractor::DetectLevel(const cv::Mat& image, int level, float scale,
   s.cells.assign(static_cast<size_t>(cols) * rows * kPerCell, Corner{0, 0, 0});
   s.cell_count.assign(static_cast<size_t>(cols) * rows, 0);
 
-  s.score_rows.assign(static_cast<size_t>(3) * image.cols, 0);
-  s.row_cap = image.cols;
-  s.row_candidates.resize(static_cast<size_t>(3) * s.row_cap);
+  s.fast_scratch.resize(static_cast<size_t>(fast::ScratchBytes(image.cols)));
   // Suppression leaves no two corners 8-adjacent: at most one per 2×2 block.
   s.corners.resize(static_cast<size_t>((inner.width + 1) / 2) * ((inner.height + 1) / 2));
   const fast::Image fast_image{image.data, static_cast<int>(image.step[0]), image.cols, image.rows};
   int num_corners = 0;
   auto detect = [&](const cv::Rect& rect, int threshold) {
-    num_corners = fast::Detect(fast_image, fast::Roi{rect.x, rect.y, rect.width, rect.height},
-                               threshold, s.score_rows.data(), s.row_candidates.data(), s.row_cap,
-                               s.corners.data(), static_cast<int>(s.corners.size()));
+    num_corners =
+        fast::Detect(fast_image, fast::Roi{rect.x, rect.y, rect.width, rect.height}, threshold,
+                     s.fast_scratch.data(), s.corners.data(), static_cast<int>(s.corners.size()));
   };
 
+  // Cell of a corner without a division per corner: the column of each x, the first cell of
+  // each row of cells.
+  s.cell_of_x.resize(image.cols);
+  for (int x = 0; x < image.cols; ++x) {
+    s.cell_of_x[x] = static_cast<int16_t>(std::max(0, x - kBorder) / cell);
+  }
   auto add_to_cells = [&]() {
+    int cell_row_y = -1, cell_row_first = 0;
     for (int i = 0; i < num_corners; ++i) {
       const Corner& c = s.corners[i];
-      const int ci = ((c.y - kBorder) / cell) * cols + (c.x - kBorder) / cell;
+      if (c.y != cell_row_y) {  // corners come in raster order
+        cell_row_y = c.y;
+        cell_row_first = ((c.y - kBorder) / cell) * cols;
+      }
+      const int ci = cell_row_first + s.cell_of_x[c.x];
       Corner* slots = &s.cells[static_cast<size_t>(ci) * kPerCell];
       uint8_t& n = s.cell_count[ci];
+      // A full cell takes only a corner stronger than its weakest: a later one of equal score
+      // loses the tie (corners of one cell come in raster order).
+      if (n == kPerCell && c.score <= slots[kPerCell - 1].score) continue;
       // Insertion into the cell's short sorted list.
       int pos = n < kPerCell ? n : kPerCell;
       while (pos > 0 && StrongerCorner(c, slots[pos - 1])) --pos;
@@ -544,35 +554,17 @@ void OrbExtractor::DetectLevel(const cv::Mat& image, int level, float scale,
   auto cell_rect = [&](int cx, int cy) {
     return cv::Rect(kBorder + cx * cell, kBorder + cy * cell, cell, cell) & inner;
   };
-  // Threshold cascade. A corner's score is the largest threshold it passes, and non-maximum
-  // suppression only ever lets a stronger corner suppress a weaker one; so the corners a search
-  // at a high threshold finds are exactly those of a search at the normal threshold that score
-  // above it (up to suppression across a cell border), while the high threshold rejects most of
-  // the image's pixels in the cheap compass test. A cell holding at least one such corner is
-  // done: its best corner is the same as at the normal threshold (its 2nd and 3rd, used only
-  // when other cells are empty, come from above the high threshold too). Only cells without
-  // one are searched again at the normal threshold: 2-3x less detection time on Middlebury
-  // than requiring kPerCell corners, with the same stereo match quality.
-  const int high = options_.high_fast_threshold;
-  if (high > options_.fast_threshold) {
-    detect(inner, high);
-    add_to_cells();
-    for (int cy = 0; cy < rows; ++cy) {
-      for (int cx = 0; cx < cols; ++cx) {
-        const int ci = cy * cols + cx;
-        if (s.cell_count[ci] >= 1) continue;
-        s.cell_count[ci] = 0;
-        detect(cell_rect(cx, cy), options_.fast_threshold);
-        add_to_cells();
-      }
-    }
-  } else {
-    detect(inner, options_.fast_threshold);
-    add_to_cells();
-  }
-  // Adaptive threshold: cells the normal threshold left empty (low contrast: shade, turbid
-  // water) are searched again with the low threshold.
-  if (options_.min_fast_threshold < options_.fast_threshold) {
+  // Threshold cascade in one pass. A corner's score is the largest threshold it passes, and
+  // non-maximum suppression only ever lets a stronger corner suppress a weaker one; so the
+  // corners of a search at a threshold t are exactly those of a search at a lower one that
+  // score above t. One search at the normal threshold gives every threshold's corners at once:
+  // a cell keeps its corners above high_fast_threshold if it has any (strong corners first;
+  // most of the image's cells), else those above fast_threshold. Cells left without a corner
+  // (low contrast: shade, turbid water) are searched again at min_fast_threshold.
+  const int first = options_.fast_threshold;
+  detect(inner, first);
+  add_to_cells();
+  if (options_.min_fast_threshold < first) {
     for (int cy = 0; cy < rows; ++cy) {
       for (int cx = 0; cx < cols; ++cx) {
         if (s.cell_count[cy * cols + cx] != 0) continue;
@@ -582,6 +574,20 @@ void OrbExtractor::DetectLevel(const cv::Mat& image, int level, float scale,
         add_to_cells();
       }
     }
+  }
+  // The cascade's tiers: a cell counts only its corners of its best one's tier (≤ off).
+  const int high = options_.high_fast_threshold;
+  for (size_t ci = 0; ci < s.cell_count.size(); ++ci) {
+    const int n = s.cell_count[ci];
+    if (n == 0) continue;
+    const Corner* slots = &s.cells[ci * kPerCell];
+    const int best = slots[0].score;
+    const int tier = high > first && best > high ? high
+                     : best > first              ? first
+                                                 : options_.min_fast_threshold;
+    int kept = 1;
+    while (kept < n && slots[kept].score > tier) ++kept;
+    s.cell_count[ci] = static_cast<uint8_t>(kept);
   }
 
   // Even selection: every cell's best first, then the cells' second bests, ... each round by

@@ -11,6 +11,8 @@
 #include <cmath>
 #include <numbers>
 #include <string>
+#include <utility>
+#include <vector>
 
 namespace fathom {
 namespace {
@@ -178,7 +180,16 @@ TEST(OrbExtractorTest, FastScoreIsTheLargestPassingThreshold) {
   }
 }
 
-// Both kernels against FAST-9 written out pixel by pixel (score from its definition, 3×3
+using DetectFunction = int (*)(const fast::Image&, const fast::Roi&, int, uint8_t*, fast::Corner*,
+                               int);
+// Every FAST kernel of this build, and whether this CPU runs it.
+std::vector<std::pair<bool, DetectFunction>> Kernels() {
+  return {{true, fast::baseline::Detect},
+          {fast::avx2::Available(), fast::avx2::Detect},
+          {fast::avx512::Available(), fast::avx512::Detect}};
+}
+
+// Every kernel against FAST-9 written out pixel by pixel (score from its definition, 3×3
 // suppression with the kernel's tie rule) on a real image: the cheap pretests (compass, even
 // points) may only ever reject pixels that are not corners.
 TEST(FastTest, KernelsMatchAPlainReference) {
@@ -213,8 +224,7 @@ TEST(FastTest, KernelsMatchAPlainReference) {
       ASSERT_EQ(fast::Score(view, x, y), score.at<int>(y, x)) << x << ", " << y;
     }
   }
-  std::vector<uint16_t> score_rows(3 * image.cols, 0);
-  std::vector<int16_t> candidates(3 * image.cols);
+  std::vector<uint8_t> scratch(fast::ScratchBytes(image.cols), 0xa5);  // any contents
   std::vector<fast::Corner> found(image.total() / 4);
   for (int threshold : {7, 20, 40, 60}) {
     std::vector<fast::Corner> expected;
@@ -236,11 +246,10 @@ TEST(FastTest, KernelsMatchAPlainReference) {
       }
     }
     EXPECT_GT(expected.size(), 20u) << threshold;
-    for (int kernel = 0; kernel < 2; ++kernel) {
-      if (kernel == 1 && !fast::avx2::Available()) continue;
-      const int n = (kernel == 0 ? fast::baseline::Detect : fast::avx2::Detect)(
-          view, roi, threshold, score_rows.data(), candidates.data(), image.cols, found.data(),
-          static_cast<int>(found.size()));
+    for (const auto& [available, detect] : Kernels()) {
+      if (!available) continue;
+      const int n = detect(view, roi, threshold, scratch.data(), found.data(),
+                           static_cast<int>(found.size()));
       ASSERT_EQ(n, static_cast<int>(expected.size())) << "threshold " << threshold;
       for (int i = 0; i < n; ++i) {
         ASSERT_EQ(found[i].x, expected[i].x) << i;
@@ -251,36 +260,40 @@ TEST(FastTest, KernelsMatchAPlainReference) {
   }
 }
 
-// The AVX2 kernel (32 pixels a vector) finds exactly the baseline's corners and scores, on a
-// real image, for whole images and for narrow cells that start near the left edge.
-TEST(FastTest, Avx2KernelMatchesBaseline) {
-  if (!fast::avx2::Available()) GTEST_SKIP() << "no AVX2 kernel in this build or on this CPU";
+// The AVX2 and AVX-512 kernels (32 and 64 pixels a vector) find exactly the baseline's corners
+// and scores, on a real image, for whole images and for narrow cells that start near the left
+// edge or end near the right one.
+TEST(FastTest, WideKernelsMatchBaseline) {
   const cv::Mat image = LoadGray(kAloe, {1280, 1024});
   ASSERT_FALSE(image.empty());
   const fast::Image view{image.data, static_cast<int>(image.step[0]), image.cols, image.rows};
-  std::vector<uint16_t> score_rows(3 * image.cols, 0);
-  std::vector<int16_t> candidates(3 * image.cols);
+  std::vector<uint8_t> scratch(fast::ScratchBytes(image.cols), 0xa5);
   std::vector<fast::Corner> a(image.total() / 4), b(image.total() / 4);
-  const fast::Roi rois[3] = {{16, 16, 1248, 992}, {16, 40, 17, 60}, {1240, 500, 20, 30}};
-  for (const fast::Roi& roi : rois) {
-    for (int threshold : {7, 20, 40}) {
-      const int na =
-          fast::baseline::Detect(view, roi, threshold, score_rows.data(), candidates.data(),
-                                 image.cols, a.data(), static_cast<int>(a.size()));
-      const int nb = fast::avx2::Detect(view, roi, threshold, score_rows.data(), candidates.data(),
-                                        image.cols, b.data(), static_cast<int>(b.size()));
-      ASSERT_EQ(na, nb) << "roi x " << roi.x << " threshold " << threshold;
-      if (roi.width > 1000) {
-        EXPECT_GT(na, 1000);
-      }
-      for (int i = 0; i < na; ++i) {
-        ASSERT_EQ(a[i].x, b[i].x);
-        ASSERT_EQ(a[i].y, b[i].y);
-        ASSERT_EQ(a[i].score, b[i].score);
+  const fast::Roi rois[4] = {
+      {16, 16, 1248, 992}, {16, 40, 17, 60}, {1240, 500, 20, 30}, {100, 300, 70, 40}};
+  int kernels_run = 0;
+  for (const auto& [available, detect] : Kernels()) {
+    if (!available || detect == fast::baseline::Detect) continue;
+    ++kernels_run;
+    for (const fast::Roi& roi : rois) {
+      for (int threshold : {7, 20, 40}) {
+        const int na = fast::baseline::Detect(view, roi, threshold, scratch.data(), a.data(),
+                                              static_cast<int>(a.size()));
+        const int nb =
+            detect(view, roi, threshold, scratch.data(), b.data(), static_cast<int>(b.size()));
+        ASSERT_EQ(na, nb) << "roi x " << roi.x << " threshold " << threshold;
+        if (roi.width > 1000) {
+          EXPECT_GT(na, 1000);
+        }
+        for (int i = 0; i < na; ++i) {
+          ASSERT_EQ(a[i].x, b[i].x);
+          ASSERT_EQ(a[i].y, b[i].y);
+          ASSERT_EQ(a[i].score, b[i].score);
+        }
       }
     }
   }
-  for (uint16_t v : score_rows) ASSERT_EQ(v, 0);
+  if (kernels_run == 0) GTEST_SKIP() << "no wide kernel in this build or on this CPU";
 }
 
 TEST(OrbExtractorTest, AdaptiveThresholdFindsLowContrastCorners) {

@@ -1,0 +1,38 @@
+// What fast_avx2.cc and fast_avx512.cc share: OpenCV's universal intrinsics for the instruction
+// set the including file names (FATHOM_FAST_ISA, the namespace; FATHOM_FAST_LANES, bytes per
+// vector; CV_CPU_DISPATCH_MODE and the CV_* macros beyond AVX2), the FAST kernel compiled in
+// fathom::fast::FATHOM_FAST_ISA, and its Detect. Include once, only from those two files, which
+// CMake builds with the instruction set's -m flags.
+//
+// Outside OpenCV's own build its headers only turn SSE2 on; say what the -m flags provide (both
+// sets include everything up to AVX2). OpenCV's intrinsics then live in their own namespace
+// (hal_<mode>), so no wide code can leak into other builds through shared inline functions.
+#include <immintrin.h>
+#define CV_SSE3 1
+#define CV_SSSE3 1
+#define CV_SSE4_1 1
+#define CV_SSE4_2 1
+#define CV_POPCNT 1
+#define CV_AVX 1
+#define CV_AVX2 1
+#include <opencv2/core/hal/intrin.hpp>
+static_assert(cv::v_uint8::nlanes == FATHOM_FAST_LANES,
+              "the kernel's width must be the instruction set's (OpenCV's wide intrinsics)");
+
+#include <algorithm>
+#include <bit>
+#include <cstddef>
+#include <cstring>
+
+namespace fathom::fast::FATHOM_FAST_ISA {
+
+namespace kernel {
+#include "slam/feature/fast_kernel.inc"
+}  // namespace kernel
+
+int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, Corner* corners,
+           int capacity) {
+  return kernel::Detect(image, roi, threshold, scratch, corners, capacity);
+}
+
+}  // namespace fathom::fast::FATHOM_FAST_ISA
