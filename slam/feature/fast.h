@@ -9,6 +9,10 @@ namespace fathom::fast {
 struct Corner {
   int16_t x, y;
   uint16_t score;  // the largest threshold at which it is still a corner (≥ 1)
+  // Score(x − 1, y), Score(x + 1, y), Score(x, y − 1), Score(x, y + 1) where Detect computed
+  // them; 0 where it did not (outside the roi, or rejected by a pretest: no corner there), so
+  // 0 means "call Score".
+  uint8_t left = 0, right = 0, up = 0, down = 0;
 };
 
 // An 8-bit single-channel image: `height` rows of `width` pixels, `stride` bytes apart.

@@ -7,7 +7,8 @@
 // suppression inside the roi; writes up to `capacity` corners in raster order (returns how
 // many), scored by the largest threshold at which they would still be corners (+1, so ≥ 1):
 // min(arc) − centre for a bright arc, centre − max(arc) for a dark one, maximised over the 16
-// arcs of 9. `scratch`: ScratchBytes(image.width) bytes, any contents.
+// arcs of 9, with the scores of its 4 neighbours where they were computed. `scratch`:
+// ScratchBytes(image.width) bytes, any contents.
 //
 // A vector of pixels at a time (16 with SSE2 and NEON, 32 with AVX2, 64 with AVX-512), with nothing but unsigned
 // byte min/max/saturating subtraction (native everywhere): the best 9-arc's min comes from
@@ -87,7 +88,9 @@ int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, 
   // image; a vector that reaches outside the roi has those lanes masked to zero.
   const int x_last = std::min(x_end, image.width - 3) - kLanes;
   // Four score rows: a ring of three (row y in slot y mod 3) and one of zeros (the rows above
-  // and below the roi). Every score outside the roi stays zero.
+  // and below the roi). Every score outside the roi stays zero, and so do the scores of vectors
+  // a pretest rejected (all at most the threshold: they cannot be corners, and they are no
+  // corner's rival either, since a corner scores above the threshold).
   std::memset(scratch, 0, static_cast<size_t>(4) * row_stride);
   const uint8_t* zero_row = scratch + 3 * row_stride;
   // kLanes zeros, kLanes ones, kLanes zeros: read at an offset, the lanes ≥ a or < b of a vector.
@@ -96,11 +99,13 @@ int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, 
 
   // Non-maximum suppression of one row against its neighbours, all 8 at once per vector:
   // strict against neighbours earlier in raster order, non-strict against later ones, so
-  // exactly one corner of a tied pair survives. A score of 0 (no corner) never survives.
+  // exactly one corner of a tied pair survives. Only scores above the threshold are corners;
+  // a neighbour at or below it never beats one, so its score there is as good as zero.
   auto retire_row = [&](int y, const uint8_t* up, const uint8_t* mid, const uint8_t* down) {
     for (int x = x_begin; x < x_end; x += kLanes) {
       const v_uint8 s = cv::vx_load(mid + x);
-      if (cv::v_check_all(s == zero)) continue;
+      const v_uint8 corner = s > t;
+      if (LaneBits(corner) == 0) continue;
       // s > a ⇔ s − a (saturating) ≠ 0; s ≥ b ⇔ b − s (saturating) = 0.
       const v_uint8 strict =
           cv::v_min(cv::v_min(s - cv::vx_load(up + x - 1), s - cv::vx_load(up + x)),
@@ -108,14 +113,16 @@ int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, 
       const v_uint8 loose =
           cv::v_max(cv::v_max(cv::vx_load(mid + x + 1) - s, cv::vx_load(down + x - 1) - s),
                     cv::v_max(cv::vx_load(down + x) - s, cv::vx_load(down + x + 1) - s));
-      const v_uint8 keep = (strict != zero) & (loose == zero);
+      const v_uint8 keep = corner & (strict != zero) & (loose == zero);
       uint64_t bits = LaneBits(keep);
       while (bits != 0) {
         const int lane = std::countr_zero(bits);
         bits &= bits - 1;
         if (num_corners >= capacity) return;
-        corners[num_corners++] = {static_cast<int16_t>(x + lane), static_cast<int16_t>(y),
-                                  mid[x + lane]};
+        const int cx = x + lane;
+        corners[num_corners++] = {static_cast<int16_t>(cx), static_cast<int16_t>(y), mid[cx],
+                                  mid[cx - 1],           mid[cx + 1],           up[cx],
+                                  down[cx]};
       }
     }
   };
@@ -171,7 +178,7 @@ int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, 
       const v_uint8 arc_min = BestArc9(q, VMin{}, VMax{});  // brightest arc's darkest pixel
       const v_uint8 arc_max = BestArc9(q, VMax{}, VMin{});  // darkest arc's brightest pixel
       const v_uint8 score = cv::v_max(arc_min - c, c - arc_max);  // saturating
-      v_uint8 kept = score & (score > t);
+      v_uint8 kept = score;
       if (x < x_begin || x + kLanes > x_end) {  // lanes outside the roi stay zero
         const v_uint8 from = cv::vx_load(ramp + kLanes - std::max(0, x_begin - x));
         const v_uint8 to = cv::vx_load(ramp + 2 * kLanes - std::min(kLanes, x_end - x));

@@ -507,18 +507,20 @@ void OrbExtractor::DetectLevel(const cv::Mat& image, int level, float scale,
                             static_cast<int>(std::lround(std::sqrt(area / target))));
   const int cols = std::max(1, (inner.width + cell - 1) / cell);
   const int rows = std::max(1, (inner.height + cell - 1) / cell);
-  s.cells.assign(static_cast<size_t>(cols) * rows * kPerCell, Corner{0, 0, 0});
+  s.cells.assign(static_cast<size_t>(cols) * rows * kPerCell, Corner{});
   s.cell_count.assign(static_cast<size_t>(cols) * rows, 0);
 
   s.fast_scratch.resize(static_cast<size_t>(fast::ScratchBytes(image.cols)));
   // Suppression leaves no two corners 8-adjacent: at most one per 2×2 block.
-  s.corners.resize(static_cast<size_t>((inner.width + 1) / 2) * ((inner.height + 1) / 2));
+  // (Grown only: level 0 comes again after the small levels, and a resize would clear it.)
+  const size_t max_corners = static_cast<size_t>((inner.width + 1) / 2) * ((inner.height + 1) / 2);
+  if (s.corners.size() < max_corners) s.corners.resize(max_corners);
   const fast::Image fast_image{image.data, static_cast<int>(image.step[0]), image.cols, image.rows};
   int num_corners = 0;
   auto detect = [&](const cv::Rect& rect, int threshold) {
     num_corners =
         fast::Detect(fast_image, fast::Roi{rect.x, rect.y, rect.width, rect.height}, threshold,
-                     s.fast_scratch.data(), s.corners.data(), static_cast<int>(s.corners.size()));
+                     s.fast_scratch.data(), s.corners.data(), static_cast<int>(max_corners));
   };
 
   // Cell of a corner without a division per corner: the column of each x, the first cell of
@@ -621,8 +623,12 @@ void OrbExtractor::DetectLevel(const cv::Mat& image, int level, float scale,
         if (curvature >= 0) return 0.0f;
         return std::clamp(0.5f * static_cast<float>(minus - plus) / curvature, -0.49f, 0.49f);
       };
-      dx = peak(fast::Score(fast_image, c.x - 1, c.y), fast::Score(fast_image, c.x + 1, c.y));
-      dy = peak(fast::Score(fast_image, c.x, c.y - 1), fast::Score(fast_image, c.x, c.y + 1));
+      // The neighbours' scores as detection left them (0: not computed there, or no corner).
+      auto score = [&fast_image](int stored, int x, int y) {
+        return stored != 0 ? stored : fast::Score(fast_image, x, y);
+      };
+      dx = peak(score(c.left, c.x - 1, c.y), score(c.right, c.x + 1, c.y));
+      dy = peak(score(c.up, c.x, c.y - 1), score(c.down, c.x, c.y + 1));
     }
     kp.x = (c.x + dx + 0.5f) * scale - 0.5f;
     kp.y = (c.y + dy + 0.5f) * scale - 0.5f;

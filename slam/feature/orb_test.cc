@@ -255,6 +255,17 @@ TEST(FastTest, KernelsMatchAPlainReference) {
         ASSERT_EQ(found[i].x, expected[i].x) << i;
         ASSERT_EQ(found[i].y, expected[i].y) << i;
         ASSERT_EQ(found[i].score, expected[i].score) << i;
+        // A neighbour's score, where the kernel computed it, is that pixel's score.
+        const int x = found[i].x, y = found[i].y;
+        const int neighbours[4][3] = {{found[i].left, x - 1, y},
+                                      {found[i].right, x + 1, y},
+                                      {found[i].up, x, y - 1},
+                                      {found[i].down, x, y + 1}};
+        for (const auto& [stored, nx, ny] : neighbours) {
+          if (stored != 0) {
+            ASSERT_EQ(stored, score.at<int>(ny, nx)) << nx << ", " << ny;
+          }
+        }
       }
     }
   }
