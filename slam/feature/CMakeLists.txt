@@ -12,6 +12,7 @@ if(CMAKE_SYSTEM_PROCESSOR MATCHES "^(x86_64|AMD64|amd64)$")
   set_source_files_properties(fast_avx2.cc PROPERTIES COMPILE_OPTIONS "-mavx2"
                               COMPILE_DEFINITIONS FATHOM_FAST_AVX2)
   set_source_files_properties(fast_avx512.cc PROPERTIES
-    COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-mavx512f;-mavx512bw;-mavx512dq;-mavx512vl;-mavx512cd"
+    # GCC 12 reports its own _mm256_undefined_si256() inside the AVX-512 headers as uninitialised.
+    COMPILE_OPTIONS "-mavx2;-mfma;-mf16c;-mavx512f;-mavx512bw;-mavx512dq;-mavx512vl;-mavx512cd;-Wno-maybe-uninitialized"
     COMPILE_DEFINITIONS FATHOM_FAST_AVX512)
 endif()

@@ -1,6 +1,7 @@
 #include "slam/feature/fast.h"
 
 #include <opencv2/core/hal/intrin.hpp>
+#include <opencv2/core/mat.hpp>
 
 #include <algorithm>
 #include <bit>
@@ -11,6 +12,7 @@ namespace fathom::fast {
 
 namespace baseline {
 #include "slam/feature/fast_kernel.inc"
+#include "slam/feature/six_fifths_kernel.inc"
 }  // namespace baseline
 
 int Score(const Image& image, int x, int y) {
@@ -48,6 +50,14 @@ int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, 
     return avx2::Detect(image, roi, threshold, scratch, corners, capacity);
   }
   return baseline::Detect(image, roi, threshold, scratch, corners, capacity);
+}
+
+void DownscaleSixFifths(const cv::Mat& src, uint8_t* row, cv::Mat* dst) {
+  static const bool use_avx512 = avx512::Available();
+  static const bool use_avx2 = avx2::Available();
+  if (use_avx512) return avx512::DownscaleSixFifths(src, row, dst);
+  if (use_avx2) return avx2::DownscaleSixFifths(src, row, dst);
+  baseline::DownscaleSixFifths(src, row, dst);
 }
 
 }  // namespace fathom::fast

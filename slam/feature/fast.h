@@ -1,8 +1,13 @@
-// FAST-9 corner detection with non-maximum suppression (internal to slam/feature): one kernel,
-// compiled per instruction set, and a dispatcher that picks the widest the CPU has.
+// FAST-9 corner detection with non-maximum suppression and the pyramid's 6/5 resampler
+// (internal to slam/feature): kernels compiled per instruction set, and dispatchers that pick
+// the widest the CPU has.
 #pragma once
 
 #include <cstdint>
+
+namespace cv {
+class Mat;  // declared only: the wide builds must define their CV_* macros before OpenCV's headers
+}  // namespace cv
 
 namespace fathom::fast {
 
@@ -46,22 +51,30 @@ int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, 
 // t − 1, i.e. that value (0 when no arc is brighter or darker than the centre). Scalar.
 int Score(const Image& image, int x, int y);
 
-// The kernels behind Detect, public for tests that compare them.
+// The pyramid's bilinear 6/5 downscaling (ImagePyramid at scale 1.2; six_fifths_kernel.inc):
+// `dst` already of the output size (rows may be written 4 bytes past their end), `row` room
+// for src.cols + 64 bytes. The widest build the CPU runs; every build gives the same bytes.
+void DownscaleSixFifths(const cv::Mat& src, uint8_t* row, cv::Mat* dst);
+
+// The kernels behind Detect and DownscaleSixFifths, public for tests that compare them.
 namespace baseline {
 int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, Corner* corners,
            int capacity);
-}
+void DownscaleSixFifths(const cv::Mat& src, uint8_t* row, cv::Mat* dst);
+}  // namespace baseline
 namespace avx2 {
 // True when this build has the AVX2 kernel and the CPU runs it.
 bool Available();
 int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, Corner* corners,
            int capacity);
+void DownscaleSixFifths(const cv::Mat& src, uint8_t* row, cv::Mat* dst);
 }  // namespace avx2
 namespace avx512 {
 // True when this build has the AVX-512 kernel (F, BW, DQ, VL, CD) and the CPU runs it.
 bool Available();
 int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, Corner* corners,
            int capacity);
+void DownscaleSixFifths(const cv::Mat& src, uint8_t* row, cv::Mat* dst);
 }  // namespace avx512
 
 }  // namespace fathom::fast

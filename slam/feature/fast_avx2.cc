@@ -15,5 +15,6 @@ bool Available() { return __builtin_cpu_supports("avx2"); }
 namespace fathom::fast::avx2 {
 bool Available() { return false; }
 int Detect(const Image&, const Roi&, int, uint8_t*, Corner*, int) { return 0; }
+void DownscaleSixFifths(const cv::Mat&, uint8_t*, cv::Mat*) {}
 }  // namespace fathom::fast::avx2
 #endif

@@ -29,5 +29,6 @@ bool Available() {
 namespace fathom::fast::avx512 {
 bool Available() { return false; }
 int Detect(const Image&, const Roi&, int, uint8_t*, Corner*, int) { return 0; }
+void DownscaleSixFifths(const cv::Mat&, uint8_t*, cv::Mat*) {}
 }  // namespace fathom::fast::avx512
 #endif

@@ -16,6 +16,7 @@
 #define CV_AVX 1
 #define CV_AVX2 1
 #include <opencv2/core/hal/intrin.hpp>
+#include <opencv2/core/mat.hpp>
 static_assert(cv::v_uint8::nlanes == FATHOM_FAST_LANES,
               "the kernel's width must be the instruction set's (OpenCV's wide intrinsics)");
 
@@ -33,6 +34,14 @@ namespace kernel {
 int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, Corner* corners,
            int capacity) {
   return kernel::Detect(image, roi, threshold, scratch, corners, capacity);
+}
+
+namespace resampler {
+#include "slam/feature/six_fifths_kernel.inc"
+}  // namespace resampler
+
+void DownscaleSixFifths(const cv::Mat& src, uint8_t* row, cv::Mat* dst) {
+  resampler::DownscaleSixFifths(src, row, dst);
 }
 
 }  // namespace fathom::fast::FATHOM_FAST_ISA

@@ -308,94 +308,6 @@ bool StrongerCorner(const Corner& a, const Corner& b) {
   return a.x < b.x;
 }
 
-// Bilinear downscaling by exactly 6/5 (cv::resize's INTER_LINEAR geometry: output pixel x
-// samples source x' = 1.2·x + 0.1, so every 5 outputs of a row take their taps from 6 source
-// pixels with the same 5 fractions 0.1, 0.3, 0.5, 0.7, 0.9; likewise for rows). Vertical pass
-// first, into one source-width row of bytes, then the horizontal pass; weights are 7-bit fixed
-// point (13, 38, 64, 90, 115 / 128), each pass rounded to bytes, so a pixel differs from
-// cv::resize's by at most a grey level or two. The horizontal pass needs no shuffle: the left
-// taps of 15 outputs (three groups of 5) are bytes 0-4 of the row, 1-5 of the row one pixel
-// on and 2-6 of it two pixels on, i.e. three loads at offsets 0, 1, 2 merged by lane masks
-// (the right taps: offsets 1, 2, 3) — plain loads and logic ops on SSE2 and NEON alike.
-// Taps past the last source pixel are clamped to it, as cv::resize does.
-// `row` has room for src.cols + 64 bytes; `dst` is already of the output size, and its rows
-// may be written up to 16 bytes past their end (pyramid levels share a wider stride).
-constexpr int kSixFifthsWeight[5] = {13, 38, 64, 90, 115};  // fraction · 128, rounded
-
-void DownscaleSixFifths(const cv::Mat& src, uint8_t* row, cv::Mat* dst) {
-  const int src_w = src.cols, src_h = src.rows;
-  const int dst_w = dst->cols, dst_h = dst->rows;
-#if CV_SIMD128
-  // Lane i of 15 outputs belongs to group i / 5 (source offset 6·(i / 5)) and phase i % 5;
-  // lane 15 is don't-care.
-  alignas(16) uint8_t masks[3][16];
-  alignas(16) uint16_t right_w[16], left_w[16];
-  for (int i = 0; i < 16; ++i) {
-    for (int g = 0; g < 3; ++g) masks[g][i] = std::min(i / 5, 2) == g ? 0xff : 0;
-    right_w[i] = static_cast<uint16_t>(kSixFifthsWeight[i % 5]);
-    left_w[i] = static_cast<uint16_t>(128 - right_w[i]);
-  }
-  const cv::v_uint8x16 m0 = cv::v_load(masks[0]), m1 = cv::v_load(masks[1]),
-                       m2 = cv::v_load(masks[2]);
-  const cv::v_uint16x8 wl0 = cv::v_load(left_w), wl1 = cv::v_load(left_w + 8);
-  const cv::v_uint16x8 wr0 = cv::v_load(right_w), wr1 = cv::v_load(right_w + 8);
-  const cv::v_uint16x8 half = cv::v_setall_u16(64);
-#endif
-  for (int y = 0; y < dst_h; ++y) {
-    // Source row y0 = floor(1.2·y + 0.1) and fraction index (12·y + 1) mod 10 = 1, 3, 5, 7, 9.
-    const int tenths = 12 * y + 1;
-    const int y0 = std::min(tenths / 10, src_h - 1);
-    const int y1 = std::min(y0 + 1, src_h - 1);
-    const int wy = kSixFifthsWeight[(tenths % 10) / 2];
-    const uint8_t* r0 = src.ptr<uint8_t>(y0);
-    const uint8_t* r1 = src.ptr<uint8_t>(y1);
-    int x = 0;
-#if CV_SIMD128
-    const cv::v_uint16x8 w1 = cv::v_setall_u16(static_cast<uint16_t>(wy));
-    const cv::v_uint16x8 w0 = cv::v_setall_u16(static_cast<uint16_t>(128 - wy));
-    for (; x + 16 <= src_w; x += 16) {
-      cv::v_uint16x8 a0, a1, b0, b1;
-      cv::v_expand(cv::v_load(r0 + x), a0, a1);
-      cv::v_expand(cv::v_load(r1 + x), b0, b1);
-      const cv::v_uint16x8 lo = (cv::v_mul_wrap(a0, w0) + cv::v_mul_wrap(b0, w1) + half) >> 7;
-      const cv::v_uint16x8 hi = (cv::v_mul_wrap(a1, w0) + cv::v_mul_wrap(b1, w1) + half) >> 7;
-      cv::v_store(row + x, cv::v_pack(lo, hi));
-    }
-#endif
-    for (; x < src_w; ++x) {
-      row[x] = static_cast<uint8_t>((r0[x] * (128 - wy) + r1[x] * wy + 64) >> 7);
-    }
-    // The clamp: one more copy of the last pixel, so the last output's right tap exists.
-    row[src_w] = row[src_w - 1];
-
-    uint8_t* out = dst->ptr<uint8_t>(y);
-    int ox = 0;
-#if CV_SIMD128
-    // 15 outputs from 1.2·ox on; the right tap of the 15th is source 1.2·ox + 17, which must
-    // be at most src_w (the clamp copy); the 16th lane is don't-care, overwritten next.
-    for (; ox + 15 <= dst_w && (ox / 5) * 6 + 17 <= src_w; ox += 15) {
-      const uint8_t* p = row + (ox / 5) * 6;
-      const cv::v_uint8x16 s0 = cv::v_load(p), s1 = cv::v_load(p + 1), s2 = cv::v_load(p + 2),
-                           s3 = cv::v_load(p + 3);
-      const cv::v_uint8x16 left = (s0 & m0) | (s1 & m1) | (s2 & m2);
-      const cv::v_uint8x16 right = (s1 & m0) | (s2 & m1) | (s3 & m2);
-      cv::v_uint16x8 l0, l1, r0v, r1v;
-      cv::v_expand(left, l0, l1);
-      cv::v_expand(right, r0v, r1v);
-      const cv::v_uint16x8 lo = (cv::v_mul_wrap(l0, wl0) + cv::v_mul_wrap(r0v, wr0) + half) >> 7;
-      const cv::v_uint16x8 hi = (cv::v_mul_wrap(l1, wl1) + cv::v_mul_wrap(r1v, wr1) + half) >> 7;
-      cv::v_store(out + ox, cv::v_pack(lo, hi));
-    }
-#endif
-    for (; ox < dst_w; ++ox) {
-      const int tx = 12 * ox + 1;
-      const int x0 = std::min(tx / 10, src_w - 1);
-      const int wx = kSixFifthsWeight[(tx % 10) / 2];
-      out[ox] = static_cast<uint8_t>((row[x0] * (128 - wx) + row[x0 + 1] * wx + 64) >> 7);
-    }
-  }
-}
-
 }  // namespace
 
 // Universal intrinsics where the baseline has no popcount instruction (x86-64 without
@@ -449,7 +361,7 @@ void ImagePyramid::Build(const cv::Mat& image, int num_levels, float scale_facto
   if (six_fifths) row_scratch_.resize(static_cast<size_t>(sizes[0].width) + 64);
   for (int l = 1; l < num_levels; ++l) {
     if (six_fifths) {
-      DownscaleSixFifths(levels_[l - 1], row_scratch_.data(), &levels_[l]);
+      fast::DownscaleSixFifths(levels_[l - 1], row_scratch_.data(), &levels_[l]);
     } else {
       cv::resize(levels_[l - 1], levels_[l], cv::Size(), inv_scale, inv_scale, cv::INTER_LINEAR);
     }

@@ -81,6 +81,34 @@ TEST(ImagePyramidTest, SixFifthsResamplerMatchesCvResize) {
   }
 }
 
+// Every build of the 6/5 resampler (16, 32 and 64 bytes a vector) gives the baseline's bytes,
+// on sizes whose rows end at every phase of the vector loops.
+TEST(ImagePyramidTest, SixFifthsResamplerIsTheSameOnEveryInstructionSet) {
+  using Downscale = void (*)(const cv::Mat&, uint8_t*, cv::Mat*);
+  const std::pair<bool, Downscale> builds[2] = {
+      {fast::avx2::Available(), fast::avx2::DownscaleSixFifths},
+      {fast::avx512::Available(), fast::avx512::DownscaleSixFifths}};
+  int builds_run = 0;
+  for (const auto& [available, downscale] : builds) {
+    if (!available) continue;
+    ++builds_run;
+    for (const cv::Size size : {cv::Size(1280, 1024), cv::Size(641, 333), cv::Size(97, 61)}) {
+      const cv::Mat image = LoadGray(kAloe, size);
+      ASSERT_FALSE(image.empty());
+      const cv::Size out_size(cvRound(size.width / 1.2), cvRound(size.height / 1.2));
+      // Output rows in a wider buffer (as in the pyramid), written up to 4 bytes past.
+      cv::Mat buffer_a(out_size.height + 1, out_size.width + 64, CV_8UC1, cv::Scalar(0));
+      cv::Mat buffer_b = buffer_a.clone();
+      cv::Mat a = buffer_a(cv::Rect({0, 0}, out_size)), b = buffer_b(cv::Rect({0, 0}, out_size));
+      std::vector<uint8_t> row(size.width + 64);
+      fast::baseline::DownscaleSixFifths(image, row.data(), &a);
+      downscale(image, row.data(), &b);
+      EXPECT_EQ(cv::norm(a, b, cv::NORM_INF), 0.0) << size;
+    }
+  }
+  if (builds_run == 0) GTEST_SKIP() << "no wide build in this binary or on this CPU";
+}
+
 TEST(OrbExtractorTest, LevelTargetsSumToTheCount) {
   OrbOptions options;
   options.num_features = 1000;
