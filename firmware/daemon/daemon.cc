@@ -44,6 +44,7 @@ using Clock = std::chrono::steady_clock;
 using std::chrono::milliseconds;
 
 constexpr size_t kCaptureQueueCapacity = 2;  // pairs waiting for tracking; oldest dropped
+constexpr double kHealthLogPeriodS = 10.0;   // the health line in the log
 constexpr size_t kActionQueueCapacity = 16;  // survey actions from the control side
 constexpr size_t kTimingWindow = 512;        // per-stage timings kept for medians
 
@@ -153,6 +154,21 @@ struct LiveSettings {
   CaptureConfig capture;
   ExposureControlConfig exposure;
 };
+
+// The settings a status reports: what the surveyor set, as the daemon took it.
+void SetStatusSettings(const GuidanceConfig& guidance, const CaptureConfig& capture,
+                       const ExposureControlConfig& exposure, web::Status* st) {
+  st->target_gsd_min_m = guidance.gsd_min_m;
+  st->target_gsd_max_m = guidance.gsd_max_m;
+  st->exposure_mode = exposure.mode == ExposureMode::kAuto     ? "auto"
+                      : exposure.mode == ExposureMode::kManual ? "manual"
+                                                               : "fixed";
+  // The viewer's three names: the geometric rules are "smart".
+  st->capture_mode = capture.mode == CaptureMode::kTimed ? "timed"
+                     : capture.mode == CaptureMode::kOff ? "manual"
+                                                         : "smart";
+  st->overlap = capture.overlap;
+}
 
 // The map as the viewer and sparse.ply see it, kept from the SLAM's map updates.
 struct MirrorPoint {
@@ -563,6 +579,7 @@ struct DaemonImpl : public SlamPublisher {
 
   void TrackingLoop();
   void HouseLoop();
+  void LogHealth(const web::Status& st);
   nlohmann::json ToStatsJson() const;
   void PublishStatus(const web::Status& status) {
     if (web) web->PublishStatus(status);
@@ -865,22 +882,13 @@ void DaemonImpl::TrackingLoop() {
       st.world_from_cam = world_from_cam0;
       st.gsd_m = g.median_gsd_m;
       st.gsd_class = ToWire(g.gsd_class);
-      st.target_gsd_min_m = guidance.config().gsd_min_m;
-      st.target_gsd_max_m = guidance.config().gsd_max_m;
       st.distance_m = g.median_distance_m;
       st.speed_mps = g.speed_mps;
       st.v_max_mps = g.v_max_mps;
       st.speed_class = ToWire(g.speed_class);
       st.exposure_us = frame.exposure_us;
       st.gain_db = frame.gain_db;
-      st.exposure_mode = exposure.config().mode == ExposureMode::kAuto     ? "auto"
-                         : exposure.config().mode == ExposureMode::kManual ? "manual"
-                                                                           : "fixed";
-      // The viewer's three names: the geometric rules are "smart".
-      st.capture_mode = policy.config().mode == CaptureMode::kTimed ? "timed"
-                        : policy.config().mode == CaptureMode::kOff ? "manual"
-                                                                    : "smart";
-      st.overlap = policy.config().overlap;
+      SetStatusSettings(guidance.config(), policy.config(), exposure.config(), &st);
       st.confidence = report.confidence;
       st.tracked_points = report.num_inliers;
       st.pairs_saved = pairs_saved;
@@ -961,6 +969,7 @@ void DaemonImpl::HouseLoop() {
   int64_t last_heartbeat = -1;
   auto last_beat_change = Clock::now();
   auto last_stats = Clock::now();
+  auto last_health = Clock::now();
   const std::string stats_path = (fs::path(options.config.device.data_dir) / "stats.json").string();
   while (!stopping.load()) {
     const SystemStatus s = monitor.Read();
@@ -1025,8 +1034,9 @@ void DaemonImpl::HouseLoop() {
     }
     if (stale) {
       {
+        // Settings changed while no frame comes are taken all the same: the status says so.
         std::lock_guard<std::mutex> lock(control_mutex);
-        st.state = std::string(SurveyStateName(state_machine.state()));
+        SetStatusSettings(settings.guidance, settings.capture, settings.exposure, &st);
       }
       st.state = camera_fault.load() ? "camera_disconnected" : "waiting_for_camera";
       st.pose_valid = false;
@@ -1034,6 +1044,10 @@ void DaemonImpl::HouseLoop() {
       st.storage_free_bytes = static_cast<double>(s.storage_free_bytes);
       st.temperature_c = s.has_temperature ? s.cpu_temp_c : 0.0;
       PublishStatus(st);
+    }
+    if (Seconds(Clock::now() - last_health) >= kHealthLogPeriodS) {
+      last_health = Clock::now();
+      LogHealth(st);
     }
     if (Seconds(Clock::now() - last_stats) >= 5.0) {
       last_stats = Clock::now();
@@ -1044,6 +1058,25 @@ void DaemonImpl::HouseLoop() {
     }
     for (int i = 0; i < 10 && !stopping.load(); ++i) std::this_thread::sleep_for(milliseconds(50));
   }
+}
+
+// One line in the log every kHealthLogPeriodS: what the device did since the start, so a log
+// read after the fact (a field report, a CI failure) shows when frames stopped and why.
+void DaemonImpl::LogHealth(const web::Status& st) {
+  const CaptureCounters c = source->Counters();
+  int64_t in, tracked, lost;
+  {
+    std::lock_guard<std::mutex> lock(stats_mutex);
+    in = frames_in;
+    tracked = frames_tracked;
+    lost = times_lost;
+  }
+  spdlog::info(
+      "fathomd: {}, {:.1f} fps; frames {} tracked of {}, lost {}x; exposure {:.0f} us, gain {:.1f} "
+      "dB ({}); camera: {} triggers, {} pairs, {} missing, {} incomplete, {} dropped, {} "
+      "disconnects",
+      st.state, st.fps, tracked, in, lost, st.exposure_us, st.gain_db, st.exposure_mode, c.triggers,
+      c.pairs, c.missing, c.incomplete, c.dropped, c.disconnects);
 }
 
 nlohmann::json DaemonImpl::ToStatsJson() const {

@@ -8,7 +8,7 @@ import { existsSync, mkdirSync, readdirSync, readFileSync, rmSync } from 'node:f
 import { join } from 'node:path';
 import {
   env, requireParts, launchBrowser, startRig, writeDaemonConfig, startFathomd, controlToken,
-  surveyCheck, stop, sleep, until, openPhonePage,
+  surveyCheck, stop, sleep, until, openPhonePage, onTimeout, threadStacks,
 } from './harness.mjs';
 import { fmt } from '../../ui_web/src/format.js';
 
@@ -28,7 +28,17 @@ let config;
 let token;
 let browser;
 const consoleErrors = [];
-const log = () => (existsSync(join(dir, 'fathomd.log')) ? readFileSync(join(dir, 'fathomd.log'), 'utf8').slice(-3000) : '');
+const tail = (name, n = 3000) => (existsSync(join(dir, name)) ? readFileSync(join(dir, name), 'utf8').slice(-n) : '');
+const log = () => tail('fathomd.log');
+
+// A wait that times out reports what the rig and the daemon were doing: their logs, the daemon's
+// counters and, where gdb is installed, its threads' stacks.
+onTimeout(() => [
+  `--- fathomd.log (tail) ---\n${log()}`,
+  `--- virtual-rig.log (tail) ---\n${tail('virtual-rig.log', 2000)}`,
+  `--- stats.json ---\n${tail(join('data', 'stats.json'), 4000)}`,
+  daemon?.exitCode === null ? `--- fathomd threads ---\n${threadStacks(daemon.pid)}` : '',
+].join('\n'));
 
 // deviceScaleFactor 1 except for the screenshots: WebGL is software-rendered here, and four times
 // the pixels is CPU the daemon under test does not get.

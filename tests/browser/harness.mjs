@@ -102,15 +102,37 @@ export function tempDir(name) {
 
 export const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 
+// What a timed-out wait adds to its error (a test sets it to the tails of its daemons' logs), so
+// a failure in CI says what the processes under test were doing.
+let diagnose = () => '';
+export function onTimeout(fn) {
+  diagnose = fn;
+}
+
 // Polls fn() until it returns a truthy value (each poll is a page round trip, not a timing
-// assertion); throws with `what` after `tries`.
+// assertion); throws with `what` after `tries`, and with what onTimeout's function reports.
 export async function until(what, fn, tries = 300, everyMs = 100) {
   for (let i = 0; i < tries; i++) {
     const v = await fn();
     if (v) return v;
     await sleep(everyMs);
   }
-  throw new Error(`timed out waiting for ${what}`);
+  let report = '';
+  try {
+    report = diagnose();
+  } catch (e) {
+    report = `(diagnostics failed: ${e.message})`;
+  }
+  throw new Error(`timed out waiting for ${what}${report ? `\n${report}` : ''}`);
+}
+
+// The threads' stacks of a live process, when gdb is installed ('' otherwise): what a stuck
+// daemon is waiting on.
+export function threadStacks(pid) {
+  const r = spawnSync('gdb', ['-p', String(pid), '-batch', '-nx', '-ex', 'thread apply all bt 12'],
+    { encoding: 'utf8', timeout: 60000 });
+  if (r.error) return '';
+  return (r.stdout || '').split('\n').filter((l) => /^(Thread|#)/.test(l)).join('\n');
 }
 
 // The virtual rig: two GigE Vision cameras on 127.0.0.1/127.0.0.2 rendering `scene`; resolves
