@@ -641,8 +641,12 @@ bool Tracker::NeedKeyframe() const {
   const bool need_close = tracked_close < options_.keyframe_min_tracked_close &&
                           untracked_close > options_.keyframe_min_untracked_close;
   const bool revisit = frame_.index - reference_frame_index_ > options_.revisit_age_frames;
+  // While local mapping is busy (a keyframe queued or in work) only a larger loss of tracked
+  // points makes a keyframe: ORB-SLAM's "the mapper accepts keyframes" rule, as a lower ratio.
+  const bool mapping_busy = mapper_ != nullptr && !mapper_->Idle();
   const float ratio =
-      revisit ? options_.keyframe_tracked_ratio_revisit : options_.keyframe_tracked_ratio;
+      std::min(revisit ? options_.keyframe_tracked_ratio_revisit : options_.keyframe_tracked_ratio,
+               mapping_busy ? options_.keyframe_tracked_ratio_mapping_busy : 1.0f);
   const bool few_tracked = inliers_ < ratio * reference_tracked_;
   return (few_tracked || need_close) && inliers_ > 15;
 }

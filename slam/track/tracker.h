@@ -40,6 +40,10 @@ struct TrackerOptions {
   // On a revisit (the reference keyframe is older than `revisit_age_frames`: the area is mapped
   // already) ORB-SLAM's 0.75 holds, so a looped path does not keep adding keyframes.
   float keyframe_tracked_ratio_revisit = 0.75f;
+  // While local mapping is busy with earlier keyframes (threaded only: a deterministic run's
+  // mapper is always idle here). The keyframes 0.9 adds meanwhile were mostly culled again
+  // (tests/slam/README.md, "Keyframes while mapping is busy").
+  float keyframe_tracked_ratio_mapping_busy = 0.8f;
   int64_t revisit_age_frames = 100;
   int keyframe_min_tracked_close = 100;
   int keyframe_min_untracked_close = 70;
