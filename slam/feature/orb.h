@@ -18,10 +18,11 @@ struct OrbOptions {
   int num_levels = 8;         // pyramid levels, level 0 the input
   float scale_factor = 1.2f;  // size ratio between consecutive levels
   int fast_threshold = 20;    // the normal FAST threshold
-  // First pass over the whole level (why this shortcut keeps each cell's best corner: see
-  // DetectLevel); cells it leaves empty are searched at fast_threshold. ≤ fast_threshold = off.
+  // The strong tier: a cell whose best corner scores above this keeps only its corners above
+  // it (all come from the one search at fast_threshold: see DetectLevel).
+  // ≤ fast_threshold = off.
   int high_fast_threshold = 40;
-  int min_fast_threshold = 7;  // cells left empty by the first pass are searched again with this
+  int min_fast_threshold = 7;  // cells left empty at fast_threshold are searched again with this
   int cell_size_px = 32;       // grid cell (in level pixels) for the even selection
   // Sub-pixel keypoints: a parabola through the FAST scores of the corner and of its 4
   // neighbours, per axis, moves x and y by up to ±0.49 level pixels (the rounded position is
