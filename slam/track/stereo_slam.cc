@@ -49,6 +49,15 @@ void StereoSlam::LoadMap(const MapSnapshot& snapshot, const Rigid3d& hint) {
   tracker_.ResetToLoadedMap(hint);
 }
 
+void StereoSlam::Reset() {
+  mapper_.WaitIdle();
+  {
+    std::lock_guard lock(map_.mutex());
+    map_.Clear();
+  }
+  tracker_.Reset();
+}
+
 void StereoSlam::Finish() {
   mapper_.WaitIdle();
   mapper_.Stop();

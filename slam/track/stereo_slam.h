@@ -48,6 +48,10 @@ class StereoSlam {
   // next frame, first near `hint` (cam_from_world in the loaded map's world).
   void SaveSnapshot(const MapFileCamera& camera, MapSnapshot* out);
   void LoadMap(const MapSnapshot& snapshot, const Rigid3d& hint);
+  // From the tracking thread between two Process calls: waits for local mapping to go idle,
+  // empties the map (its keyframes and points freed) and makes the tracker start a new map
+  // from the next frame with enough stereo matches (fathomd, lost for long with no survey).
+  void Reset();
   // Lets local mapping finish what is queued, then stops its thread.
   void Finish();
 

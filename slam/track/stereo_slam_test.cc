@@ -221,6 +221,85 @@ TEST(StereoSlamTest, BlackoutIsReportedLostThenRelocalised) {
   EXPECT_EQ(slam.tracker().stats().relocalizations, 1);
 }
 
+// Frames dropped (live, under load): from pair 40 to 120 only every 8th arrives, 16 cm apart
+// instead of 2. The constant-velocity prediction scales the velocity by the interval, so it
+// stays within a few centimetres through both changes of rate (unscaled, the first frame after
+// each change would be predicted 14 cm off), and every frame is tracked.
+TEST(StereoSlamTest, DroppedFramesArePredictedAtTheirInterval) {
+  const StereoIntrinsics camera = Camera();
+  const World world = MakeWorld(6000, 4);
+  StereoSlamOptions options;
+  options.threaded_mapping = false;
+  StereoSlam slam(camera, 0.0, options);
+  slam.SetInitialPose(PathPose(0, false).Inverse());
+  std::mt19937 rng(5);
+  StereoFeatures f;
+  double worst_m = 0.0, worst_prediction_m = 0.0;
+  int frames = 0;
+  for (int k = 0; k < 180; ++k) {
+    if (k >= 40 && k < 120 && k % 8 != 0) continue;
+    const Rigid3d truth = PathPose(k, false);
+    const int64_t t_ns = 50'000'000LL * k;
+    if (k > 2) {
+      const Rigid3d predicted = slam.tracker().PredictPose(t_ns).Inverse();
+      worst_prediction_m =
+          std::max(worst_prediction_m, (predicted.translation() - truth.translation()).norm());
+    }
+    RenderFeatures(world, camera, truth, &rng, &f);
+    const FrameReport report = slam.Process(f, t_ns);
+    ++frames;
+    ASSERT_EQ(report.state, TrackingState::kTracking) << "frame " << k;
+    worst_m = std::max(
+        worst_m, (report.cam_from_world.Inverse().translation() - truth.translation()).norm());
+  }
+  EXPECT_EQ(slam.tracker().stats().frames_tracked, frames);
+  EXPECT_LT(worst_prediction_m, 0.08);  // the first 8-step: one step's velocity noise × 8
+  EXPECT_LT(worst_m, 0.03);
+}
+
+// StereoSlam::Reset empties the map (threaded: after local mapping went idle) and the next frame
+// starts a new one from nothing, which then tracks and maps as the first did.
+TEST(StereoSlamTest, ResetStartsANewMapFromTheNextFrame) {
+  const StereoIntrinsics camera = Camera();
+  const World world = MakeWorld(6000, 6);
+  StereoSlamOptions options;
+  options.threaded_mapping = true;
+  options.max_mapping_lag_keyframes = 1;
+  StereoSlam slam(camera, 0.0, options);
+  std::mt19937 rng(7);
+  StereoFeatures f;
+  KeyframeId last_before = kNoId;
+  for (int k = 0; k < 60; ++k) {
+    RenderFeatures(world, camera, PathPose(k, false), &rng, &f);
+    ASSERT_TRUE(slam.Process(f, 50'000'000LL * k).Trusted()) << "frame " << k;
+  }
+  {
+    std::lock_guard lock(slam.map().mutex());
+    ASSERT_GE(slam.map().NumKeyframes(), 2u);
+    for (const auto& [id, kf] : slam.map().keyframes()) last_before = std::max(last_before, id);
+  }
+  slam.Reset();
+  {
+    std::lock_guard lock(slam.map().mutex());
+    EXPECT_EQ(slam.map().NumKeyframes(), 0u);
+    EXPECT_EQ(slam.map().NumPoints(), 0u);
+  }
+  EXPECT_EQ(slam.tracker().state(), TrackingState::kNotInitialized);
+  for (int k = 60; k < 120; ++k) {
+    RenderFeatures(world, camera, PathPose(k, false), &rng, &f);
+    const FrameReport report = slam.Process(f, 50'000'000LL * k);
+    ASSERT_TRUE(report.Trusted()) << "frame " << k;
+    if (k == 60) {
+      EXPECT_TRUE(report.is_keyframe);  // the new map's first keyframe
+    }
+  }
+  slam.Finish();
+  std::lock_guard lock(slam.map().mutex());
+  EXPECT_GE(slam.map().NumKeyframes(), 2u);
+  EXPECT_GT(slam.map().NumPoints(), 500u);
+  for (const auto& [id, kf] : slam.map().keyframes()) EXPECT_GT(id, last_before);
+}
+
 TEST(StereoSlamTest, TooFewStereoMatchesDoesNotInitialise) {
   const StereoIntrinsics camera = Camera();
   StereoSlamOptions options;

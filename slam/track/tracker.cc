@@ -91,16 +91,20 @@ FrameReport Tracker::Track(const StereoFeatures& features, int64_t t_ns) {
   if (ok) {
     if (state_ == TrackingState::kTracking || state_ == TrackingState::kRelocalized) {
       velocity_ = frame_.cam_from_world * last_pose_.Inverse();
+      velocity_dt_ns_ = t_ns - last_t_ns_;
       have_velocity_ = !recovered;
     }
     state_ = recovered ? TrackingState::kRelocalized : TrackingState::kTracking;
     if (recovered) global_relocalization_ = false;
     last_pose_ = frame_.cam_from_world;
+    last_t_ns_ = t_ns;
+    lost_frames_ = 0;
     ++stats_.frames_tracked;
   } else if (state_ != TrackingState::kNotInitialized) {
     if (state_ != TrackingState::kLost) ++stats_.times_lost;
     state_ = TrackingState::kLost;
     have_velocity_ = false;
+    ++lost_frames_;
   }
 
   FrameReport report;
@@ -136,10 +140,18 @@ FrameReport Tracker::Track(const StereoFeatures& features, int64_t t_ns) {
   return report;
 }
 
+void Tracker::Reset() {
+  ResetToLoadedMap(Rigid3d());
+  state_ = TrackingState::kNotInitialized;
+  global_relocalization_ = false;
+  last_relocalization_frame_ = -1000;
+}
+
 void Tracker::ResetToLoadedMap(const Rigid3d& hint) {
   state_ = TrackingState::kLost;
   have_velocity_ = false;
   velocity_ = Rigid3d();
+  lost_frames_ = 0;
   last_pose_ = hint;
   reference_kf_ = last_kf_ = kNoId;
   reference_tracked_ = 0;
@@ -180,6 +192,7 @@ bool Tracker::Initialize() {
     reference_frame_index_ = k->frame_index;
     reference_tracked_ = k->NumPoints();
     velocity_ = Rigid3d();
+    velocity_dt_ns_ = 0;
     have_velocity_ = true;
     inliers_ = reference_tracked_;
     if (mapper_ != nullptr) mapper_->Enqueue(k->id);
@@ -270,8 +283,20 @@ int Tracker::Optimize(PoseOptimizerResult* result) {
   return map_inliers;
 }
 
+Rigid3d Tracker::PredictPose(int64_t t_ns) const {
+  // The velocity spans velocity_dt_ns_; after dropped frames (live, under load) the frame is
+  // further on: the twist is scaled by the interval. Within 5 % (timestamp jitter, and every
+  // replay of a fixed-rate dataset) the velocity is used as it is.
+  const int64_t dt = t_ns - last_t_ns_;
+  if (velocity_dt_ns_ <= 0 || dt <= 0 || std::abs(dt - velocity_dt_ns_) * 20 <= velocity_dt_ns_) {
+    return velocity_ * last_pose_;
+  }
+  const double ratio = std::min(static_cast<double>(dt) / velocity_dt_ns_, 10.0);
+  return Rigid3d::Exp(ratio * velocity_.Log()) * last_pose_;
+}
+
 bool Tracker::TrackMotionModel() {
-  frame_.cam_from_world = velocity_ * last_pose_;
+  frame_.cam_from_world = PredictPose(frame_.t_ns);
   int n = MatchLastFrame(options_.motion_radius_px);
   if (n < options_.min_matches_motion) {
     std::fill(frame_.matched.begin(), frame_.matched.end(), 0);
@@ -369,7 +394,15 @@ bool Tracker::Relocalize() {
     for (const auto& [id, kf] : map_->keyframes()) {
       by_distance.emplace_back((kf->Centre() - centre).squaredNorm(), id);
     }
-    const size_t n = std::min<size_t>(by_distance.size(), options_.relocalization_candidates);
+    // Lost for a while (not after a map load, which sweeps with the full count besides): half
+    // the nearest candidates give way to the sweep, so a lost frame costs what it did.
+    const bool sweep_lost =
+        !global_relocalization_ && lost_frames_ >= options_.lost_frames_before_sweep;
+    const int nearest = sweep_lost ? (options_.relocalization_candidates + 1) / 2
+                                   : options_.relocalization_candidates;
+    const int swept = sweep_lost ? options_.relocalization_candidates - nearest
+                                 : options_.relocalization_candidates;
+    const size_t n = std::min<size_t>(by_distance.size(), nearest);
     std::partial_sort(by_distance.begin(), by_distance.begin() + n, by_distance.end());
     for (size_t i = 0; i < n; ++i) {
       if (std::find(candidates.begin(), candidates.end(), by_distance[i].second) ==
@@ -377,11 +410,12 @@ bool Tracker::Relocalize() {
         candidates.push_back(by_distance[i].second);
       }
     }
-    if (global_relocalization_ && by_distance.size() > n) {
-      // After a map load the hint may lie anywhere in that map: sweep it, a few per frame.
+    if ((global_relocalization_ || sweep_lost) && by_distance.size() > n) {
+      // After a map load the hint may lie anywhere in that map, and a rig lost for a while may
+      // be anywhere in its own: sweep it, a few per frame.
       std::sort(by_distance.begin(), by_distance.end(),
                 [](const auto& a, const auto& b) { return a.second < b.second; });
-      for (int i = 0; i < options_.relocalization_candidates; ++i) {
+      for (int i = 0; i < swept; ++i) {
         const KeyframeId id = by_distance[global_cursor_++ % by_distance.size()].second;
         if (std::find(candidates.begin(), candidates.end(), id) == candidates.end()) {
           candidates.push_back(id);

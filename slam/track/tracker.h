@@ -53,6 +53,11 @@ struct TrackerOptions {
   double keyframe_min_rotation_rad = 0.02;
   int new_points_per_keyframe = 100;  // stereo points created at least (closest first)
   int relocalization_candidates = 8;
+  // Lost for this many consecutive frames, relocalisation also sweeps the whole map (half the
+  // nearest-keyframe candidates give way to keyframes taken in turn from all of them, so the
+  // cost of a lost frame stays the same): a rig that moved on while lost (frames dropped under
+  // load) is found again wherever it is in the map.
+  int lost_frames_before_sweep = 5;
   // Revisits: keyframes whose centre lies within this radius (and look the same way) join the
   // local map even without covisibility; scanned every `nearby_scan_interval` frames.
   double nearby_radius_m = 1.5;
@@ -90,11 +95,17 @@ class Tracker {
   // (cam_from_world in the new map's world), and, until that succeeds, sweeping the whole map
   // a few keyframes per frame.
   void ResetToLoadedMap(const Rigid3d& hint);
+  // After the map was emptied (StereoSlam::Reset): back to kNotInitialized, so the next frame
+  // with enough stereo matches starts a new map at the initial pose. Statistics are kept.
+  void Reset();
 
   TrackingState state() const { return state_; }
   const TrackerStats& stats() const { return stats_; }
   // The last trusted pose (left rectified camera).
   const Rigid3d& last_pose() const { return last_pose_; }
+  // The constant-velocity prediction of the pose at `t_ns` (the motion model's start): the
+  // last velocity, scaled by the interval when that is not the velocity's own (frames dropped).
+  Rigid3d PredictPose(int64_t t_ns) const;
 
  private:
   struct Frame {
@@ -149,6 +160,9 @@ class Tracker {
   Rigid3d last_pose_;
   Rigid3d velocity_;  // cam_from_world(k) · world_from_cam(k−1)
   bool have_velocity_ = false;
+  int64_t velocity_dt_ns_ = 0;  // t(k) − t(k−1) of the two frames velocity_ comes from
+  int64_t last_t_ns_ = 0;       // of the last trusted frame
+  int64_t lost_frames_ = 0;     // consecutive frames lost
   KeyframeId reference_kf_ = kNoId;
   KeyframeId last_kf_ = kNoId;
   Rigid3d reference_pose_;             // pose of the reference keyframe when last read
