@@ -1,7 +1,7 @@
 // fathom-stereo-bias: measures the depth the estimator sees against the rendered scene's true
 // depth, on a folder written by `fathom render` (its scene is ray cast for the ground truth).
 //
-//   fathom-stereo-bias DATASET [--frames N] [--step K] [--csv FILE]
+//   fathom-stereo-bias DATASET [--frames N] [--step K] [--csv FILE] [--tum FILE] [--features N]
 //
 // Runs the whole tracking pipeline (rectification, ORB stereo front end, SLAM with local
 // mapping on the calling thread, so the run is deterministic) over the first N pairs and reports
@@ -92,12 +92,14 @@ int Main(int argc, char** argv) {
   CLI::App app{"Stereo depth and map depth against a rendered scene's true depth"};
   std::string dataset, csv_path;
   int frames = 150, step = 5;
+  TrackingPipelineOptions options;
   app.add_option("dataset", dataset, "a folder written by fathom render")->required();
   app.add_option("--frames", frames, "pairs to run");
   app.add_option("--step", step, "measure the stereo matches of every step-th pair");
   app.add_option("--csv", csv_path, "per-match rows: frame level u v d_true d_meas");
   std::string tum_path;
   app.add_option("--tum", tum_path, "write the estimated trajectory (cam0 in world, TUM)");
+  app.add_option("--features", options.features, "ORB features per image (fathom.yaml's default)");
   CLI11_PARSE(app, argc, argv);
 
   std::string error;
@@ -127,7 +129,6 @@ int Main(int argc, char** argv) {
       stamps.push_back(std::stoll(line.substr(0, line.find(','))));
     }
   }
-  TrackingPipelineOptions options;
   options.threaded_mapping = false;
   options.parallel_front_end = false;
   auto pipeline = TrackingPipeline::Create(rig, options, nullptr, &error);
