@@ -91,7 +91,13 @@ int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, 
   // and below the roi). Every score outside the roi stays zero, and so do the scores of vectors
   // a pretest rejected (all at most the threshold: they cannot be corners, and they are no
   // corner's rival either, since a corner scores above the threshold).
-  std::memset(scratch, 0, static_cast<size_t>(4) * row_stride);
+  // (Only the columns the roi's vectors and their neighbours read: [x_begin − 1, the last
+  // vector's end + 1].)
+  const int clear_from = std::max(0, x_begin - 1);
+  const int clear_to = std::min(row_stride, x_end + kLanes + 1);
+  for (int r = 0; r < 4; ++r) {
+    std::memset(scratch + r * row_stride + clear_from, 0, static_cast<size_t>(clear_to - clear_from));
+  }
   const uint8_t* zero_row = scratch + 3 * row_stride;
   // kLanes zeros, kLanes ones, kLanes zeros: read at an offset, the lanes ≥ a or < b of a vector.
   alignas(64) uint8_t ramp[3 * kLanes];

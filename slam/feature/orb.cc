@@ -22,6 +22,9 @@ constexpr int kPatternRadius = 13;
 constexpr int kBorder = kPatchRadius + 1;
 constexpr int kAngleBins = 30;  // BRIEF steering in 12° steps (as the ORB paper does)
 constexpr int kPerCell = 3;     // corners kept per grid cell
+// Levels with cells at least this large (level pixels) are searched at high_fast_threshold
+// first and only their cells left empty at fast_threshold (see DetectLevel).
+constexpr int kCascadeMinCellPx = 48;
 
 struct TestPair {
   int8_t ax, ay, bx, by;
@@ -468,16 +471,32 @@ void OrbExtractor::DetectLevel(const cv::Mat& image, int level, float scale,
   auto cell_rect = [&](int cx, int cy) {
     return cv::Rect(kBorder + cx * cell, kBorder + cy * cell, cell, cell) & inner;
   };
-  // Threshold cascade in one pass. A corner's score is the largest threshold it passes, and
-  // non-maximum suppression only ever lets a stronger corner suppress a weaker one; so the
-  // corners of a search at a threshold t are exactly those of a search at a lower one that
-  // score above t. One search at the normal threshold gives every threshold's corners at once:
-  // a cell keeps its corners above high_fast_threshold if it has any (strong corners first;
-  // most of the image's cells), else those above fast_threshold. Cells left without a corner
+  // Threshold tiers. A corner's score is the largest threshold it passes, and non-maximum
+  // suppression only ever lets a stronger corner suppress a weaker one; so the corners of a
+  // search at a threshold t are exactly those of a search at a lower one that score above t.
+  // One search at the normal threshold gives every threshold's corners at once: a cell keeps
+  // its corners above high_fast_threshold if it has any (strong corners first; most of the
+  // image's cells), else those above fast_threshold. On levels with large cells (few cells
+  // for the area: level 0-2 of 1280×1024 at 1500 features) the whole level is searched at the
+  // high threshold first, where the pretests reject most vectors, and only the cells it leaves
+  // empty at the normal one (the cascade: ~10 % faster there on Middlebury aloe; with small
+  // cells the per-cell searches cost more than the one pass). Cells left without a corner
   // (low contrast: shade, turbid water) are searched again at min_fast_threshold.
   const int first = options_.fast_threshold;
-  detect(inner, first);
-  add_to_cells();
+  if (options_.high_fast_threshold > first && cell >= kCascadeMinCellPx) {
+    detect(inner, options_.high_fast_threshold);
+    add_to_cells();
+    for (int cy = 0; cy < rows; ++cy) {
+      for (int cx = 0; cx < cols; ++cx) {
+        if (s.cell_count[cy * cols + cx] != 0) continue;
+        detect(cell_rect(cx, cy), first);
+        add_to_cells();
+      }
+    }
+  } else {
+    detect(inner, first);
+    add_to_cells();
+  }
   if (options_.min_fast_threshold < first) {
     for (int cy = 0; cy < rows; ++cy) {
       for (int cx = 0; cx < cols; ++cx) {

@@ -189,22 +189,26 @@ TEST(OrbExtractorTest, FastScoreIsTheLargestPassingThreshold) {
   for (int i = 0; i < 6; ++i)
     image.at<uint8_t>(60 + 100 * (i / 3), 60 + 100 * (i % 3)) =
         static_cast<uint8_t>(100 + contrast[i]);
-  OrbOptions options;
-  options.num_features = 200;
-  options.num_levels = 1;
-  ASSERT_GT(options.high_fast_threshold, 35);
-  ASSERT_LT(options.min_fast_threshold, 12);
-  ASSERT_GT(options.fast_threshold, 12);
-  OrbExtractor extractor(options);
-  std::vector<Keypoint> keypoints;
-  ImagePyramid pyramid;
-  pyramid.Build(image, 1, 1.2f);
-  extractor.Detect(pyramid, &keypoints);
-  ASSERT_EQ(keypoints.size(), 6u);
-  for (int i = 0; i < 6; ++i) {  // sorted by row, then column, like the dots
-    EXPECT_EQ(keypoints[i].x, 60 + 100 * (i % 3)) << i;
-    EXPECT_EQ(keypoints[i].y, 60 + 100 * (i / 3)) << i;
-    EXPECT_EQ(keypoints[i].response, std::abs(contrast[i])) << i;
+  // 200 features: cells of 17 px, one search at the normal threshold; 20 features: cells of
+  // 54 px, the whole image at the high threshold first, then the cells it left empty.
+  for (const int num_features : {200, 20}) {
+    OrbOptions options;
+    options.num_features = num_features;
+    options.num_levels = 1;
+    ASSERT_GT(options.high_fast_threshold, 35);
+    ASSERT_LT(options.min_fast_threshold, 12);
+    ASSERT_GT(options.fast_threshold, 12);
+    OrbExtractor extractor(options);
+    std::vector<Keypoint> keypoints;
+    ImagePyramid pyramid;
+    pyramid.Build(image, 1, 1.2f);
+    extractor.Detect(pyramid, &keypoints);
+    ASSERT_EQ(keypoints.size(), 6u) << num_features;
+    for (int i = 0; i < 6; ++i) {  // sorted by row, then column, like the dots
+      EXPECT_EQ(keypoints[i].x, 60 + 100 * (i % 3)) << i;
+      EXPECT_EQ(keypoints[i].y, 60 + 100 * (i / 3)) << i;
+      EXPECT_EQ(keypoints[i].response, std::abs(contrast[i])) << i;
+    }
   }
 }
 
