@@ -45,6 +45,7 @@ using std::chrono::milliseconds;
 
 constexpr size_t kCaptureQueueCapacity = 2;  // pairs waiting for tracking; oldest dropped
 constexpr double kHealthLogPeriodS = 10.0;   // the health line in the log
+constexpr double kIdleLostNewMapS = 3.0;     // lost this long with no survey open: a new map
 constexpr size_t kActionQueueCapacity = 16;  // survey actions from the control side
 constexpr size_t kTimingWindow = 512;        // per-stage timings kept for medians
 
@@ -212,6 +213,7 @@ struct DaemonImpl : public SlamPublisher {
   bool tracking_ok = false;
   int64_t frames_in = 0, frames_tracked = 0, frames_skipped = 0, times_lost = 0;
   int64_t relocalizations = 0, maps_loaded = 0;
+  int64_t new_maps = 0;    // maps dropped after a loss while idle (StartNewMap)
   std::string loaded_map;  // name of the last map loaded, "" when none
   int pairs_saved = 0;
   double fps = 0.0;
@@ -551,6 +553,32 @@ struct DaemonImpl : public SlamPublisher {
                  a.map->keyframes.size(), a.map->points.size());
   }
 
+  // No survey open and the map is not a loaded one.
+  bool IdleInOwnMap() {
+    {
+      std::lock_guard<std::mutex> lock(control_mutex);
+      if (state_machine.survey_open()) return false;
+    }
+    std::lock_guard<std::mutex> lock(stats_mutex);
+    return loaded_map.empty();
+  }
+
+  // Tracking thread: the map is dropped and the next pair with enough stereo matches starts a
+  // new one; the viewers get an empty map (the new points follow as usual).
+  void StartNewMap(double lost_s) {
+    pipeline->slam().Reset();  // local mapping is idle once it returns
+    {
+      std::lock_guard<std::mutex> lock(mirror_mutex);
+      mirror.clear();
+    }
+    if (web) web->ClearMap();
+    {
+      std::lock_guard<std::mutex> lock(stats_mutex);
+      ++new_maps;
+    }
+    spdlog::warn("fathomd: lost for {:.1f} s with no survey open: starting a new map", lost_s);
+  }
+
   // ---- threads ----
   void CaptureLoop() {
     StereoFrame frame;
@@ -619,6 +647,7 @@ void DaemonImpl::TrackingLoop() {
   const double thumb_period_s =
       config.web.thumbnail_rate_hz > 0 ? 1.0 / config.web.thumbnail_rate_hz : 1e9;
 
+  Clock::time_point lost_since{};  // first lost frame of the current loss; zero while tracking
   auto close_writer = [&] {
     if (!writer) return;
     std::vector<SparsePoint> sparse;
@@ -958,6 +987,18 @@ void DaemonImpl::TrackingLoop() {
         web->PublishThumbnail(jpeg, frame.trigger_time_ns * 1e-9);
       }
     }
+
+    // Lost while no survey is open, in a map of our own: finding it again is worth nothing
+    // (the rig may have been carried anywhere), so a new map starts from the next good pair.
+    // A survey's map, or one loaded to continue a survey, is only ever relocalised against.
+    if (report.state != TrackingState::kLost) {
+      lost_since = Clock::time_point{};
+    } else if (lost_since == Clock::time_point{}) {
+      lost_since = t3;
+    } else if (Seconds(t3 - lost_since) >= kIdleLostNewMapS && IdleInOwnMap()) {
+      StartNewMap(Seconds(t3 - lost_since));
+      lost_since = Clock::time_point{};
+    }
   }
   // Stopping: whatever the control side asked last, then close the survey cleanly.
   while (auto a = actions.TryPop()) apply_action(*a);
@@ -1087,7 +1128,7 @@ nlohmann::json DaemonImpl::ToStatsJson() const {
   j["frames_skipped_thermal"] = frames_skipped;
   j["times_lost"] = times_lost;
   j["relocalizations"] = relocalizations;
-  j["map"] = {{"loaded", loaded_map}, {"loads", maps_loaded}};
+  j["map"] = {{"loaded", loaded_map}, {"loads", maps_loaded}, {"new_maps", new_maps}};
   if (pipeline) {
     Map& map = pipeline->slam().map();
     std::lock_guard map_lock(map.mutex());

@@ -177,13 +177,7 @@ class RigAndDaemonTest : public ::testing::Test {
     fs::remove_all(dir_);
     fs::create_directories(dir_);
     const std::string calib = (dir_ / "rig.yaml").string();
-    rig_ = Spawn({kBin + "fathom-virtual-rig", "--scene", "facade", "--time", "realtime", "--rate",
-                  "8", "--width", "320", "--height", "256", "--calibration-out", calib},
-                 (dir_ / "virtual-rig.log").string());
-    for (int i = 0; i < 100 && !fs::exists(calib); ++i) {
-      std::this_thread::sleep_for(std::chrono::milliseconds(100));
-    }
-    if (!fs::exists(calib)) {
+    if (!StartRig("facade")) {
       const std::string log = ReadFile(dir_ / "virtual-rig.log");
       if (log.find("root") != std::string::npos) GTEST_SKIP() << log;
       FAIL() << "the virtual rig did not start: " << log;
@@ -205,13 +199,29 @@ class RigAndDaemonTest : public ::testing::Test {
       kill(daemon_, SIGKILL);
       WaitExit(daemon_, std::chrono::seconds(5));
     }
-    if (rig_ > 0) {
-      kill(rig_, SIGTERM);
-      if (!WaitExit(rig_, std::chrono::seconds(5))) {
-        kill(rig_, SIGKILL);
-        WaitExit(rig_, std::chrono::seconds(5));
-      }
+    StopRig();
+  }
+  // The rig serving `scene` (its log in virtual-rig.log); true once it has written its
+  // calibration (it serves from then on). The calibration is the same for every scene.
+  bool StartRig(const std::string& scene) {
+    const fs::path calib = dir_ / "rig.yaml";
+    fs::remove(calib);
+    rig_ = Spawn({kBin + "fathom-virtual-rig", "--scene", scene, "--time", "realtime", "--rate",
+                  "8", "--width", "320", "--height", "256", "--calibration-out", calib.string()},
+                 (dir_ / "virtual-rig.log").string());
+    for (int i = 0; i < 100 && !fs::exists(calib); ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
     }
+    return fs::exists(calib);
+  }
+  void StopRig() {
+    if (rig_ <= 0) return;
+    kill(rig_, SIGTERM);
+    if (!WaitExit(rig_, std::chrono::seconds(5))) {
+      kill(rig_, SIGKILL);
+      WaitExit(rig_, std::chrono::seconds(5));
+    }
+    rig_ = -1;
   }
   void StartDaemon() {
     daemon_ = Spawn({kBin + "fathomd", "--config", (dir_ / "fathom.yaml").string()},

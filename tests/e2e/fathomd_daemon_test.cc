@@ -1,5 +1,6 @@
 // fathomd on the virtual rig, daemon behaviour the phone cannot see directly: a viewer that
-// stops reading must not slow tracking or grow memory; a saved map loads back and relocalises.
+// stops reading must not slow tracking or grow memory; a saved map loads back and relocalises;
+// a rig lost while idle starts a new map, never during a survey.
 #include "e2e_support.h"
 #include <boost/asio/connect.hpp>
 #include <boost/asio/ip/tcp.hpp>
@@ -388,3 +389,64 @@ TEST_F(FathomdDaemonTest, SavedMapLoadsBackAndTheRigRelocalisesInIt) {
 }
 
 }  // namespace
+
+// The rig carried somewhere it has never been (the virtual rig restarted on another scene, the
+// same cameras and calibration): while a survey is open the daemon stays lost and keeps its map
+// (a survey keeps one world frame); once the survey is stopped it drops the map, the viewer gets
+// a map reset, and tracking starts afresh in a new map.
+TEST_F(FathomdDaemonTest, LostWhileIdleStartsANewMapButNeverDuringASurvey) {
+  Phone phone(kPort);
+  ASSERT_TRUE(StartAndConnect(&phone)) << DaemonLog();
+  int id = 1;
+  auto command = [&](const std::string& cmd) {
+    const int this_id = id++;
+    phone.Send({{"type", "cmd"}, {"id", this_id}, {"cmd", cmd}, {"args", json::object()}});
+    auto answer = phone.Answer(this_id, std::chrono::seconds(20));
+    return answer ? *answer : json{{"type", "none"}};
+  };
+  int tracked = 0;
+  for (int i = 0; i < 400 && tracked < 10; ++i) {
+    auto s = phone.NextOfType("status", std::chrono::seconds(5));
+    ASSERT_TRUE(s) << DaemonLog();
+    tracked += Position(*s).has_value();
+  }
+  ASSERT_GE(tracked, 10) << DaemonLog();
+  json r = command("start");
+  ASSERT_EQ(r.value("type", ""), "reply") << r.dump();
+
+  StopRig();
+  ASSERT_TRUE(StartRig("tunnel")) << ReadFile(dir_ / "virtual-rig.log");
+  // Frames of the tunnel come in (the cameras reconnect) and are lost. Twice the daemon's idle
+  // limit of lost frames, by their own trigger times: with the survey open the map stays.
+  double first_lost_t = -1, last_lost_t = -1;
+  const auto lost_end = Clock::now() + std::chrono::seconds(180);  // safety net only
+  while (Clock::now() < lost_end && last_lost_t - first_lost_t < 6.0) {
+    auto s = phone.NextOfType("status", std::chrono::seconds(5));
+    ASSERT_TRUE(s) << DaemonLog();
+    if (s->value("state", "") != "lost" || !(s->value("fps", 0.0) > 0)) continue;
+    const double t = s->value("t_s", 0.0);
+    if (first_lost_t < 0) first_lost_t = t;
+    last_lost_t = t;
+  }
+  ASSERT_GE(last_lost_t - first_lost_t, 6.0) << "never lost on the other scene: " << DaemonLog();
+  EXPECT_EQ(DaemonLog().find("starting a new map"), std::string::npos) << DaemonLog();
+  const int resets_before = phone.map_resets();
+
+  // Stopped: the next lost frame drops the map, and the tunnel is tracked in a new one.
+  r = command("stop");
+  ASSERT_EQ(r.value("type", ""), "reply") << r.dump();
+  tracked = 0;
+  const auto end = Clock::now() + std::chrono::seconds(180);  // safety net only
+  while (Clock::now() < end && tracked < 5) {
+    auto s = phone.NextOfType("status", std::chrono::seconds(5));
+    ASSERT_TRUE(s) << DaemonLog();
+    tracked += Position(*s).has_value();
+  }
+  ASSERT_GE(tracked, 5) << "not tracking again after the survey stopped: " << DaemonLog();
+  EXPECT_NE(DaemonLog().find("with no survey open: starting a new map"), std::string::npos)
+      << DaemonLog();
+  EXPECT_GE(phone.map_resets(), resets_before + 1) << "the viewer got no map reset";
+  std::optional<json> stats = NextStats(&phone);
+  ASSERT_TRUE(stats) << DaemonLog();
+  EXPECT_GE((*stats)["map"].value("new_maps", 0), 1) << stats->dump();
+}
