@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include <cstdio>
+#include <memory>
 #include <random>
 
 namespace fathom {
@@ -181,13 +182,20 @@ TEST(StereoSlamTest, StandingStillAddsNoKeyframesAndDoesNotDrift) {
   EXPECT_LT((r.last_world_from_cam.translation() - truth.translation()).norm(), 0.005);
 }
 
+// Local mapping on the caller's thread; the map's world is the ground truth's.
+std::unique_ptr<StereoSlam> DeterministicSlam() {
+  StereoSlamOptions options;
+  options.threaded_mapping = false;
+  auto slam = std::make_unique<StereoSlam>(Camera(), 0.0, options);
+  slam->SetInitialPose(PathPose(0, false).Inverse());
+  return slam;
+}
+
 TEST(StereoSlamTest, BlackoutIsReportedLostThenRelocalised) {
   const StereoIntrinsics camera = Camera();
   const World world = MakeWorld(6000, 4);
-  StereoSlamOptions options;
-  options.threaded_mapping = false;
-  StereoSlam slam(camera, 0.0, options);
-  slam.SetInitialPose(PathPose(0, false).Inverse());
+  const std::unique_ptr<StereoSlam> owned = DeterministicSlam();
+  StereoSlam& slam = *owned;
   std::mt19937 rng(9);
   StereoFeatures f, empty;
   int lost = 0, relocalized_at = -1;
@@ -228,10 +236,8 @@ TEST(StereoSlamTest, BlackoutIsReportedLostThenRelocalised) {
 TEST(StereoSlamTest, DroppedFramesArePredictedAtTheirInterval) {
   const StereoIntrinsics camera = Camera();
   const World world = MakeWorld(6000, 4);
-  StereoSlamOptions options;
-  options.threaded_mapping = false;
-  StereoSlam slam(camera, 0.0, options);
-  slam.SetInitialPose(PathPose(0, false).Inverse());
+  const std::unique_ptr<StereoSlam> owned = DeterministicSlam();
+  StereoSlam& slam = *owned;
   std::mt19937 rng(5);
   StereoFeatures f;
   double worst_m = 0.0, worst_prediction_m = 0.0;
