@@ -251,9 +251,7 @@ TEST_F(ReplaySurveyTest, ABayerDatasetGivesColourPhotographs) {
 // though the SLAM triangulates fresh duplicates of the old points there (before the rule
 // looked at where the new points are, the second lap saved 9 pairs to the first's 26). The
 // replay maps on the tracking thread (tracking.threaded_mapping: false) so it repeats
-// exactly: threaded, the SLAM lost track at the jump in about one run in four (more under load)
-// and mapped the second lap afresh, where every point is new to the map and no revisit for the
-// rule.
+// exactly (it loses the rig for two frames at the jump, then relocalises in the first lap's map).
 TEST_F(ReplaySurveyTest, NewPointsRuleSavesOnNewSurfaceNotOnARevisit) {
   ASSERT_EQ(code_, 0) << *output_;
   Survey first;
@@ -271,7 +269,11 @@ TEST_F(ReplaySurveyTest, NewPointsRuleSavesOnNewSurfaceNotOnARevisit) {
                        &output),
             0)
       << output;
-  ASSERT_EQ(ReadJson(dir / "stats.json")["times_lost"], 0) << "tracked through the jump back";
+  // The jump back is recovered within a few frames, in the first lap's map (a replay never
+  // starts a new one), so the second lap is a revisit for the rule.
+  const nlohmann::json stats = ReadJson(dir / "stats.json");
+  ASSERT_GE(stats["frames_tracked"].get<int>(), stats["frames_in"].get<int>() - 5)
+      << "not relocalised after the jump back: " << stats.dump();
   Survey survey;
   ASSERT_TRUE(ReadSurvey(dir.string(), &survey, nullptr, &error)) << error;
   int first_lap = 0, second_lap = 0;
