@@ -10,9 +10,9 @@
 // arcs of 9, with the scores of its 4 neighbours where they were computed. `scratch`:
 // ScratchBytes(image.width) bytes, any contents.
 //
-// A vector of pixels at a time (16 with SSE2 and NEON, 32 with AVX2, 64 with AVX-512), with nothing but unsigned
-// byte min/max/saturating subtraction (native everywhere): the best 9-arc's min comes from
-// running minima over blocks of 9 (BestArc9, 57 operations per polarity), instead of the
+// A vector of pixels at a time (16 with SSE2 and NEON, 32 with AVX2, 64 with AVX-512), with nothing
+// but unsigned byte min/max/saturating subtraction (native everywhere): the best 9-arc's min comes
+// from running minima over blocks of 9 (BestArc9, 57 operations per polarity), instead of the
 // per-threshold segment test and a separate score. Two pretests reject vectors first: the
 // compass (pixels 0, 4, 8, 12) and, at high thresholds, the 8 even pixels. Every row's scores
 // (0 where no corner) are stored whole, a vector at a time, into a ring of three rows, and the
@@ -96,7 +96,8 @@ int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, 
   const int clear_from = std::max(0, x_begin - 1);
   const int clear_to = std::min(row_stride, x_end + kLanes + 1);
   for (int r = 0; r < 4; ++r) {
-    std::memset(scratch + r * row_stride + clear_from, 0, static_cast<size_t>(clear_to - clear_from));
+    std::memset(scratch + r * row_stride + clear_from, 0,
+                static_cast<size_t>(clear_to - clear_from));
   }
   const uint8_t* zero_row = scratch + 3 * row_stride;
   // kLanes zeros, kLanes ones, kLanes zeros: read at an offset, the lanes ≥ a or < b of a vector.
@@ -126,8 +127,12 @@ int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, 
         bits &= bits - 1;
         if (num_corners >= capacity) return;
         const int cx = x + lane;
-        corners[num_corners++] = {static_cast<int16_t>(cx), static_cast<int16_t>(y), mid[cx],
-                                  mid[cx - 1],           mid[cx + 1],           up[cx],
+        corners[num_corners++] = {static_cast<int16_t>(cx),
+                                  static_cast<int16_t>(y),
+                                  mid[cx],
+                                  mid[cx - 1],
+                                  mid[cx + 1],
+                                  up[cx],
                                   down[cx]};
       }
     }
@@ -181,8 +186,8 @@ int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, 
       }
       v_uint8 q[16];
       for (int k = 0; k < 16; ++k) q[k] = cv::vx_load(p + offsets[k]);
-      const v_uint8 arc_min = BestArc9(q, VMin{}, VMax{});  // brightest arc's darkest pixel
-      const v_uint8 arc_max = BestArc9(q, VMax{}, VMin{});  // darkest arc's brightest pixel
+      const v_uint8 arc_min = BestArc9(q, VMin{}, VMax{});        // brightest arc's darkest pixel
+      const v_uint8 arc_max = BestArc9(q, VMax{}, VMin{});        // darkest arc's brightest pixel
       const v_uint8 score = cv::v_max(arc_min - c, c - arc_max);  // saturating
       v_uint8 kept = score;
       if (x < x_begin || x + kLanes > x_end) {  // lanes outside the roi stay zero
