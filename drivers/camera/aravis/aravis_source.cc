@@ -155,6 +155,9 @@ class AravisStereoSource final : public StereoSource {
   };
   static constexpr int kMaxPending = 16;
   static constexpr int64_t kReopenFlushNs = 300'000'000;
+  // Triggered, frames arriving, yet none of one side's pairs with its trigger for this long
+  // (each frame refused as stale, repeated or late): a state only a reopen clears.
+  static constexpr int64_t kNoPairLossNs = 3'000'000'000;
   static constexpr int kQueueCapacity = 3;
 
   static void OnStreamEvent(void* user_data, ArvStreamCallbackType type, ArvBuffer*) {
@@ -206,6 +209,7 @@ class AravisStereoSource final : public StereoSource {
   int64_t next_trigger_ns_ = 0;
   int64_t last_trigger_ns_ = 0;
   int64_t resume_after_ns_ = 0;   // after a (re)start, buffers before this are flushed
+  int64_t last_pair_ns_ = 0;      // last pair delivered, or the last (re)start or resync
   int timestamp_mismatches_ = 0;  // consecutive pairs whose timestamps disagree
   bool pipelined_ = false;        // more than one trigger in flight allowed
   double exposure_us_ = 0.0;
@@ -549,6 +553,7 @@ CaptureStatus AravisStereoSource::Start() {
   }
   const int64_t now = MonotonicNowNs();
   resume_after_ns_ = now + 20'000'000;  // flush anything sent before the first trigger
+  last_pair_ns_ = now;
   next_trigger_ns_ = resume_after_ns_;
   disconnected_ = false;
   running_ = true;
@@ -798,6 +803,10 @@ void AravisStereoSource::ExpirePending(int64_t now) {
       HandleLoss(cam.side, "no frames for 1 s although triggered");
       return;
     }
+    if (cam.connected && cam.consecutive_missing >= 5 && now - last_pair_ns_ > kNoPairLossNs) {
+      HandleLoss(cam.side, "frames come, but none paired with its trigger for 3 s");
+      return;
+    }
   }
 }
 
@@ -859,6 +868,7 @@ void AravisStereoSource::Deliver(Pending* p) {
       cam.offset_ns += (offset - cam.offset_ns) / 8;
     }
   }
+  last_pair_ns_ = MonotonicNowNs();
   std::lock_guard<std::mutex> lock(out_mutex_);
   if (queue_count_ == kQueueCapacity) {  // consumer too slow: drop the oldest
     queue_[queue_head_] = StereoFrame();
@@ -902,6 +912,7 @@ void AravisStereoSource::Resync(Camera* cam, const char* why) {
   }
   resume_after_ns_ = MonotonicNowNs() + 100'000'000;
   next_trigger_ns_ = resume_after_ns_;
+  last_pair_ns_ = resume_after_ns_;
 }
 
 void AravisStereoSource::ReportEvent(CaptureErrorCode code, std::string message) {
@@ -947,6 +958,7 @@ void AravisStereoSource::ServiceReconnects(int64_t now) {
     // before the loss (a trigger command retried into it may be latched until it streams).
     resume_after_ns_ = MonotonicNowNs() + kReopenFlushNs;
     next_trigger_ns_ = resume_after_ns_;
+    last_pair_ns_ = resume_after_ns_;
     last_trigger_ns_ = 0;
     disconnected_ = !(cams_[0].connected && cams_[1].connected);
   }
