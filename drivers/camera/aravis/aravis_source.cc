@@ -132,6 +132,7 @@ class AravisStereoSource final : public StereoSource {
     bool have_offset = false;
     int64_t offset_ns = 0;  // host trigger time − device timestamp, smoothed
     int consecutive_missing = 0;
+    int consecutive_late = 0;  // frames in a row whose trigger was already given up
     int64_t last_buffer_ns = 0;
     int64_t next_reopen_ns = 0;
     int backoff_ms = 0;
@@ -740,6 +741,14 @@ bool AravisStereoSource::HandleBuffer(Camera* cam, ArvBuffer* buffer) {
       Resync(cam, "frame id ahead of the triggers");
       return false;
     }
+    if (match < 0) {
+      // Its trigger was already given up: now and then a late frame. Every frame, though,
+      // means the camera missed a trigger (a trigger command that stalled) and its ids now
+      // name the trigger before their own, always given up by then: relearn.
+      if (++cam->consecutive_late >= 3) Resync(cam, "frame ids behind the triggers");
+      return false;
+    }
+    cam->consecutive_late = 0;
   }
   if (match < 0) return false;  // its trigger was already given up (late frame)
   Pending& matched = pending_[(pending_head_ + match) % kMaxPending];
@@ -909,6 +918,7 @@ void AravisStereoSource::Resync(Camera* cam, const char* why) {
   for (Camera& c : cams_) {
     c.have_id = false;
     c.have_offset = false;
+    c.consecutive_late = 0;
   }
   resume_after_ns_ = MonotonicNowNs() + 100'000'000;
   next_trigger_ns_ = resume_after_ns_;
@@ -933,6 +943,7 @@ void AravisStereoSource::HandleLoss(int side, const std::string& why) {
   for (Camera& c : cams_) {
     c.have_offset = false;
     c.have_id = false;
+    c.consecutive_late = 0;
   }
   cam.consecutive_missing = 0;
   cam.backoff_ms = tuning_.reopen_first_ms;
