@@ -140,7 +140,7 @@ bool StereoRectifier::Create(const RigCalibration& rig, const RectificationOptio
   // Remap tables: for each rectified pixel, where its ray lands in the raw image.
   for (int res = 0; res < 2; ++res) {
     const RectifiedStereo& g = res == 0 ? r.full_ : r.tracking_;
-    cv::Mat(*maps)[2] = res == 0 ? r.map_full_ : r.map_tracking_;
+    RemapTable* tables = res == 0 ? r.tables_full_ : r.tables_tracking_;
     for (int i = 0; i < 2; ++i) {
       const CameraModel& camera = rig.cameras[i];
       const double max_r2 = camera.type == CameraModelType::kPinholeRadtan
@@ -164,9 +164,7 @@ bool StereoRectifier::Create(const RigCalibration& rig, const RectificationOptio
           my[u] = ok ? static_cast<float>(pixel.y()) : -100.0f;
         }
       }
-      cv::convertMaps(map_x, map_y, maps[i][0], maps[i][1], CV_16SC2);
-      (res == 0 ? r.runs_full_ : r.runs_tracking_)[i] =
-          FindInteriorRuns(maps[i][0], camera.width, camera.height);
+      tables[i] = MakeTable(map_x, map_y, camera.width, camera.height);
     }
   }
   *rectifier = std::move(r);
@@ -179,36 +177,89 @@ bool StereoRectifier::Rectify(int i, const cv::Mat& raw, cv::Mat* rectified,
   if (raw.cols != camera.width || raw.rows != camera.height || raw.depth() != CV_8U) {
     return false;
   }
-  const bool full = resolution == RectifiedResolution::kFull;
-  const cv::Mat(&maps)[2][2] = full ? map_full_ : map_tracking_;
+  const RemapTable& table =
+      (resolution == RectifiedResolution::kFull ? tables_full_ : tables_tracking_)[i];
   if (raw.type() == CV_8UC1) {
-    RemapGrey(raw, maps[i][0], maps[i][1], (full ? runs_full_ : runs_tracking_)[i], rectified);
+    RemapGrey(raw, table, rectified);
     return true;
   }
-  cv::remap(raw, *rectified, maps[i][0], maps[i][1], cv::INTER_LINEAR, cv::BORDER_CONSTANT,
+  cv::remap(raw, *rectified, table.xy, table.fraction, cv::INTER_LINEAR, cv::BORDER_CONSTANT,
             cv::Scalar::all(0));
   return true;
 }
 
-std::vector<StereoRectifier::InteriorRun> StereoRectifier::FindInteriorRuns(const cv::Mat& xy,
-                                                                            int raw_width,
-                                                                            int raw_height) {
-  std::vector<InteriorRun> runs;
-  for (int v = 0; v < xy.rows; ++v) {
-    const int16_t* m = xy.ptr<int16_t>(v);
+StereoRectifier::RemapTable StereoRectifier::MakeTable(const cv::Mat& map_x, const cv::Mat& map_y,
+                                                       int raw_width, int raw_height) {
+  RemapTable t;
+  cv::convertMaps(map_x, map_y, t.xy, t.fraction, CV_16SC2);
+  t.pair_rows.resize(t.xy.rows);
+  int pair_rows = 0;
+  for (int v = 0; v < t.xy.rows; ++v) {
+    const int16_t* m = t.xy.ptr<int16_t>(v);
     int begin = -1;
-    for (int u = 0; u <= xy.cols; ++u) {
-      const bool inside = u < xy.cols && m[2 * u] >= 0 && m[2 * u] + 1 < raw_width &&
+    for (int u = 0; u <= t.xy.cols; ++u) {
+      const bool inside = u < t.xy.cols && m[2 * u] >= 0 && m[2 * u] + 1 < raw_width &&
                           m[2 * u + 1] >= 0 && m[2 * u + 1] + 1 < raw_height;
+      if (inside) pair_rows = std::max(pair_rows, m[2 * u + 1] + 1);
       if (inside && begin < 0) begin = u;
       if (!inside && begin >= 0) {
-        runs.push_back({v, begin, u});
+        t.runs.push_back({v, begin, u});
         begin = -1;
       }
     }
+    t.pair_rows[v] = pair_rows;
   }
-  return runs;
+  return t;
 }
+
+#if CV_SIMD128
+namespace {
+
+// Eight pixels of the grey remap from the interleaved raw copy `pairs` (see RemapGrey): their
+// taps at pairs + offsets[k], their fractions fy·32 + fx in `idx`, into d[0..7].
+inline void BlendEight(const uint8_t* pairs, const int32_t* offsets, const cv::v_uint16x8& idx,
+                       uint8_t* d) {
+  using cv::v_reinterpret_as_s16;
+  using cv::v_reinterpret_as_u32;
+  const cv::v_uint16x8 mask5 = cv::v_setall_u16(31), k32 = cv::v_setall_u16(32);
+  const cv::v_int32x4 round = cv::v_setall_s32(512);
+  // Taps (top-left, bottom-left, top-right, bottom-right) of two pixels per word, assembled
+  // in general registers (through memory they would stall on store forwarding).
+  uint64_t words[4];
+  for (int k = 0; k < 4; ++k) {
+    uint32_t a, b;
+    std::memcpy(&a, pairs + offsets[2 * k], 4);
+    std::memcpy(&b, pairs + offsets[2 * k + 1], 4);
+    words[k] = a | (static_cast<uint64_t>(b) << 32);
+  }
+  const cv::v_uint8x16 taps_lo =
+      cv::v_reinterpret_as_u8(cv::v_uint64x2(words[0], words[1]));  // pixels 0-3
+  const cv::v_uint8x16 taps_hi =
+      cv::v_reinterpret_as_u8(cv::v_uint64x2(words[2], words[3]));  // pixels 4-7
+  const cv::v_uint16x8 fx = idx & mask5, fy = idx >> 5;
+  cv::v_uint16x8 wx0, wx1, wy0, wy1;  // (32 − f, f) pairs for pixels 0-3 and 4-7
+  cv::v_zip(k32 - fx, fx, wx0, wx1);
+  cv::v_zip(k32 - fy, fy, wy0, wy1);
+  // Each pixel's vertical pair twice: for its left and its right column.
+  cv::v_uint32x4 wy00, wy01, wy10, wy11;
+  cv::v_zip(v_reinterpret_as_u32(wy0), v_reinterpret_as_u32(wy0), wy00, wy01);
+  cv::v_zip(v_reinterpret_as_u32(wy1), v_reinterpret_as_u32(wy1), wy10, wy11);
+  auto blend = [&](const cv::v_uint8x16& taps, const cv::v_uint32x4& wy_a,
+                   const cv::v_uint32x4& wy_b, const cv::v_uint16x8& wx) {
+    cv::v_uint16x8 t0, t1;  // (top, bottom) pairs of the left and right columns
+    cv::v_expand(taps, t0, t1);
+    const cv::v_int16x8 columns =
+        cv::v_pack(cv::v_dotprod(v_reinterpret_as_s16(t0), v_reinterpret_as_s16(wy_a)),
+                   cv::v_dotprod(v_reinterpret_as_s16(t1), v_reinterpret_as_s16(wy_b)));
+    return (cv::v_dotprod(columns, v_reinterpret_as_s16(wx)) + round) >> 10;
+  };
+  const cv::v_int32x4 s0 = blend(taps_lo, wy00, wy01, wx0);
+  const cv::v_int32x4 s1 = blend(taps_hi, wy10, wy11, wx1);
+  cv::v_pack_u_store(d, cv::v_pack(s0, s1));
+}
+
+}  // namespace
+#endif
 
 // Bilinear remap of a grey image through cv::convertMaps' fixed-point tables (integer tap xy,
 // fraction index fy·32 + fx), with the same arithmetic as cv::remap: the four weights are
@@ -218,12 +269,16 @@ std::vector<StereoRectifier::InteriorRun> StereoRectifier::FindInteriorRuns(cons
 // from a copy of the raw image with each row interleaved with the next (pairs[y][2x] =
 // raw(x, y), pairs[y][2x + 1] = raw(x, y + 1)): one 32-bit load at 2x then fetches all four
 // taps of a pixel, so the gather — scalar, as a rectification map is smooth but its taps are
-// not a fixed stride apart — costs one load per pixel instead of two, and the offsets
-// 2x + y·pair_stride come from a 16-bit multiply-add of the xy table. Both interpolation steps
-// are multiply-adds of 16-bit pairs (v_dotprod): vertical (top, bottom) first, then
-// horizontal (left, right); the integer sum is the same in either order.
-void StereoRectifier::RemapGrey(const cv::Mat& raw, const cv::Mat& xy, const cv::Mat& fraction,
-                                const std::vector<InteriorRun>& runs, cv::Mat* out) {
+// not a fixed stride apart — costs one load per pixel instead of two. The copy is made row by
+// row just ahead of the rectified row that first reads it (table.pair_rows), so it is read
+// back from cache. The offsets 2x + y·pair_stride come from a 16-bit multiply-add of the xy
+// table. (Packing offset and fraction into one 32-bit word a pixel, 4 bytes of table instead
+// of 6, measured ~25 % slower: the kernel is bound by the gather, not by the table reads.) Both
+// interpolation steps are multiply-adds of 16-bit pairs (v_dotprod): vertical (top, bottom) first,
+// then horizontal (left, right); the integer sum is the same in either order.
+void StereoRectifier::RemapGrey(const cv::Mat& raw, const RemapTable& table, cv::Mat* out) {
+  const cv::Mat& xy = table.xy;
+  const cv::Mat& fraction = table.fraction;
   out->create(xy.rows, xy.cols, CV_8UC1);
   const uint8_t* src = raw.data;
   const ptrdiff_t stride = static_cast<ptrdiff_t>(raw.step[0]);
@@ -243,15 +298,17 @@ void StereoRectifier::RemapGrey(const cv::Mat& raw, const cv::Mat& xy, const cv:
 #if CV_SIMD128
   // The interleaved row pairs, per calling thread (Rectify may run on several at once).
   // 2·w must fit the 16-bit multiply-add of the offsets.
-  const bool interleave = 2 * w <= 32767 && h >= 2;
+  const bool interleave = h >= 2 && 2 * w <= 32767;
   thread_local std::vector<uint8_t> pairs_buffer;
   const int pair_stride = 2 * w;
-  if (interleave) {
-    pairs_buffer.resize(static_cast<size_t>(pair_stride) * (h - 1) + 16);
-    for (int y = 0; y + 1 < h; ++y) {
-      const uint8_t* r0 = src + y * stride;
+  if (interleave) pairs_buffer.resize(static_cast<size_t>(pair_stride) * (h - 1) + 16);
+  uint8_t* const pairs = pairs_buffer.data();
+  int pair_rows_ready = 0;
+  auto interleave_rows = [&](int rows) {
+    for (; pair_rows_ready < rows; ++pair_rows_ready) {
+      const uint8_t* r0 = src + pair_rows_ready * stride;
       const uint8_t* r1 = r0 + stride;
-      uint8_t* dst = pairs_buffer.data() + static_cast<size_t>(y) * pair_stride;
+      uint8_t* dst = pairs + static_cast<size_t>(pair_rows_ready) * pair_stride;
       int x = 0;
       for (; x + 16 <= w; x += 16) {
         cv::v_uint8x16 lo, hi;
@@ -264,67 +321,31 @@ void StereoRectifier::RemapGrey(const cv::Mat& raw, const cv::Mat& xy, const cv:
         dst[2 * x + 1] = r1[x];
       }
     }
-  }
-  const uint8_t* pairs = pairs_buffer.data();
+  };
+  const cv::v_int16x8 offset_weights =
+      cv::v_reinterpret_as_s16(cv::v_setall_u32(2u | (static_cast<uint32_t>(pair_stride) << 16)));
 #endif
   size_t next_run = 0;
   for (int v = 0; v < xy.rows; ++v) {
     const int16_t* m = xy.ptr<int16_t>(v);
     const uint16_t* f = fraction.ptr<uint16_t>(v);
     uint8_t* d = out->ptr<uint8_t>(v);
+#if CV_SIMD128
+    if (interleave) interleave_rows(table.pair_rows[v]);
+#endif
     int u = 0;
-    for (; next_run < runs.size() && runs[next_run].row == v; ++next_run) {
-      const InteriorRun& run = runs[next_run];
+    for (; next_run < table.runs.size() && table.runs[next_run].row == v; ++next_run) {
+      const InteriorRun& run = table.runs[next_run];
       checked(m, f, d, u, run.begin);
       u = run.begin;
 #if CV_SIMD128
       if (interleave) {
-        const cv::v_uint16x8 mask5 = cv::v_setall_u16(31), k32 = cv::v_setall_u16(32);
-        const cv::v_int32x4 round = cv::v_setall_s32(512);
-        const cv::v_int16x8 offset_weights = cv::v_reinterpret_as_s16(
-            cv::v_setall_u32(2u | (static_cast<uint32_t>(pair_stride) << 16)));
-        using cv::v_reinterpret_as_s16;
-        using cv::v_reinterpret_as_u32;
         for (; u + 8 <= run.end; u += 8) {
           alignas(16) int32_t offsets[8];
           cv::v_store_aligned(offsets, cv::v_dotprod(cv::v_load(m + 2 * u), offset_weights));
           cv::v_store_aligned(offsets + 4,
                               cv::v_dotprod(cv::v_load(m + 2 * u + 8), offset_weights));
-          // Taps (top-left, bottom-left, top-right, bottom-right) of two pixels per word,
-          // assembled in general registers (through memory they would stall on store
-          // forwarding).
-          uint64_t words[4];
-          for (int k = 0; k < 4; ++k) {
-            uint32_t a, b;
-            std::memcpy(&a, pairs + offsets[2 * k], 4);
-            std::memcpy(&b, pairs + offsets[2 * k + 1], 4);
-            words[k] = a | (static_cast<uint64_t>(b) << 32);
-          }
-          const cv::v_uint8x16 taps_lo =
-              cv::v_reinterpret_as_u8(cv::v_uint64x2(words[0], words[1]));  // pixels 0-3
-          const cv::v_uint8x16 taps_hi =
-              cv::v_reinterpret_as_u8(cv::v_uint64x2(words[2], words[3]));  // pixels 4-7
-          const cv::v_uint16x8 idx = cv::v_load(f + u);
-          const cv::v_uint16x8 fx = idx & mask5, fy = idx >> 5;
-          cv::v_uint16x8 wx0, wx1, wy0, wy1;  // (32 − f, f) pairs for pixels 0-3 and 4-7
-          cv::v_zip(k32 - fx, fx, wx0, wx1);
-          cv::v_zip(k32 - fy, fy, wy0, wy1);
-          // Each pixel's vertical pair twice: for its left and its right column.
-          cv::v_uint32x4 wy00, wy01, wy10, wy11;
-          cv::v_zip(v_reinterpret_as_u32(wy0), v_reinterpret_as_u32(wy0), wy00, wy01);
-          cv::v_zip(v_reinterpret_as_u32(wy1), v_reinterpret_as_u32(wy1), wy10, wy11);
-          auto blend = [&](const cv::v_uint8x16& taps, const cv::v_uint32x4& wy_a,
-                           const cv::v_uint32x4& wy_b, const cv::v_uint16x8& wx) {
-            cv::v_uint16x8 t0, t1;  // (top, bottom) pairs of the left and right columns
-            cv::v_expand(taps, t0, t1);
-            const cv::v_int16x8 columns =
-                cv::v_pack(cv::v_dotprod(v_reinterpret_as_s16(t0), v_reinterpret_as_s16(wy_a)),
-                           cv::v_dotprod(v_reinterpret_as_s16(t1), v_reinterpret_as_s16(wy_b)));
-            return (cv::v_dotprod(columns, v_reinterpret_as_s16(wx)) + round) >> 10;
-          };
-          const cv::v_int32x4 s0 = blend(taps_lo, wy00, wy01, wx0);
-          const cv::v_int32x4 s1 = blend(taps_hi, wy10, wy11, wx1);
-          cv::v_pack_u_store(d + u, cv::v_pack(s0, s1));
+          BlendEight(pairs, offsets, cv::v_load(f + u), d + u);
         }
       }
 #endif

@@ -85,19 +85,26 @@ class StereoRectifier {
   RectifiedStereo full_;
   RectifiedStereo tracking_;
   Eigen::Matrix3d rect_from_cam_[2];
-  cv::Mat map_full_[2][2];  // [camera][CV_16SC2 xy, CV_16UC1 fraction]
-  cv::Mat map_tracking_[2][2];
-  // Per table, the runs of rectified pixels whose four bilinear taps are all inside the raw
-  // image (the vector kernel's work); every other pixel takes the bounds-checked path.
+  // One camera's remap at one resolution.
   struct InteriorRun {
     int row, begin, end;
   };
-  std::vector<InteriorRun> runs_full_[2];
-  std::vector<InteriorRun> runs_tracking_[2];
-  static void RemapGrey(const cv::Mat& raw, const cv::Mat& xy, const cv::Mat& fraction,
-                        const std::vector<InteriorRun>& runs, cv::Mat* out);
-  static std::vector<InteriorRun> FindInteriorRuns(const cv::Mat& xy, int raw_width,
-                                                   int raw_height);
+  struct RemapTable {
+    cv::Mat xy;        // cv::convertMaps' CV_16SC2 integer taps
+    cv::Mat fraction;  // and CV_16UC1 fractions fy·32 + fx
+    // The runs of rectified pixels whose four bilinear taps are all inside the raw image (the
+    // vector kernel's work); every other pixel takes the bounds-checked path.
+    std::vector<InteriorRun> runs;
+    // Per rectified row v: how many rows of the interleaved raw copy (see RemapGrey) the
+    // interior pixels of rows 0..v read (a running maximum), so the copy is made just ahead of
+    // its use, while its rows are still in cache.
+    std::vector<int> pair_rows;
+  };
+  RemapTable tables_full_[2];
+  RemapTable tables_tracking_[2];
+  static RemapTable MakeTable(const cv::Mat& map_x, const cv::Mat& map_y, int raw_width,
+                              int raw_height);
+  static void RemapGrey(const cv::Mat& raw, const RemapTable& table, cv::Mat* out);
 };
 
 }  // namespace fathom

@@ -138,34 +138,38 @@ TEST(StereoRectifierTest, RemapTablesAgreeWithRectifyPoint) {
 // The grey kernel (RemapGrey) against cv::remap on the same tables, which the colour path
 // still uses: bit-identical on noise (where any tap or weight mistake shows), with a raw image
 // whose rows are padded (stride ≠ width), on rigs whose rectified images have black regions.
-TEST(StereoRectifierTest, GreyRemapMatchesCvRemapBitForBit) {
-  cv::Mat padded(1024, 1280 + 24, CV_8UC1);
+void ExpectGreyRemapMatchesCvRemap(const RigCalibration& rig) {
+  const cv::Size size(rig.cameras[0].width, rig.cameras[0].height);
+  cv::Mat padded(size.height, size.width + 24, CV_8UC1);
   cv::randu(padded, cv::Scalar(0), cv::Scalar(256));
-  const cv::Mat raw = padded(cv::Rect(8, 0, 1280, 1024));
+  const cv::Mat raw = padded(cv::Rect(8, 0, size.width, size.height));
   ASSERT_NE(raw.step[0], static_cast<size_t>(raw.cols));
   cv::Mat colour;
   cv::merge(std::vector<cv::Mat>{raw, raw, raw}, colour);
+  StereoRectifier rectifier;
+  RectificationOptions options;
+  options.tracking_scale = 0.6;
+  options.fisheye_hfov_deg = 120.0;
+  ASSERT_TRUE(StereoRectifier::Create(rig, options, &rectifier, nullptr));
+  for (int cam = 0; cam < 2; ++cam) {
+    for (RectifiedResolution res : {RectifiedResolution::kFull, RectifiedResolution::kTracking}) {
+      cv::Mat grey_out, colour_out, channels[3];
+      ASSERT_TRUE(rectifier.Rectify(cam, raw, &grey_out, res));
+      ASSERT_TRUE(rectifier.Rectify(cam, colour, &colour_out, res));
+      cv::split(colour_out, channels);
+      ASSERT_EQ(grey_out.size(), channels[0].size());
+      EXPECT_EQ(cv::norm(grey_out, channels[0], cv::NORM_INF), 0.0) << "cam " << cam;
+      EXPECT_GT(cv::countNonZero(grey_out), grey_out.total() / 2);
+    }
+  }
+}
+
+TEST(StereoRectifierTest, GreyRemapMatchesCvRemapBitForBit) {
   for (double convergence : {0.0, 22.0}) {
     for (CameraModelType type : {CameraModelType::kPinholeRadtan, CameraModelType::kFisheyeKb4}) {
-      StereoRectifier rectifier;
-      RectificationOptions options;
-      options.tracking_scale = 0.6;
-      options.fisheye_hfov_deg = 120.0;
-      ASSERT_TRUE(
-          StereoRectifier::Create(MakeRig(type, convergence), options, &rectifier, nullptr));
-      for (int cam = 0; cam < 2; ++cam) {
-        for (RectifiedResolution res :
-             {RectifiedResolution::kFull, RectifiedResolution::kTracking}) {
-          cv::Mat grey_out, colour_out, channels[3];
-          ASSERT_TRUE(rectifier.Rectify(cam, raw, &grey_out, res));
-          ASSERT_TRUE(rectifier.Rectify(cam, colour, &colour_out, res));
-          cv::split(colour_out, channels);
-          ASSERT_EQ(grey_out.size(), channels[0].size());
-          EXPECT_EQ(cv::norm(grey_out, channels[0], cv::NORM_INF), 0.0)
-              << "cam " << cam << " convergence " << convergence;
-          EXPECT_GT(cv::countNonZero(grey_out), grey_out.total() / 2);
-        }
-      }
+      SCOPED_TRACE(testing::Message() << "convergence " << convergence << " fisheye "
+                                      << (type == CameraModelType::kFisheyeKb4));
+      ExpectGreyRemapMatchesCvRemap(MakeRig(type, convergence));
     }
   }
 }
@@ -183,6 +187,23 @@ TEST(StereoRectifierTest, OutputSizeAndWrongInput) {
   cv::Mat wrong(480, 640, CV_8UC1), out;
   EXPECT_FALSE(rectifier.Rectify(0, wrong, &out));
   EXPECT_TRUE(out.empty());
+}
+
+// Rectify writes into a view of the right size in place (how StereoFrontEnd has it rectify
+// straight into a pyramid's level 0), with the same pixels as into an image of its own.
+TEST(StereoRectifierTest, RectifiesIntoAViewInPlace) {
+  StereoRectifier rectifier;
+  ASSERT_TRUE(StereoRectifier::Create(MakeRig(CameraModelType::kPinholeRadtan, 0.0), {}, &rectifier,
+                                      nullptr));
+  cv::Mat raw(1024, 1280, CV_8UC1);
+  cv::randu(raw, cv::Scalar(0), cv::Scalar(256));
+  cv::Mat own, buffer(1100, 1280, CV_8UC1, cv::Scalar(0));
+  ASSERT_TRUE(rectifier.Rectify(0, raw, &own));
+  cv::Mat view = buffer(cv::Rect(0, 0, 1280, 1024));
+  const uint8_t* data = view.data;
+  ASSERT_TRUE(rectifier.Rectify(0, raw, &view));
+  EXPECT_EQ(view.data, data);
+  EXPECT_EQ(cv::norm(buffer(cv::Rect(0, 0, 1280, 1024)), own, cv::NORM_INF), 0.0);
 }
 
 TEST(StereoRectifierTest, RejectsRigsItCannotRectify) {
