@@ -331,12 +331,18 @@ int HammingDistance(const OrbDescriptor& a, const OrbDescriptor& b) {
 }
 
 void ImagePyramid::Build(const cv::Mat& image, int num_levels, float scale_factor) {
-  assert(image.type() == CV_8UC1 && num_levels >= 1 && scale_factor > 1.0f);
+  assert(image.type() == CV_8UC1);
+  image.copyTo(Level0(image.size(), num_levels, scale_factor));
+  BuildFromLevel0();
+}
+
+cv::Mat ImagePyramid::Level0(cv::Size size, int num_levels, float scale_factor) {
+  assert(num_levels >= 1 && scale_factor > 1.0f);
   // Level sizes as cv::resize computes them from the previous level with fx = 1/scale, so that
   // level l maps to level 0 by exactly scale_factor^l: x0 = (xl + 0.5)·s^l − 0.5.
   const double inv_scale = 1.0 / scale_factor;
   std::vector<cv::Size> sizes(num_levels);
-  sizes[0] = image.size();
+  sizes[0] = size;
   int total_rows = sizes[0].height;
   for (int l = 1; l < num_levels; ++l) {
     sizes[l] =
@@ -351,18 +357,23 @@ void ImagePyramid::Build(const cv::Mat& image, int num_levels, float scale_facto
   }
   levels_.resize(num_levels);
   scales_.resize(num_levels);
+  scale_factor_ = scale_factor;
   int row = 0;
   for (int l = 0; l < num_levels; ++l) {
     levels_[l] = buffer_(cv::Rect(0, row, sizes[l].width, sizes[l].height));
     scales_[l] = static_cast<float>(std::pow(static_cast<double>(scale_factor), l));
     row += sizes[l].height;
   }
-  image.copyTo(levels_[0]);
+  return levels_[0];
+}
+
+void ImagePyramid::BuildFromLevel0() {
   // The default scale has its own resampler (about twice as fast as cv::resize's); any other
   // goes through cv::resize.
-  const bool six_fifths = scale_factor == 1.2f;
-  if (six_fifths) row_scratch_.resize(static_cast<size_t>(sizes[0].width) + 64);
-  for (int l = 1; l < num_levels; ++l) {
+  const bool six_fifths = scale_factor_ == 1.2f;
+  if (six_fifths) row_scratch_.resize(static_cast<size_t>(levels_[0].cols) + 64);
+  const double inv_scale = 1.0 / scale_factor_;
+  for (size_t l = 1; l < levels_.size(); ++l) {
     if (six_fifths) {
       fast::DownscaleSixFifths(levels_[l - 1], row_scratch_.data(), &levels_[l]);
     } else {
@@ -402,12 +413,24 @@ OrbExtractor::OrbExtractor(OrbExtractor&&) noexcept = default;
 OrbExtractor& OrbExtractor::operator=(OrbExtractor&&) noexcept = default;
 
 void OrbExtractor::Extract(const cv::Mat& gray, OrbFeatures* features) {
-  features->pyramid.Build(gray, options_.num_levels, options_.scale_factor);
+  assert(gray.type() == CV_8UC1);
+  Extract(
+      gray.size(), [&gray](cv::Mat* level0) { gray.copyTo(*level0); }, features);
+}
+
+void OrbExtractor::Extract(cv::Size size, const std::function<void(cv::Mat* level0)>& write,
+                           OrbFeatures* features) {
+  const cv::Mat level0 = features->pyramid.Level0(size, options_.num_levels, options_.scale_factor);
+  cv::Mat image = level0;
+  write(&image);
+  if (image.data != level0.data) {  // `write` reallocated it
+    assert(image.size() == size && image.type() == CV_8UC1);
+    image.copyTo(level0);
+  }
+  features->pyramid.BuildFromLevel0();
   Detect(features->pyramid, &features->keypoints);
   Describe(features->pyramid, &features->keypoints, &features->descriptors);
 }
-
-namespace {}  // namespace
 
 void OrbExtractor::DetectLevel(const cv::Mat& image, int level, float scale,
                                std::vector<Keypoint>* out) {

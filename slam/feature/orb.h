@@ -6,6 +6,7 @@
 
 #include <array>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <vector>
 
@@ -57,6 +58,12 @@ class ImagePyramid {
  public:
   // Builds `num_levels` levels from an 8-bit single-channel `image` (level 0 is a copy).
   void Build(const cv::Mat& image, int num_levels, float scale_factor);
+  // The same in two steps, for an image written straight into level 0 (by rectification: one
+  // pass less over the full-size image than writing it elsewhere and copying it in): Level0
+  // sizes the buffer for an image of `size` and returns level 0, a view into it, to be filled
+  // in place; BuildFromLevel0 then resamples the other levels from it.
+  cv::Mat Level0(cv::Size size, int num_levels, float scale_factor);
+  void BuildFromLevel0();
 
   int num_levels() const { return static_cast<int>(levels_.size()); }
   const cv::Mat& level(int l) const { return levels_[l]; }
@@ -68,6 +75,7 @@ class ImagePyramid {
   std::vector<uint8_t> row_scratch_;  // one resampled row (the 1.2 resampler)
   std::vector<cv::Mat> levels_;
   std::vector<float> scales_;
+  float scale_factor_ = 0.0f;
 };
 
 // The features of one image; the pyramid stays with them for stereo SAD refinement and for
@@ -95,6 +103,11 @@ class OrbExtractor {
 
   // The whole extraction: pyramid, detection, orientation, descriptors.
   void Extract(const cv::Mat& gray, OrbFeatures* features);
+  // The same for an image that `write` puts straight into the pyramid's level 0: it gets an
+  // 8-bit grey view of `size` to fill in place (e.g. StereoRectifier::Rectify into it), which
+  // saves copying the image there. Should `write` reallocate the view, its image is copied in.
+  void Extract(cv::Size size, const std::function<void(cv::Mat* level0)>& write,
+               OrbFeatures* features);
 
   // The stages, public for benchmarks and for callers that already hold a pyramid.
   // Detect: FAST on every level, even selection to the target count; fills x, y, response,

@@ -418,17 +418,29 @@ TEST(OrbExtractorTest, OrientationIsTheDiscCentroid) {
   }
 }
 
-TEST(StereoFrontEndTest, ParallelAndSerialAgree) {
-  const cv::Mat image = LoadGray(kAloe, {752, 480});
-  ASSERT_FALSE(image.empty());
-  cv::Mat right;
-  cv::Mat shift = (cv::Mat_<double>(2, 3) << 1, 0, -8.25, 0, 1, 0);
-  cv::warpAffine(image, right, shift, image.size(), cv::INTER_LINEAR, cv::BORDER_REFLECT);
+// A stereo pair for the front end tests: aloe at 752×480 and a copy shifted 8.25 px left.
+void ShiftedPair(cv::Mat* left, cv::Mat* right) {
+  *left = LoadGray(kAloe, {752, 480});
+  if (left->empty()) return;
+  const cv::Mat shift = (cv::Mat_<double>(2, 3) << 1, 0, -8.25, 0, 1, 0);
+  cv::warpAffine(*left, *right, shift, left->size(), cv::INTER_LINEAR, cv::BORDER_REFLECT);
+}
+
+const StereoGeometry kFrontEndGeometry{500.0, 0.1, 0.0};
+
+OrbOptions FrontEndOptions() {
   OrbOptions options;
   options.num_features = 800;
-  StereoGeometry geometry{500.0, 0.1, 0.0};
-  StereoFrontEnd parallel(options, geometry, {}, true);
-  StereoFrontEnd serial(options, geometry, {}, false);
+  return options;
+}
+
+TEST(StereoFrontEndTest, ParallelAndSerialAgree) {
+  cv::Mat image, right;
+  ShiftedPair(&image, &right);
+  ASSERT_FALSE(image.empty());
+  const OrbOptions options = FrontEndOptions();
+  StereoFrontEnd parallel(options, kFrontEndGeometry, {}, true);
+  StereoFrontEnd serial(options, kFrontEndGeometry, {}, false);
   StereoFeatures a, b;
   for (int repeat = 0; repeat < 3; ++repeat) parallel.Process(image, right, &a);
   serial.Process(image, right, &b);
@@ -437,6 +449,63 @@ TEST(StereoFrontEndTest, ParallelAndSerialAgree) {
   EXPECT_EQ(a.num_matched, b.num_matched);
   EXPECT_EQ(a.right_x, b.right_x);
   EXPECT_GT(a.num_matched, a.left.size() / 2);
+}
+
+// Writing the image straight into the pyramid's level 0 gives the same features as handing
+// it over (no copy: level 0 is where it was written), also when the writer reallocates.
+TEST(OrbExtractorTest, ExtractIntoLevel0MatchesExtract) {
+  const cv::Mat image = LoadGray(kAloe, {752, 480});
+  ASSERT_FALSE(image.empty());
+  OrbExtractor extractor;
+  OrbFeatures expected, direct, reallocated;
+  extractor.Extract(image, &expected);
+  const uint8_t* written = nullptr;
+  extractor.Extract(
+      image.size(),
+      [&](cv::Mat* level0) {
+        ASSERT_EQ(level0->size(), image.size());
+        image.copyTo(*level0);
+        written = level0->data;
+      },
+      &direct);
+  EXPECT_EQ(written, direct.pyramid.level(0).data);
+  extractor.Extract(
+      image.size(), [&](cv::Mat* level0) { *level0 = image.clone(); }, &reallocated);
+  for (const OrbFeatures* f : {&direct, &reallocated}) {
+    ASSERT_EQ(f->size(), expected.size());
+    EXPECT_EQ(cv::norm(f->pyramid.level(7), expected.pyramid.level(7), cv::NORM_INF), 0.0);
+    for (int i = 0; i < expected.size(); ++i) {
+      ASSERT_EQ(f->keypoints[i].x, expected.keypoints[i].x) << i;
+      ASSERT_EQ(f->keypoints[i].y, expected.keypoints[i].y) << i;
+      ASSERT_EQ(f->descriptors[i], expected.descriptors[i]) << i;
+    }
+  }
+}
+
+// The front end on images written into its pyramids (on the worker thread for the right one
+// when parallel) gives what it gives on the images.
+TEST(StereoFrontEndTest, ImageWriterAgreesWithImages) {
+  cv::Mat image, right;
+  ShiftedPair(&image, &right);
+  ASSERT_FALSE(image.empty());
+  const OrbOptions options = FrontEndOptions();
+  StereoFeatures expected;
+  StereoFrontEnd(options, kFrontEndGeometry, {}, false).Process(image, right, &expected);
+  ASSERT_GT(expected.num_matched, expected.left.size() / 2);
+  for (bool parallel : {false, true}) {
+    StereoFrontEnd front_end(options, kFrontEndGeometry, {}, parallel);
+    StereoFeatures frame;
+    for (int repeat = 0; repeat < 2; ++repeat) {
+      front_end.Process(
+          image.size(),
+          [&](int camera, cv::Mat* out) { (camera == 0 ? image : right).copyTo(*out); }, &frame);
+    }
+    ASSERT_EQ(frame.left.size(), expected.left.size()) << "parallel " << parallel;
+    ASSERT_EQ(frame.right.size(), expected.right.size());
+    EXPECT_EQ(frame.num_matched, expected.num_matched);
+    EXPECT_EQ(frame.right_x, expected.right_x);
+    EXPECT_EQ(frame.left.descriptors, expected.left.descriptors);
+  }
 }
 
 }  // namespace

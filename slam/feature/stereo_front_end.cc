@@ -46,10 +46,9 @@ void StereoFrontEnd::WorkerLoop() {
     cv_.wait(lock, [this] { return stop_ || job_pending_; });
     if (stop_) return;
     job_pending_ = false;
-    const cv::Mat* image = job_image_;
-    OrbFeatures* features = job_features_;
+    const std::function<void()> job = std::move(job_);
     lock.unlock();
-    right_extractor_.Extract(*image, features);
+    job();
     lock.lock();
     job_done_ = true;
     cv_.notify_all();
@@ -57,23 +56,38 @@ void StereoFrontEnd::WorkerLoop() {
 }
 
 void StereoFrontEnd::Process(const cv::Mat& left, const cv::Mat& right, StereoFeatures* frame) {
-  if (parallel_) {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      job_image_ = &right;
-      job_features_ = &frame->right;
-      job_done_ = false;
-      job_pending_ = true;
-    }
-    cv_.notify_all();
-    left_extractor_.Extract(left, &frame->left);
-    std::unique_lock<std::mutex> lock(mutex_);
-    cv_.wait(lock, [this] { return job_done_; });
-  } else {
-    left_extractor_.Extract(left, &frame->left);
-    right_extractor_.Extract(right, &frame->right);
-  }
+  ExtractBoth([&] { left_extractor_.Extract(left, &frame->left); },
+              [&] { right_extractor_.Extract(right, &frame->right); });
   matcher_.Match(frame);
+}
+
+void StereoFrontEnd::Process(cv::Size size, const ImageWriter& write, StereoFeatures* frame) {
+  auto extract = [&](OrbExtractor& extractor, int camera, OrbFeatures* features) {
+    extractor.Extract(
+        size, [&](cv::Mat* image) { write(camera, image); }, features);
+  };
+  ExtractBoth([&] { extract(left_extractor_, 0, &frame->left); },
+              [&] { extract(right_extractor_, 1, &frame->right); });
+  matcher_.Match(frame);
+}
+
+void StereoFrontEnd::ExtractBoth(const std::function<void()>& left,
+                                 const std::function<void()>& right) {
+  if (!parallel_) {
+    left();
+    right();
+    return;
+  }
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    job_ = right;
+    job_done_ = false;
+    job_pending_ = true;
+  }
+  cv_.notify_all();
+  left();
+  std::unique_lock<std::mutex> lock(mutex_);
+  cv_.wait(lock, [this] { return job_done_; });
 }
 
 }  // namespace fathom

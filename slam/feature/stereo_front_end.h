@@ -5,6 +5,7 @@
 #include "slam/feature/stereo_matcher.h"
 
 #include <condition_variable>
+#include <functional>
 #include <mutex>
 #include <thread>
 
@@ -25,11 +26,19 @@ class StereoFrontEnd {
   // Extracts both images' features and matches them into `frame` (whose buffers are reused).
   // Both images are rectified 8-bit single-channel and of the same size.
   void Process(const cv::Mat& left, const cv::Mat& right, StereoFeatures* frame);
+  // The same for images that `write` puts straight into the pyramids' level 0: it gets camera
+  // `camera`'s (0 left, 1 right) 8-bit grey view of `size` to fill in place, e.g.
+  // rectifier.Rectify(camera, raw[camera], image), which saves copying each image into its
+  // pyramid. With `parallel`, camera 1's write runs on the worker thread.
+  using ImageWriter = std::function<void(int camera, cv::Mat* image)>;
+  void Process(cv::Size size, const ImageWriter& write, StereoFeatures* frame);
 
   StereoMatcher& matcher() { return matcher_; }
 
  private:
   void WorkerLoop();
+  // Runs `left` here and `right` on the worker thread (both here without `parallel`).
+  void ExtractBoth(const std::function<void()>& left, const std::function<void()>& right);
 
   OrbExtractor left_extractor_;
   OrbExtractor right_extractor_;
@@ -38,8 +47,7 @@ class StereoFrontEnd {
 
   std::mutex mutex_;
   std::condition_variable cv_;
-  const cv::Mat* job_image_ = nullptr;  // guarded by mutex_
-  OrbFeatures* job_features_ = nullptr;
+  std::function<void()> job_;  // the right image's extraction; guarded by mutex_
   bool job_pending_ = false;
   bool job_done_ = false;
   bool stop_ = false;

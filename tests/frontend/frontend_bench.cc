@@ -12,6 +12,7 @@
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
+#include <sys/resource.h>
 
 #include <cstdio>
 #include <cstdlib>
@@ -68,6 +69,20 @@ StereoGeometry Geometry(int size_index) {
   return StereoGeometry{kSizes[size_index].width * 0.8, 0.25, 0.0};
 }
 
+// Minor page faults of the process so far: a loop that touches fresh memory every iteration
+// (a buffer allocated per call, returned to the kernel and faulted in again) shows here. The
+// benchmarks that count them run one pair before, so that first-call allocations do not.
+long MinorFaults() {
+  rusage usage{};
+  getrusage(RUSAGE_SELF, &usage);
+  return usage.ru_minflt;
+}
+
+void SetFaultsCounter(benchmark::State& state, long faults_before) {
+  state.counters["faults"] = benchmark::Counter(static_cast<double>(MinorFaults() - faults_before),
+                                                benchmark::Counter::kAvgIterations);
+}
+
 void SetLabel(benchmark::State& state, int size_index) {
   state.SetLabel(std::to_string(kSizes[size_index].width) + "x" +
                  std::to_string(kSizes[size_index].height));
@@ -116,19 +131,30 @@ const Pair& RawImages(int size_index, const StereoRectifier& rectifier) {
   return raw;
 }
 
+// The benchmarks on raw images: the rectifier and the raw pair of size index s.
+struct RawSetup {
+  StereoRectifier rectifier;
+  const Pair* raw = nullptr;
+};
+
+bool MakeRawSetup(benchmark::State& state, int s, RawSetup* setup) {
+  std::string error;
+  if (!MakeRectifier(s, &setup->rectifier, &error)) {
+    state.SkipWithError(error.c_str());
+    return false;
+  }
+  setup->raw = &RawImages(s, setup->rectifier);
+  return true;
+}
+
 void BM_Rectify(benchmark::State& state) {
   const int s = static_cast<int>(state.range(0));
-  StereoRectifier rectifier;
-  std::string error;
-  if (!MakeRectifier(s, &rectifier, &error)) {
-    state.SkipWithError(error.c_str());
-    return;
-  }
-  const Pair& p = RawImages(s, rectifier);
+  RawSetup r;
+  if (!MakeRawSetup(state, s, &r)) return;
   cv::Mat out_l, out_r;
   for (auto _ : state) {
-    rectifier.Rectify(0, p.left, &out_l);
-    rectifier.Rectify(1, p.right, &out_r);
+    r.rectifier.Rectify(0, r.raw->left, &out_l);
+    r.rectifier.Rectify(1, r.raw->right, &out_r);
     benchmark::DoNotOptimize(out_l.data);
   }
   SetLabel(state, s);
@@ -199,6 +225,23 @@ void BM_StereoMatching(benchmark::State& state) {
   SetLabel(state, s);
 }
 
+// Times `process` (one pair through `front_end` into `frame`), after one untimed pair so that
+// first-call allocations do not count, with its page faults per pair and the frame's counts.
+template <typename Process>
+void TimeFrontEnd(benchmark::State& state, int s, const Process& process,
+                  const StereoFeatures& frame) {
+  process();
+  const long faults = MinorFaults();
+  for (auto _ : state) {
+    process();
+    benchmark::DoNotOptimize(frame.right_x.data());
+  }
+  SetFaultsCounter(state, faults);
+  state.counters["features"] = frame.left.size();
+  state.counters["matched"] = frame.num_matched;
+  SetLabel(state, s);
+}
+
 // The whole front end per pair on one core: ORB on both images (serially) and matching.
 void BM_FrontEndPair(benchmark::State& state) {
   const int s = static_cast<int>(state.range(0));
@@ -206,39 +249,60 @@ void BM_FrontEndPair(benchmark::State& state) {
   const Pair& p = Images(s);
   StereoFrontEnd front_end(Options(s), Geometry(s), {}, parallel);
   StereoFeatures frame;
-  for (auto _ : state) {
-    front_end.Process(p.left, p.right, &frame);
-    benchmark::DoNotOptimize(frame.right_x.data());
-  }
-  state.counters["features"] = frame.left.size();
-  state.counters["matched"] = frame.num_matched;
-  SetLabel(state, s);
+  TimeFrontEnd(
+      state, s, [&] { front_end.Process(p.left, p.right, &frame); }, frame);
   if (parallel) state.SetLabel(std::to_string(kSizes[s].width) + " two threads");
 }
 
 // Rectification of both raw images and the whole front end, one core: what the tracking
-// thread spends per pair before tracking.
+// thread spends per pair before tracking. Each raw image is rectified straight into its
+// pyramid's level 0 (StereoFrontEnd::Process with an ImageWriter).
 void BM_RectifyAndFrontEndPair(benchmark::State& state) {
   const int s = static_cast<int>(state.range(0));
-  StereoRectifier rectifier;
-  std::string error;
-  if (!MakeRectifier(s, &rectifier, &error)) {
-    state.SkipWithError(error.c_str());
-    return;
-  }
-  const Pair& p = RawImages(s, rectifier);
+  RawSetup r;
+  if (!MakeRawSetup(state, s, &r)) return;
+  StereoFrontEnd front_end(Options(s), Geometry(s), {}, false);
+  StereoFeatures frame;
+  const StereoFrontEnd::ImageWriter rectify = [&](int camera, cv::Mat* image) {
+    r.rectifier.Rectify(camera, camera == 0 ? r.raw->left : r.raw->right, image);
+  };
+  TimeFrontEnd(
+      state, s, [&] { front_end.Process(kSizes[s], rectify, &frame); }, frame);
+}
+
+// The same in two steps: both images rectified into images of their own, then the front end
+// copies each into its pyramid (what BM_RectifyAndFrontEndPair saves).
+void BM_RectifyThenFrontEndPair(benchmark::State& state) {
+  const int s = static_cast<int>(state.range(0));
+  RawSetup r;
+  if (!MakeRawSetup(state, s, &r)) return;
   StereoFrontEnd front_end(Options(s), Geometry(s), {}, false);
   StereoFeatures frame;
   cv::Mat rect_l, rect_r;
-  for (auto _ : state) {
-    rectifier.Rectify(0, p.left, &rect_l);
-    rectifier.Rectify(1, p.right, &rect_r);
-    front_end.Process(rect_l, rect_r, &frame);
-    benchmark::DoNotOptimize(frame.right_x.data());
-  }
-  state.counters["features"] = frame.left.size();
-  state.counters["matched"] = frame.num_matched;
-  SetLabel(state, s);
+  TimeFrontEnd(
+      state, s,
+      [&] {
+        r.rectifier.Rectify(0, r.raw->left, &rect_l);
+        r.rectifier.Rectify(1, r.raw->right, &rect_r);
+        front_end.Process(rect_l, rect_r, &frame);
+      },
+      frame);
+}
+
+// The front end alone on the rectified raw pair (rectified once): with BM_RectifyAndFrontEndPair
+// and BM_Rectify, it tells what the whole front end's content costs (the remapped pair is not
+// aloe bit for bit) from what running the stages back to back costs.
+void BM_FrontEndOnRectifiedPair(benchmark::State& state) {
+  const int s = static_cast<int>(state.range(0));
+  RawSetup r;
+  if (!MakeRawSetup(state, s, &r)) return;
+  cv::Mat rect_l, rect_r;
+  r.rectifier.Rectify(0, r.raw->left, &rect_l);
+  r.rectifier.Rectify(1, r.raw->right, &rect_r);
+  StereoFrontEnd front_end(Options(s), Geometry(s), {}, false);
+  StereoFeatures frame;
+  TimeFrontEnd(
+      state, s, [&] { front_end.Process(rect_l, rect_r, &frame); }, frame);
 }
 
 // Baseline: OpenCV's ORB at the same feature count on both images of the pair.
@@ -268,7 +332,9 @@ BENCHMARK(BM_FrontEndPair)
     ->Args({0, 1})
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
+BENCHMARK(BM_FrontEndOnRectifiedPair)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RectifyAndFrontEndPair)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RectifyThenFrontEndPair)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_CvOrbPair)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 // The console output, then the per-stage table of the same run (medians when run with
