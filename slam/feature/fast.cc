@@ -13,6 +13,7 @@ namespace fathom::fast {
 namespace baseline {
 #include "slam/feature/fast_kernel.inc"
 #include "slam/feature/six_fifths_kernel.inc"
+#include "slam/feature/smooth_kernel.inc"
 }  // namespace baseline
 
 int Score(const Image& image, int x, int y) {
@@ -58,6 +59,13 @@ void DownscaleSixFifths(const cv::Mat& src, uint8_t* row, cv::Mat* dst) {
   if (use_avx512) return avx512::DownscaleSixFifths(src, row, dst);
   if (use_avx2) return avx2::DownscaleSixFifths(src, row, dst);
   baseline::DownscaleSixFifths(src, row, dst);
+}
+
+void SmoothPatchBinomial7(const uint8_t* center, int stride, uint8_t* out) {
+  // (AVX-512 would hold two patch rows a vector: not built; AVX-512 CPUs run the AVX2 one.)
+  static const bool use_avx2 = avx2::Available();
+  if (use_avx2) return avx2::SmoothPatchBinomial7(center, stride, out);
+  baseline::SmoothPatchBinomial7(center, stride, out);
 }
 
 }  // namespace fathom::fast

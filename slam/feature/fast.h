@@ -56,11 +56,24 @@ int Score(const Image& image, int x, int y);
 // for src.cols + 64 bytes. The widest build the CPU runs; every build gives the same bytes.
 void DownscaleSixFifths(const cv::Mat& src, uint8_t* row, cv::Mat* dst);
 
-// The kernels behind Detect and DownscaleSixFifths, public for tests that compare them.
+// The BRIEF patch orb.cc smooths: kBriefPatchSide² pixels, rows kBriefPatchStride bytes apart.
+constexpr int kBriefPatchSide = 27;
+constexpr int kBriefPatchStride = 32;
+
+// The BRIEF patch's 7-tap binomial smoothing (smooth_kernel.inc): the patch centred on `center`
+// (rows `stride` apart; 3 pixels more around it inside the image, and the bytes up to 38
+// right of its left edge inside the buffer) into `out` (kBriefPatchSide rows of
+// kBriefPatchStride; columns past kBriefPatchSide are don't-care). The AVX2 build where the
+// CPU has it (one vector a row); every build gives the same bytes.
+void SmoothPatchBinomial7(const uint8_t* center, int stride, uint8_t* out);
+
+// The kernels behind Detect, DownscaleSixFifths and SmoothPatchBinomial7, public for tests
+// that compare them.
 namespace baseline {
 int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, Corner* corners,
            int capacity);
 void DownscaleSixFifths(const cv::Mat& src, uint8_t* row, cv::Mat* dst);
+void SmoothPatchBinomial7(const uint8_t* center, int stride, uint8_t* out);
 }  // namespace baseline
 namespace avx2 {
 // True when this build has the AVX2 kernel and the CPU runs it.
@@ -68,6 +81,7 @@ bool Available();
 int Detect(const Image& image, const Roi& roi, int threshold, uint8_t* scratch, Corner* corners,
            int capacity);
 void DownscaleSixFifths(const cv::Mat& src, uint8_t* row, cv::Mat* dst);
+void SmoothPatchBinomial7(const uint8_t* center, int stride, uint8_t* out);
 }  // namespace avx2
 namespace avx512 {
 // True when this build has the AVX-512 kernel (F, BW, DQ, VL, CD) and the CPU runs it.

@@ -16,5 +16,6 @@ namespace fathom::fast::avx2 {
 bool Available() { return false; }
 int Detect(const Image&, const Roi&, int, uint8_t*, Corner*, int) { return 0; }
 void DownscaleSixFifths(const cv::Mat&, uint8_t*, cv::Mat*) {}
+void SmoothPatchBinomial7(const uint8_t*, int, uint8_t*) {}
 }  // namespace fathom::fast::avx2
 #endif

@@ -1,7 +1,8 @@
 // What fast_avx2.cc and fast_avx512.cc share: OpenCV's universal intrinsics for the instruction
 // set the including file names (FATHOM_FAST_ISA, the namespace; FATHOM_FAST_LANES, bytes per
 // vector; CV_CPU_DISPATCH_MODE and the CV_* macros beyond AVX2), the FAST kernel compiled in
-// fathom::fast::FATHOM_FAST_ISA, and its Detect. Include once, only from those two files, which
+// fathom::fast::FATHOM_FAST_ISA, and its Detect (likewise the 6/5 resampler, and for AVX2 the
+// BRIEF patch smoothing). Include once, only from those two files, which
 // CMake builds with the instruction set's -m flags.
 //
 // Outside OpenCV's own build its headers only turn SSE2 on; say what the -m flags provide (both
@@ -43,5 +44,15 @@ namespace resampler {
 void DownscaleSixFifths(const cv::Mat& src, uint8_t* row, cv::Mat* dst) {
   resampler::DownscaleSixFifths(src, row, dst);
 }
+
+#if FATHOM_FAST_LANES == 32  // one patch row a vector
+namespace smoother {
+#include "slam/feature/smooth_kernel.inc"
+}  // namespace smoother
+
+void SmoothPatchBinomial7(const uint8_t* center, int stride, uint8_t* out) {
+  smoother::SmoothPatchBinomial7(center, stride, out);
+}
+#endif
 
 }  // namespace fathom::fast::FATHOM_FAST_ISA

@@ -87,6 +87,8 @@ using fast::Corner;
 // smoothed by a separable binomial kernel (3, 5 or 7 taps), rows kPatchStride bytes apart.
 constexpr int kPatchSide = 2 * kPatternRadius + 1;
 constexpr int kPatchStride = 32;
+static_assert(kPatchSide == fast::kBriefPatchSide && kPatchStride == fast::kBriefPatchStride,
+              "fast::SmoothPatchBinomial7 smooths this patch");
 
 struct SmoothingKernel {
   int radius;      // taps = 2·radius + 1
@@ -139,88 +141,10 @@ void SmoothPatchFixed(const uint8_t* center, int stride, const SmoothingKernel& 
   }
 }
 
-// The 7-tap smoothing as six rounds of rounding pairwise averages (cv::v_avg, one instruction
-// on SSE2 and NEON) along each axis: binomial weights 1 6 15 20 15 6 1 / 64 (σ 1.22 px; the
-// OpenCV Gaussian it replaced, 2 7 14 18 14 7 2 / 64, has σ 1.37), on 8-bit lanes, half the
-// operations of the 16-bit multiply-adds. Each round rounds up (a bias of about a quarter grey
-// level per round, the same everywhere, so it cancels in the BRIEF comparisons).
-// Rounding average (a + b + 1) / 2 of unsigned bytes, one instruction where the instruction
-// set has it (OpenCV 4.6's universal intrinsics do not), three logic ops and a shift otherwise.
-inline cv::v_uint8x16 RoundingAverage(const cv::v_uint8x16& a, const cv::v_uint8x16& b) {
-#if CV_SSE2
-  return cv::v_uint8x16(_mm_avg_epu8(a.val, b.val));
-#elif CV_NEON
-  return cv::v_uint8x16(vrhaddq_u8(a.val, b.val));
-#else
-  const cv::v_uint8x16 half =
-      cv::v_reinterpret_as_u8(cv::v_reinterpret_as_u16(a ^ b) >> 1) & cv::v_setall_u8(0x7f);
-  return (a | b) - half;
-#endif
-}
-
-void SmoothPatchBinomial7(const uint8_t* center, int stride, uint8_t* out) {
-  constexpr int kRadius = 3;
-  constexpr int kRows = kPatchSide + 2 * kRadius;
-  constexpr int kHalves = kPatchStride / 16;
-  cv::v_uint8x16 rows[kRows][kHalves];
-  for (int y = 0; y < kRows; ++y) {
-    const uint8_t* src =
-        center + (y - kPatternRadius - kRadius) * stride - kPatternRadius - kRadius;
-    for (int h = 0; h < kHalves; ++h) {
-      const uint8_t* p = src + 16 * h;
-      const cv::v_uint8x16 a0 = cv::v_load(p), a1 = cv::v_load(p + 1), a2 = cv::v_load(p + 2),
-                           a3 = cv::v_load(p + 3), a4 = cv::v_load(p + 4), a5 = cv::v_load(p + 5),
-                           a6 = cv::v_load(p + 6);
-      const cv::v_uint8x16 b0 = RoundingAverage(a0, a1), b1 = RoundingAverage(a1, a2),
-                           b2 = RoundingAverage(a2, a3), b3 = RoundingAverage(a3, a4),
-                           b4 = RoundingAverage(a4, a5), b5 = RoundingAverage(a5, a6);
-      const cv::v_uint8x16 c0 = RoundingAverage(b0, b1), c1 = RoundingAverage(b1, b2),
-                           c2 = RoundingAverage(b2, b3), c3 = RoundingAverage(b3, b4),
-                           c4 = RoundingAverage(b4, b5);
-      const cv::v_uint8x16 d0 = RoundingAverage(c0, c1), d1 = RoundingAverage(c1, c2),
-                           d2 = RoundingAverage(c2, c3), d3 = RoundingAverage(c3, c4);
-      const cv::v_uint8x16 e0 = RoundingAverage(d0, d1), e1 = RoundingAverage(d1, d2),
-                           e2 = RoundingAverage(d2, d3);
-      rows[y][h] = RoundingAverage(RoundingAverage(e0, e1), RoundingAverage(e1, e2));
-    }
-  }
-  // Vertically, a sliding window of the six partial averages per column half.
-  for (int h = 0; h < kHalves; ++h) {
-    cv::v_uint8x16 r0 = rows[0][h], r1 = rows[1][h], r2 = rows[2][h], r3 = rows[3][h],
-                   r4 = rows[4][h], r5 = rows[5][h];
-    // b_k = avg(r_k, r_k+1), c_k = avg(b_k, b_k+1), ...: keep the last of each level.
-    cv::v_uint8x16 b0 = RoundingAverage(r0, r1), b1 = RoundingAverage(r1, r2),
-                   b2 = RoundingAverage(r2, r3), b3 = RoundingAverage(r3, r4),
-                   b4 = RoundingAverage(r4, r5);
-    cv::v_uint8x16 c0 = RoundingAverage(b0, b1), c1 = RoundingAverage(b1, b2),
-                   c2 = RoundingAverage(b2, b3), c3 = RoundingAverage(b3, b4);
-    cv::v_uint8x16 d0 = RoundingAverage(c0, c1), d1 = RoundingAverage(c1, c2),
-                   d2 = RoundingAverage(c2, c3);
-    cv::v_uint8x16 e0 = RoundingAverage(d0, d1), e1 = RoundingAverage(d1, d2);
-    cv::v_uint8x16 f0 = RoundingAverage(e0, e1);
-    for (int y = 0; y < kPatchSide; ++y) {
-      // Row y + 6 enters: one new partial average per level.
-      const cv::v_uint8x16 r6 = rows[y + 6][h];
-      const cv::v_uint8x16 b5 = RoundingAverage(r5, r6);
-      const cv::v_uint8x16 c4 = RoundingAverage(b4, b5);
-      const cv::v_uint8x16 d3 = RoundingAverage(c3, c4);
-      const cv::v_uint8x16 e2 = RoundingAverage(d2, d3);
-      const cv::v_uint8x16 f1 = RoundingAverage(e1, e2);
-      cv::v_store(out + y * kPatchStride + 16 * h, RoundingAverage(f0, f1));
-      r5 = r6;
-      b4 = b5;
-      c3 = c4;
-      d2 = d3;
-      e1 = e2;
-      f0 = f1;
-    }
-  }
-}
-
 void SmoothPatch(const uint8_t* center, int stride, const SmoothingKernel& kernel, uint8_t* out) {
   switch (kernel.radius) {
     case 3:  // every build, SIMD or not, so features stay the same on every instruction set
-      return SmoothPatchBinomial7(center, stride, out);
+      return fast::SmoothPatchBinomial7(center, stride, out);
     case 2:
       return SmoothPatchFixed<2>(center, stride, kernel, out);
     case 1:

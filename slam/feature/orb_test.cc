@@ -109,6 +109,53 @@ TEST(ImagePyramidTest, SixFifthsResamplerIsTheSameOnEveryInstructionSet) {
   if (builds_run == 0) GTEST_SKIP() << "no wide build in this binary or on this CPU";
 }
 
+// The BRIEF patch smoothing: every build against six rounds of rounding averages per axis
+// written out pixel by pixel.
+TEST(OrbExtractorTest, PatchSmoothingIsTheSameOnEveryInstructionSet) {
+  cv::Mat image(96, 128, CV_8UC1);
+  cv::randu(image, cv::Scalar(0), cv::Scalar(256));
+  constexpr int kSide = fast::kBriefPatchSide, kStride = fast::kBriefPatchStride;
+  constexpr int kRadius = (kSide - 1) / 2;
+  auto chain = [](const int* v) {  // six rounds of (a + b + 1) / 2 over 7 values
+    int a[7];
+    std::copy(v, v + 7, a);
+    for (int round = 0; round < 6; ++round) {
+      for (int k = 0; k + 1 < 7 - round; ++k) a[k] = (a[k] + a[k + 1] + 1) >> 1;
+    }
+    return a[0];
+  };
+  for (const cv::Point c : {cv::Point(40, 30), cv::Point(61, 47), cv::Point(77, 55)}) {
+    const uint8_t* center = image.ptr<uint8_t>(c.y) + c.x;
+    const int stride = static_cast<int>(image.step[0]);
+    int rows[kSide + 6][kStride];
+    for (int y = 0; y < kSide + 6; ++y) {
+      for (int x = 0; x < kStride; ++x) {
+        int v[7];
+        for (int k = 0; k < 7; ++k) v[k] = center[(y - kRadius - 3) * stride + x - kRadius - 3 + k];
+        rows[y][x] = chain(v);
+      }
+    }
+    uint8_t expected[kSide * kStride];
+    for (int y = 0; y < kSide; ++y) {
+      for (int x = 0; x < kStride; ++x) {
+        int v[7];
+        for (int k = 0; k < 7; ++k) v[k] = rows[y + k][x];
+        expected[y * kStride + x] = static_cast<uint8_t>(chain(v));
+      }
+    }
+    uint8_t baseline[kSide * kStride], dispatched[kSide * kStride];
+    fast::baseline::SmoothPatchBinomial7(center, stride, baseline);
+    fast::SmoothPatchBinomial7(center, stride, dispatched);
+    EXPECT_TRUE(std::equal(expected, expected + sizeof(expected), baseline)) << "baseline";
+    EXPECT_TRUE(std::equal(expected, expected + sizeof(expected), dispatched)) << "dispatched";
+    if (fast::avx2::Available()) {
+      uint8_t wide[kSide * kStride];
+      fast::avx2::SmoothPatchBinomial7(center, stride, wide);
+      EXPECT_TRUE(std::equal(expected, expected + sizeof(expected), wide)) << "avx2";
+    }
+  }
+}
+
 TEST(OrbExtractorTest, LevelTargetsSumToTheCount) {
   OrbOptions options;
   options.num_features = 1000;
