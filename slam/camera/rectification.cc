@@ -1,5 +1,7 @@
 #include "slam/camera/rectification.h"
 
+#include "slam/camera/remap_kernel.h"
+
 #include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/imgproc.hpp>
 
@@ -213,52 +215,9 @@ StereoRectifier::RemapTable StereoRectifier::MakeTable(const cv::Mat& map_x, con
 }
 
 #if CV_SIMD128
-namespace {
-
-// Eight pixels of the grey remap from the interleaved raw copy `pairs` (see RemapGrey): their
-// taps at pairs + offsets[k], their fractions fy·32 + fx in `idx`, into d[0..7].
-inline void BlendEight(const uint8_t* pairs, const int32_t* offsets, const cv::v_uint16x8& idx,
-                       uint8_t* d) {
-  using cv::v_reinterpret_as_s16;
-  using cv::v_reinterpret_as_u32;
-  const cv::v_uint16x8 mask5 = cv::v_setall_u16(31), k32 = cv::v_setall_u16(32);
-  const cv::v_int32x4 round = cv::v_setall_s32(512);
-  // Taps (top-left, bottom-left, top-right, bottom-right) of two pixels per word, assembled
-  // in general registers (through memory they would stall on store forwarding).
-  uint64_t words[4];
-  for (int k = 0; k < 4; ++k) {
-    uint32_t a, b;
-    std::memcpy(&a, pairs + offsets[2 * k], 4);
-    std::memcpy(&b, pairs + offsets[2 * k + 1], 4);
-    words[k] = a | (static_cast<uint64_t>(b) << 32);
-  }
-  const cv::v_uint8x16 taps_lo =
-      cv::v_reinterpret_as_u8(cv::v_uint64x2(words[0], words[1]));  // pixels 0-3
-  const cv::v_uint8x16 taps_hi =
-      cv::v_reinterpret_as_u8(cv::v_uint64x2(words[2], words[3]));  // pixels 4-7
-  const cv::v_uint16x8 fx = idx & mask5, fy = idx >> 5;
-  cv::v_uint16x8 wx0, wx1, wy0, wy1;  // (32 − f, f) pairs for pixels 0-3 and 4-7
-  cv::v_zip(k32 - fx, fx, wx0, wx1);
-  cv::v_zip(k32 - fy, fy, wy0, wy1);
-  // Each pixel's vertical pair twice: for its left and its right column.
-  cv::v_uint32x4 wy00, wy01, wy10, wy11;
-  cv::v_zip(v_reinterpret_as_u32(wy0), v_reinterpret_as_u32(wy0), wy00, wy01);
-  cv::v_zip(v_reinterpret_as_u32(wy1), v_reinterpret_as_u32(wy1), wy10, wy11);
-  auto blend = [&](const cv::v_uint8x16& taps, const cv::v_uint32x4& wy_a,
-                   const cv::v_uint32x4& wy_b, const cv::v_uint16x8& wx) {
-    cv::v_uint16x8 t0, t1;  // (top, bottom) pairs of the left and right columns
-    cv::v_expand(taps, t0, t1);
-    const cv::v_int16x8 columns =
-        cv::v_pack(cv::v_dotprod(v_reinterpret_as_s16(t0), v_reinterpret_as_s16(wy_a)),
-                   cv::v_dotprod(v_reinterpret_as_s16(t1), v_reinterpret_as_s16(wy_b)));
-    return (cv::v_dotprod(columns, v_reinterpret_as_s16(wx)) + round) >> 10;
-  };
-  const cv::v_int32x4 s0 = blend(taps_lo, wy00, wy01, wx0);
-  const cv::v_int32x4 s1 = blend(taps_hi, wy10, wy11, wx1);
-  cv::v_pack_u_store(d, cv::v_pack(s0, s1));
-}
-
-}  // namespace
+namespace remap::baseline {
+#include "slam/camera/remap_kernel.inc"
+}  // namespace remap::baseline
 #endif
 
 // Bilinear remap of a grey image through cv::convertMaps' fixed-point tables (integer tap xy,
@@ -322,8 +281,7 @@ void StereoRectifier::RemapGrey(const cv::Mat& raw, const RemapTable& table, cv:
       }
     }
   };
-  const cv::v_int16x8 offset_weights =
-      cv::v_reinterpret_as_s16(cv::v_setall_u32(2u | (static_cast<uint32_t>(pair_stride) << 16)));
+  static const bool use_avx2 = remap::avx2::Available();
 #endif
   size_t next_run = 0;
   for (int v = 0; v < xy.rows; ++v) {
@@ -340,13 +298,8 @@ void StereoRectifier::RemapGrey(const cv::Mat& raw, const RemapTable& table, cv:
       u = run.begin;
 #if CV_SIMD128
       if (interleave) {
-        for (; u + 8 <= run.end; u += 8) {
-          alignas(16) int32_t offsets[8];
-          cv::v_store_aligned(offsets, cv::v_dotprod(cv::v_load(m + 2 * u), offset_weights));
-          cv::v_store_aligned(offsets + 4,
-                              cv::v_dotprod(cv::v_load(m + 2 * u + 8), offset_weights));
-          BlendEight(pairs, offsets, cv::v_load(f + u), d + u);
-        }
+        u = use_avx2 ? remap::avx2::RemapInteriorRun(pairs, pair_stride, m, f, u, run.end, d)
+                     : remap::baseline::RemapInteriorRun(pairs, pair_stride, m, f, u, run.end, d);
       }
 #endif
       for (; u < run.end; ++u) {

@@ -1,6 +1,9 @@
 #include "slam/camera/rectification.h"
 
+#include "slam/camera/remap_kernel.h"
+
 #include <gtest/gtest.h>
+#include <opencv2/core/hal/intrin.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include <cmath>
@@ -187,6 +190,51 @@ TEST(StereoRectifierTest, OutputSizeAndWrongInput) {
   cv::Mat wrong(480, 640, CV_8UC1), out;
   EXPECT_FALSE(rectifier.Rectify(0, wrong, &out));
   EXPECT_TRUE(out.empty());
+}
+
+// The remap's interior loop, baseline and AVX2 builds (Rectify runs the widest the CPU has),
+// against the bilinear formula on random taps and fractions.
+TEST(StereoRectifierTest, RemapLoopIsTheSameOnEveryInstructionSet) {
+  const int w = 300, h = 200, n = 1000;
+  cv::Mat raw(h, w, CV_8UC1);
+  cv::randu(raw, cv::Scalar(0), cv::Scalar(256));
+  std::vector<uint8_t> pairs(static_cast<size_t>(2 * w) * (h - 1) + 16);
+  for (int y = 0; y + 1 < h; ++y) {
+    for (int x = 0; x < w; ++x) {
+      pairs[static_cast<size_t>(y) * 2 * w + 2 * x] = raw.at<uint8_t>(y, x);
+      pairs[static_cast<size_t>(y) * 2 * w + 2 * x + 1] = raw.at<uint8_t>(y + 1, x);
+    }
+  }
+  std::mt19937 rng(3);
+  std::vector<int16_t> m(2 * n);
+  std::vector<uint16_t> f(n);
+  std::vector<uint8_t> expected(n);
+  for (int u = 0; u < n; ++u) {
+    const int x = static_cast<int>(rng() % (w - 1)), y = static_cast<int>(rng() % (h - 1));
+    const int fx = static_cast<int>(rng() % 32), fy = static_cast<int>(rng() % 32);
+    m[2 * u] = static_cast<int16_t>(x);
+    m[2 * u + 1] = static_cast<int16_t>(y);
+    f[u] = static_cast<uint16_t>(fy * 32 + fx);
+    const int top = raw.at<uint8_t>(y, x) * (32 - fx) + raw.at<uint8_t>(y, x + 1) * fx;
+    const int bottom = raw.at<uint8_t>(y + 1, x) * (32 - fx) + raw.at<uint8_t>(y + 1, x + 1) * fx;
+    expected[u] = static_cast<uint8_t>((top * (32 - fy) + bottom * fy + 512) >> 10);
+  }
+  int checked = 0;
+  auto check = [&](auto loop, const char* name) {
+    std::vector<uint8_t> out(n + 16, 0);
+    const int done = loop(pairs.data(), 2 * w, m.data(), f.data(), 0, n, out.data());
+    EXPECT_GT(done, n - 16) << name;
+    EXPECT_LE(done, n) << name;
+    for (int u = 0; u < done; ++u) ASSERT_EQ(out[u], expected[u]) << name << " pixel " << u;
+    ++checked;
+  };
+#if CV_SIMD128
+  check(remap::baseline::RemapInteriorRun, "baseline");
+#endif
+  if (remap::avx2::Available()) check(remap::avx2::RemapInteriorRun, "avx2");
+#if CV_SIMD128
+  EXPECT_GE(checked, 1);
+#endif
 }
 
 // Rectify writes into a view of the right size in place (how StereoFrontEnd has it rectify

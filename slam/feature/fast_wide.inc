@@ -5,18 +5,8 @@
 // BRIEF patch smoothing). Include once, only from those two files, which
 // CMake builds with the instruction set's -m flags.
 //
-// Outside OpenCV's own build its headers only turn SSE2 on; say what the -m flags provide (both
-// sets include everything up to AVX2). OpenCV's intrinsics then live in their own namespace
-// (hal_<mode>), so no wide code can leak into other builds through shared inline functions.
-#include <immintrin.h>
-#define CV_SSE3 1
-#define CV_SSSE3 1
-#define CV_SSE4_1 1
-#define CV_SSE4_2 1
-#define CV_POPCNT 1
-#define CV_AVX 1
-#define CV_AVX2 1
-#include <opencv2/core/hal/intrin.hpp>
+#include "slam/feature/opencv_avx2.inc"
+
 #include <opencv2/core/mat.hpp>
 static_assert(cv::v_uint8::nlanes == FATHOM_FAST_LANES,
               "the kernel's width must be the instruction set's (OpenCV's wide intrinsics)");
