@@ -21,6 +21,9 @@ endif()
 option(FATHOM_WERROR "Treat warnings as errors (CI)" OFF)
 option(FATHOM_BUILD_TESTS "Build the test suites" ON)
 option(FATHOM_BUILD_BENCHMARKS "Build the benchmarks" ON)
+# Only slam/base, slam/camera, slam/feature and their tests, with only their dependencies: the
+# aarch64 build that `make test-arm` runs under qemu (toolchain/test-arm.sh).
+option(FATHOM_FRONT_END_ONLY "Build only the stereo front end and its tests" OFF)
 
 set(CMAKE_RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bin)
 set(CMAKE_ARCHIVE_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/lib)
@@ -31,6 +34,13 @@ include(cmake/FathomDeps.cmake)
 
 if(FATHOM_BUILD_TESTS)
   enable_testing()
+endif()
+
+if(FATHOM_FRONT_END_ONLY)
+  foreach(dir slam/base slam/camera slam/feature tests/frontend tests/arm)
+    add_subdirectory(${dir})
+  endforeach()
+  return()
 endif()
 
 # Dependencies point one way: slam/base <- slam/* <- drivers/* <- firmware/*.

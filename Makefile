@@ -10,7 +10,7 @@ JOBS   ?= 2
 export CCACHE_BASEDIR  := $(CURDIR)
 export CCACHE_NOHASHDIR := 1
 
-.PHONY: all deps configure build test bench demo format lint clean
+.PHONY: all deps configure build test test-arm bench demo format lint clean
 
 all: build
 
@@ -28,6 +28,11 @@ build: configure
 
 test: build
 	@cd $(BUILD) && ctest --output-on-failure --no-tests=error -j $(JOBS)
+
+# The front end cross-built for aarch64 (build-arm/) and its tests run under qemu-aarch64, its
+# output compared with this build's (toolchain/test-arm.sh). Not part of `make test`.
+test-arm: configure
+	@toolchain/test-arm.sh $(BUILD)
 
 bench: build
 	@tests/bench/run.sh $(BUILD)
