@@ -10,7 +10,11 @@
 //     the rectified pixel), by disparity, pyramid level and sub-pixel phase;
 //  2. at the end, the depth of every map-point observation in its keyframe (estimated pose and
 //     point) against the true depth along that keyframe feature's ray from the keyframe's
-//     ground-truth pose: the map's scale, which is what the trajectory's scale error follows.
+//     ground-truth pose: the map's scale, which is what the trajectory's scale error follows;
+//  3. every frame's tracked map points whose depth is off by more than 20 % from the scene's
+//     (wrong map points the pose optimisation used), and the trajectory twice: as tracked, and
+//     ORB-SLAM2's way (each frame relative to its reference keyframe, composed with that
+//     keyframe's last pose at the end).
 #include "drivers/virtual/scene.h"
 #include "firmware/daemon/tracking_pipeline.h"
 #include "slam/camera/rig_io.h"
@@ -173,7 +177,20 @@ int Main(int argc, char** argv) {
   Stats relative;                     // (d_meas − d_true) / d_true
   const int n = std::min<int>(frames, static_cast<int>(stamps.size()));
   int tracked = 0;
+  int64_t tracked_points = 0, wrong_points = 0, wrong_near = 0, wrong_far = 0, wrong_half = 0;
+  int frames_with_wrong = 0;
   std::vector<StampedPose> trajectory;
+  struct RelativePose {
+    double t_s;
+    KeyframeId reference;
+    Rigid3d frame_from_reference;
+  };
+  std::vector<RelativePose> relative_poses;
+  std::map<KeyframeId, Rigid3d> keyframe_poses;  // the last pose each keyframe had
+  // Call with the map locked.
+  auto note_keyframe_poses = [&](const Map& map) {
+    for (const auto& [id, kf] : map.keyframes()) keyframe_poses[id] = kf->cam_from_world;
+  };
   for (int i = 0; i < n; ++i) {
     const std::string name = std::to_string(stamps[i]) + ".png";
     const cv::Mat left = cv::imread(dataset + "/mav0/cam0/data/" + name, cv::IMREAD_GRAYSCALE);
@@ -183,9 +200,51 @@ int Main(int argc, char** argv) {
     if (report.state == TrackingState::kTracking || report.state == TrackingState::kRelocalized) {
       ++tracked;
       trajectory.push_back({stamps[i] * 1e-9, pipeline->WorldFromCam0(report)});
+      // ORB-SLAM2's convention: the frame's pose relative to its reference keyframe, composed
+      // at the end with that keyframe's final (bundle-adjusted) pose.
+      Map& map = pipeline->slam().map();
+      std::lock_guard lock(map.mutex());
+      note_keyframe_poses(map);
+      const KeyframeId ref = pipeline->slam().tracker().reference_keyframe();
+      if (keyframe_poses.count(ref) != 0) {
+        relative_poses.push_back(
+            {stamps[i] * 1e-9, ref, report.cam_from_world * keyframe_poses[ref].Inverse()});
+      }
     }
     Rigid3d pose;
-    if (i % step != 0 || !gt_at(stamps[i], &pose)) continue;
+    if (!gt_at(stamps[i], &pose)) continue;
+    // The tracked points against the scene: a point whose depth in this frame is off by more
+    // than 20 % is a wrong map point the pose optimisation used (a wrong stereo or
+    // triangulation match); one close point outweighs hundreds of right ones.
+    if (report.points != nullptr && report.Trusted()) {
+      int wrong = 0;
+      for (const TrackedPoint& t : *report.points) {
+        if (t.depth_m <= 0.0f) continue;
+        // The true depths at the pixel and 3 px around it: a corner on a depth border is
+        // right at either side's depth.
+        double z_min = 1e9, z_max = 0.0;
+        for (const auto& [du, dv] : {std::pair{0, 0}, {3, 0}, {-3, 0}, {0, 3}, {0, -3}}) {
+          const double z = true_depth(pose, t.u + du, t.v + dv);
+          if (z <= 0.0) continue;
+          z_min = std::min(z_min, z);
+          z_max = std::max(z_max, z);
+        }
+        if (z_max <= 0.0) continue;
+        ++tracked_points;
+        if (t.depth_m < 0.8 * z_min) {
+          ++wrong_near;
+          wrong_half += t.depth_m < 0.5 * z_min;
+        } else if (t.depth_m > 1.2 * z_max) {
+          ++wrong_far;
+        } else {
+          continue;
+        }
+        ++wrong;
+      }
+      wrong_points += wrong;
+      frames_with_wrong += wrong > 0;
+    }
+    if (i % step != 0) continue;
     const StereoFeatures& f = pipeline->features();
     for (int k = 0; k < f.left.size(); ++k) {
       if (f.right_x[k] < 0.0f) continue;
@@ -212,6 +271,12 @@ int Main(int argc, char** argv) {
   pipeline->Finish();
   if (csv) std::fclose(csv);
   std::printf("tracked %d/%d pairs\n", tracked, n);
+  std::printf(
+      "tracked map points with depth off by > 20 %%: %lld of %lld (%lld nearer, %lld of them at "
+      "less than half the true depth; %lld farther), in %d of %d frames\n",
+      static_cast<long long>(wrong_points), static_cast<long long>(tracked_points),
+      static_cast<long long>(wrong_near), static_cast<long long>(wrong_half),
+      static_cast<long long>(wrong_far), frames_with_wrong, tracked);
   {
     std::vector<StampedPose> matched_gt, matched_est;
     AssociateByTime(gt, trajectory, 0.002, &matched_gt, &matched_est);
@@ -219,6 +284,19 @@ int Main(int argc, char** argv) {
       std::fprintf(stderr, "%s\n", error.c_str());
     }
     std::printf("trajectory (mapping on the tracking thread): %s\n",
+                AteResultJson(EvaluateTrajectory(matched_gt, matched_est)).c_str());
+    {
+      Map& map = pipeline->slam().map();
+      std::lock_guard lock(map.mutex());
+      note_keyframe_poses(map);
+    }
+    std::vector<StampedPose> composed;
+    for (const RelativePose& r : relative_poses) {
+      composed.push_back({r.t_s, pipeline->WorldFromCam0Pose(r.frame_from_reference *
+                                                             keyframe_poses[r.reference])});
+    }
+    AssociateByTime(gt, composed, 0.002, &matched_gt, &matched_est);
+    std::printf("trajectory relative to the final keyframes (ORB-SLAM2's): %s\n",
                 AteResultJson(EvaluateTrajectory(matched_gt, matched_est)).c_str());
   }
   std::printf("stereo disparity error d_meas - d_true (px), matches within 3 px of the truth:\n");
