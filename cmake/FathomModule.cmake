@@ -45,6 +45,9 @@ function(fathom_test)
   if(NOT T_TIMEOUT)
     set(T_TIMEOUT 300)
   endif()
+  if(CMAKE_CROSSCOMPILING_EMULATOR)  # qemu-aarch64 (make test-arm): 10-30x slower than native
+    math(EXPR T_TIMEOUT "${T_TIMEOUT} * 10")
+  endif()
   set_tests_properties(${rel}/${T_NAME} PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT ${T_TIMEOUT}
                        LABELS "${T_LABELS}")
 endfunction()

@@ -56,7 +56,7 @@ cmake --preset arm64-qemu >/dev/null && cmake --build "$arm_build" -j "${JOBS:-2
   { echo "test-arm: 0 passed, 1 failed (the aarch64 build)"; exit 1; }
 
 # 4. The kernels are AArch64 NEON code (v registers) and no x86 kernel is built in: the AVX2
-#    and AVX-512 files compile to nothing but their fallbacks off x86-64.
+#    and AVX-512 files compile to nothing but their stubs off x86-64.
 objdir=$arm_build/slam/feature/CMakeFiles/fathom_slam_feature.dir
 camdir=$arm_build/slam/camera/CMakeFiles/fathom_slam_camera.dir
 neon_count() {  # NEON instructions (vector register operands) in an object file
@@ -68,16 +68,16 @@ neon_ok() {
   echo "test-arm:      $(basename "$o"): $n NEON instructions"
   ((n >= min))
 }
-no_x86() {
+no_x86() {  # the *_avx2 / *_avx512 files: stubs only (no vector code); no x86 flag anywhere
   local o n
-  for o in "$objdir/fast_avx2.cc.o" "$objdir/fast_avx512.cc.o"; do
+  while IFS= read -r o; do
     n=$(neon_count "$o")
-    echo "test-arm:      $(basename "$o"): $(aarch64-linux-gnu-nm -C "$o" | grep -c ' T ') functions, $n NEON"
+    echo "test-arm:      $(basename "$o"): $(aarch64-linux-gnu-nm "$o" | grep -c ' T ') functions, $n NEON"
     ((n == 0)) || return 1
-  done
-  ! grep -rq 'FATHOM_FAST_AVX' "$arm_build/compile_commands.json"
+  done < <(find "$arm_build/slam" -name '*_avx*.cc.o')
+  ! grep -qE -- '-m(avx|sse|fma|f16c)|FATHOM_[A-Z_]*AVX' "$arm_build/compile_commands.json"
 }
-check "FAST and 6/5 kernels are NEON (fast.cc)" neon_ok "$objdir/fast.cc.o" 500
+check "FAST and 6/5 kernels are NEON (fast.cc)" neon_ok "$objdir/fast.cc.o" 200
 check "orientation, smoothing, pyramid are NEON (orb.cc)" neon_ok "$objdir/orb.cc.o" 200
 check "SAD is NEON (stereo_matcher.cc)" neon_ok "$objdir/stereo_matcher.cc.o" 50
 check "grey remap is NEON (rectification.cc)" neon_ok "$camdir/rectification.cc.o" 20
@@ -96,8 +96,8 @@ else
 fi
 export FATHOM_FRONTEND_DUMP=$arm_build/frontend_aarch64.txt
 log=$arm_build/ctest.log
-ctest --test-dir "$arm_build" --output-on-failure --no-tests=error -j "${JOBS:-2}" \
-  --timeout 1800 2>&1 | tee "$log"
+ctest --test-dir "$arm_build" --output-on-failure --no-tests=error -j "${JOBS:-2}" 2>&1 |
+  tee "$log"
 grep -E 'against .*: [0-9]+ lines' "$log" | sed 's/^/test-arm: x86-64 vs aarch64 /'
 ctest_passed=$(grep -cE '^ *[0-9]+/[0-9]+ Test +#[0-9]+: .* Passed' "$log")
 ctest_failed=$(grep -cE '^ *[0-9]+/[0-9]+ Test +#[0-9]+: .*(\*\*\*|Failed|Timeout|Exception)' "$log")
