@@ -255,24 +255,9 @@ void BM_FrontEndPair(benchmark::State& state) {
 }
 
 // Rectification of both raw images and the whole front end, one core: what the tracking
-// thread spends per pair before tracking. Each raw image is rectified straight into its
-// pyramid's level 0 (StereoFrontEnd::Process with an ImageWriter).
+// thread spends per pair before tracking (TrackingPipeline::Process: both images rectified
+// into images of their own, which the front end copies into its pyramids).
 void BM_RectifyAndFrontEndPair(benchmark::State& state) {
-  const int s = static_cast<int>(state.range(0));
-  RawSetup r;
-  if (!MakeRawSetup(state, s, &r)) return;
-  StereoFrontEnd front_end(Options(s), Geometry(s), {}, false);
-  StereoFeatures frame;
-  const StereoFrontEnd::ImageWriter rectify = [&](int camera, cv::Mat* image) {
-    r.rectifier.Rectify(camera, camera == 0 ? r.raw->left : r.raw->right, image);
-  };
-  TimeFrontEnd(
-      state, s, [&] { front_end.Process(kSizes[s], rectify, &frame); }, frame);
-}
-
-// The same in two steps: both images rectified into images of their own, then the front end
-// copies each into its pyramid (what BM_RectifyAndFrontEndPair saves).
-void BM_RectifyThenFrontEndPair(benchmark::State& state) {
   const int s = static_cast<int>(state.range(0));
   RawSetup r;
   if (!MakeRawSetup(state, s, &r)) return;
@@ -287,6 +272,21 @@ void BM_RectifyThenFrontEndPair(benchmark::State& state) {
         front_end.Process(rect_l, rect_r, &frame);
       },
       frame);
+}
+
+// The same with each raw image rectified straight into its pyramid's level 0
+// (StereoFrontEnd::Process with an ImageWriter), which saves copying it there.
+void BM_RectifyIntoFrontEndPair(benchmark::State& state) {
+  const int s = static_cast<int>(state.range(0));
+  RawSetup r;
+  if (!MakeRawSetup(state, s, &r)) return;
+  StereoFrontEnd front_end(Options(s), Geometry(s), {}, false);
+  StereoFeatures frame;
+  const StereoFrontEnd::ImageWriter rectify = [&](int camera, cv::Mat* image) {
+    r.rectifier.Rectify(camera, camera == 0 ? r.raw->left : r.raw->right, image);
+  };
+  TimeFrontEnd(
+      state, s, [&] { front_end.Process(kSizes[s], rectify, &frame); }, frame);
 }
 
 // The front end alone on the rectified raw pair (rectified once): with BM_RectifyAndFrontEndPair
@@ -334,7 +334,7 @@ BENCHMARK(BM_FrontEndPair)
     ->UseRealTime();
 BENCHMARK(BM_FrontEndOnRectifiedPair)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_RectifyAndFrontEndPair)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
-BENCHMARK(BM_RectifyThenFrontEndPair)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
+BENCHMARK(BM_RectifyIntoFrontEndPair)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_CvOrbPair)->Arg(0)->Arg(1)->Unit(benchmark::kMillisecond);
 
 // The console output, then the per-stage table of the same run (medians when run with
@@ -368,6 +368,7 @@ class TableReporter : public benchmark::ConsoleReporter {
         {"stereo matching", "BM_StereoMatching/%d", false},
         {"front end without rectification", "BM_FrontEndPair/%d/0", false},
         {"whole front end (rectification + all)", "BM_RectifyAndFrontEndPair/%d", false},
+        {"whole, rectified into the pyramids", "BM_RectifyIntoFrontEndPair/%d", false},
         {"cv::ORB on both images", "BM_CvOrbPair/%d", false},
         {"front end w/o rect., two threads (wall)", "BM_FrontEndPair/%d/1", true},
     };
