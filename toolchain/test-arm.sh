@@ -95,10 +95,11 @@ else
   failed=$((failed + 1))
 fi
 export FATHOM_FRONTEND_DUMP=$arm_build/frontend_aarch64.txt
+rm -f "$FATHOM_FRONTEND_DUMP.against"
 log=$arm_build/ctest.log
 ctest --test-dir "$arm_build" --output-on-failure --no-tests=error -j "${JOBS:-2}" 2>&1 |
   tee "$log"
-grep -E 'against .*: [0-9]+ lines' "$log" | sed 's/^/test-arm: x86-64 vs aarch64 /'
+sed 's/^/test-arm: x86-64 vs aarch64 /' "$FATHOM_FRONTEND_DUMP.against" 2>/dev/null
 ctest_passed=$(grep -cE '^ *[0-9]+/[0-9]+ Test +#[0-9]+: .* Passed' "$log")
 ctest_failed=$(grep -cE '^ *[0-9]+/[0-9]+ Test +#[0-9]+: .*(\*\*\*|Failed|Timeout|Exception)' "$log")
 ctest_skipped=$(grep -cE '^ *[0-9]+/[0-9]+ Test +#[0-9]+: .* Skipped' "$log")

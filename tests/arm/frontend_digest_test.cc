@@ -6,7 +6,8 @@
 // multiply-add where the target has one: aarch64, and x86's AVX-512 build, so a few dozen
 // floats differ in their last bits, a right-image x by up to 7e-4 px through its SAD parabola).
 //   FATHOM_FRONTEND_DUMP=FILE       where to write this build's output (default: none)
-//   FATHOM_FRONTEND_REFERENCE=FILE  another build's output to compare with (default: skip)
+//   FATHOM_FRONTEND_REFERENCE=FILE  another build's output to compare with (default: skip);
+//                                   the summary also goes to the dump's name + ".against"
 #include "slam/feature/stereo_front_end.h"
 
 #include <gtest/gtest.h>
@@ -169,10 +170,17 @@ TEST_F(FrontEndDigestTest, MatchesReferenceDump) {
       max_float_diff = std::max(max_float_diff, std::fabs(std::stod(a[j]) - std::stod(b[j])));
     }
   }
-  std::printf(
-      "against %s: %zu lines, %d differ; %d integer/descriptor fields and %d floats "
-      "differ, largest float difference %.3g\n",
-      path, ref.size(), lines_differing, ints_differing, floats_differing, max_float_diff);
+  char summary[512];
+  std::snprintf(summary, sizeof(summary),
+                "against %s: %zu lines, %d differ; %d integer/descriptor fields and %d floats "
+                "differ, largest float difference %.3g\n",
+                path, ref.size(), lines_differing, ints_differing, floats_differing,
+                max_float_diff);
+  std::printf("%s", summary);
+  // Beside this build's dump, for toolchain/test-arm.sh (ctest shows no output of a pass).
+  if (const char* dump = std::getenv("FATHOM_FRONTEND_DUMP")) {
+    std::ofstream(std::string(dump) + ".against") << summary;
+  }
   EXPECT_EQ(ints_differing, 0);
   EXPECT_LE(max_float_diff, kFloatTolerance) << floats_differing << " floats differ";
 }
