@@ -67,12 +67,19 @@ FrameReport Tracker::Track(const StereoFeatures& features, int64_t t_ns) {
     keyframe = ok;
   } else {
     if (state_ == TrackingState::kTracking || state_ == TrackingState::kRelocalized) {
+      const float radius_scale = frame_count_ - last_relocalization_frame_ < 3 ? 2.0f : 1.0f;
       ok = have_velocity_ && TrackMotionModel();
-      if (!ok) {
+      if (ok) ok = TrackLocalMap(radius_scale);
+      // A turn that starts or stops between two frames puts the constant-velocity prediction
+      // degrees off: its search then finds a few look-alikes and the local map agrees with a
+      // wrong pose (30-60 inliers where the last frame had 400). Such a frame is searched again
+      // around the last pose, as when the motion model fails.
+      const bool suspicious =
+          ok && inliers_ < options_.min_inlier_fraction_of_last * static_cast<float>(last_inliers_);
+      if (!ok || suspicious) {
         ++stats_.reference_fallbacks;
-        ok = TrackReference(last_pose_);
+        ok = TrackReference(last_pose_) && TrackLocalMap(radius_scale);
       }
-      if (ok) ok = TrackLocalMap(frame_count_ - last_relocalization_frame_ < 3 ? 2.0f : 1.0f);
     }
     if (!ok) {
       ok = Relocalize();
@@ -100,6 +107,7 @@ FrameReport Tracker::Track(const StereoFeatures& features, int64_t t_ns) {
     if (recovered) global_relocalization_ = false;
     last_pose_ = frame_.cam_from_world;
     last_t_ns_ = t_ns;
+    last_inliers_ = inliers_;
     lost_frames_ = 0;
     ++stats_.frames_tracked;
   } else if (state_ != TrackingState::kNotInitialized) {

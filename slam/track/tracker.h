@@ -27,6 +27,9 @@ struct TrackerOptions {
   int min_matches_motion = 20;        // below this the motion-model search widens
   int min_inliers = 30;               // below this the frame is not trusted
   int min_inliers_relocalized = 50;
+  // A frame tracked from the motion model with fewer local-map inliers than this fraction of
+  // the last frame's is searched again around the last pose.
+  float min_inlier_fraction_of_last = 0.25f;
   // With at least this many local-map matches the final pose optimisation of a frame uses map
   // points only, not the last frame's temporary stereo points (those only bridge sparse map).
   int min_map_matches_without_temporary = 50;
@@ -181,6 +184,7 @@ class Tracker {
   int64_t frame_count_ = 0;
   int64_t last_relocalization_frame_ = -1000;
   int inliers_ = 0;
+  int last_inliers_ = 0;                // of the last tracked frame
   bool global_relocalization_ = false;  // after a map load, until relocalised
   size_t global_cursor_ = 0;            // next keyframe of the sweep
 
