@@ -71,19 +71,37 @@ TrackingPipeline::~TrackingPipeline() {
 
 const FrameReport& TrackingPipeline::Process(const cv::Mat& grey_left, const cv::Mat& grey_right,
                                              int64_t t_ns) {
-  const auto a = Clock::now();
-  const bool ok =
-      rectifier_.Rectify(0, grey_left, &rectified_[0], RectifiedResolution::kTracking) &&
-      rectifier_.Rectify(1, grey_right, &rectified_[1], RectifiedResolution::kTracking);
-  const auto b = Clock::now();
-  if (!ok) {
-    report_ = FrameReport();
-    report_.t_ns = t_ns;
-    report_.state = TrackingState::kLost;
-    return report_;
+  const cv::Mat* raw[2] = {&grey_left, &grey_right};
+  for (int i = 0; i < 2; ++i) {
+    const CameraModel& camera = rig().cameras[i];
+    if (raw[i]->type() != CV_8UC1 || raw[i]->cols != camera.width ||
+        raw[i]->rows != camera.height) {
+      report_ = FrameReport();
+      report_.t_ns = t_ns;
+      report_.state = TrackingState::kLost;
+      return report_;
+    }
   }
-  timings_.rectify_ms = Ms(a, b);
-  return ProcessRectified(rectified_[0], rectified_[1], t_ns);
+  // Each image is rectified straight into its pyramid's level 0 (the right one on the front
+  // end's worker thread), which saves a copy of both full-size images.
+  const RectifiedStereo& rect = tracking_camera();
+  double rectify_ms[2] = {0.0, 0.0};  // each written by the thread that rectifies that camera
+  const auto a = Clock::now();
+  front_end_->Process(
+      cv::Size(rect.width, rect.height),
+      [&](int camera, cv::Mat* image) {
+        const auto start = Clock::now();
+        rectifier_.Rectify(camera, *raw[camera], image, RectifiedResolution::kTracking);
+        rectify_ms[camera] = Ms(start, Clock::now());
+      },
+      &features_);
+  const auto b = Clock::now();
+  report_ = slam_->Process(features_, t_ns);
+  const auto c = Clock::now();
+  timings_.rectify_ms = static_cast<float>(rectify_ms[0] + rectify_ms[1]);
+  timings_.features_ms = static_cast<float>(Ms(a, b) - rectify_ms[0]);
+  timings_.track_ms = Ms(b, c);
+  return report_;
 }
 
 const FrameReport& TrackingPipeline::ProcessRectified(const cv::Mat& left, const cv::Mat& right,
@@ -96,6 +114,12 @@ const FrameReport& TrackingPipeline::ProcessRectified(const cv::Mat& left, const
   timings_.features_ms = Ms(b, c);
   timings_.track_ms = Ms(c, d);
   return report_;
+}
+
+const cv::Mat& TrackingPipeline::rectified(int i) const {
+  static const cv::Mat kEmpty;
+  const ImagePyramid& pyramid = (i == 0 ? features_.left : features_.right).pyramid;
+  return pyramid.num_levels() > 0 ? pyramid.level(0) : kEmpty;
 }
 
 bool TrackingPipeline::PointInCam0(const TrackedPoint& point, Eigen::Vector3d* p_cam0) const {

@@ -28,7 +28,9 @@ struct TrackingPipelineOptions {
   int max_mapping_lag_keyframes = -1;  // StereoSlamOptions' (replays: ≥ 0)
 };
 
-// Per-stage times of the last frame, milliseconds.
+// Per-stage times of the last frame, milliseconds. Process rectifies each image inside the front
+// end (the right one on its worker thread): rectify_ms is both images' rectification time, and
+// features_ms the front end's time on the tracking thread less the left image's rectification.
 struct TrackingTimings {
   float rectify_ms = 0.0f;
   float features_ms = 0.0f;
@@ -80,8 +82,9 @@ class TrackingPipeline {
   const RectifiedStereo& tracking_camera() const {
     return rectifier_.Rectified(RectifiedResolution::kTracking);
   }
-  // The rectified tracking images of the last frame.
-  const cv::Mat& rectified(int i) const { return rectified_[i]; }
+  // The rectified tracking image of camera i (0 left, 1 right) of the last frame: its
+  // pyramid's level 0, valid until the next Process call; empty before the first image.
+  const cv::Mat& rectified(int i) const;
   const StereoFeatures& features() const { return features_; }
   const TrackingTimings& timings() const { return timings_; }
   StereoSlam& slam() { return *slam_; }
@@ -99,7 +102,6 @@ class TrackingPipeline {
   Rigid3d cam0_from_rect0_;
   std::unique_ptr<StereoFrontEnd> front_end_;
   std::unique_ptr<StereoSlam> slam_;
-  cv::Mat rectified_[2];
   StereoFeatures features_;
   FrameReport report_;
   TrackingTimings timings_;
