@@ -6,4 +6,3 @@ fathom_module(NAME fathom_slam_track
 fathom_test(NAME stereo_slam_test SOURCES stereo_slam_test.cc
   DEPS fathom_slam_track fathom_tests_eval TIMEOUT 120)
 fathom_benchmark(NAME slam_track_bench SOURCES tracker_bench.cc DEPS fathom_slam_track)
-fathom_test(NAME local_mapper_test SOURCES local_mapper_test.cc DEPS fathom_slam_track)

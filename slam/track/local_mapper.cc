@@ -209,7 +209,6 @@ void LocalMapper::Triangulate(Keyframe* kf) {
   const int num_levels = map_->options().num_levels;
   std::vector<int> free_n, level_begin;
   Eigen::ArrayXd free_n_x, free_n_y, free_n_tolerance_px, dist_px;
-  std::vector<int> line_d;
   std::vector<uint8_t> taken(kf->features.size(), 0);
   int created = 0;
   for (Keyframe* n : neighbours) {
@@ -228,7 +227,6 @@ void LocalMapper::Triangulate(Keyframe* kf) {
     free_n_y.resize(num_free_n);
     free_n_tolerance_px.resize(num_free_n);
     dist_px.resize(num_free_n);
-    line_d.resize(num_free_n);
     std::vector<int> fill(level_begin.begin(), level_begin.end() - 1);
     for (size_t j = 0; j < n->features.size(); ++j) {
       if (n->point_ids[j] != kNoId) continue;
@@ -261,34 +259,18 @@ void LocalMapper::Triangulate(Keyframe* kf) {
               .abs() *
           px_per_line_unit;
       // The nearest descriptor on the line; ties go to the lowest feature index.
-      int best = -1, best_jj = -1, best_d = options_.fusion_max_hamming + 1;
+      int best = -1, best_d = options_.fusion_max_hamming + 1;
       for (int jj = begin; jj < end; ++jj) {
-        if (dist_px[jj] > free_n_tolerance_px[jj]) {
-          line_d[jj] = 256;
-          continue;
-        }
+        if (dist_px[jj] > free_n_tolerance_px[jj]) continue;
         const int j = free_n[jj];
         const int d = DescriptorDistance(kf->descriptors[i], n->descriptors[j]);
-        line_d[jj] = d;
         if (d < best_d || (d == best_d && j < best)) {
           best_d = d;
           best = j;
-          best_jj = jj;
         }
       }
       if (best < 0) continue;
       const MapFeature& b = n->features[best];
-      // Repetitive texture puts look-alikes on the same line, and a wrong one passes the parallax
-      // test because it is wrong: the best must be clearly better than any other feature on the
-      // line away from it (features of the same corner at other levels lie within a few pixels).
-      bool ambiguous = false;
-      const float apart_px = 4.0f * map_->LevelScale(b.level);
-      for (int jj = begin; jj < end && !ambiguous; ++jj) {
-        if (jj == best_jj || line_d[jj] > best_d / options_.triangulation_ratio) continue;
-        const MapFeature& c = n->features[free_n[jj]];
-        ambiguous = std::hypot(c.u - b.u, c.v - b.v) > apart_px;
-      }
-      if (ambiguous) continue;
       const Eigen::Vector3d ray_b((b.u - camera_.cx) / camera_.fx, (b.v - camera_.cy) / camera_.fy,
                                   1.0);
       // Parallax check: the two rays must diverge more than a stereo ray pair does.
@@ -317,10 +299,6 @@ void LocalMapper::Triangulate(Keyframe* kf) {
       if (e_a > 5.991 || e_b > 5.991) continue;
       if (a.right_u >= 0.0f &&
           std::pow(uvr_a.z() - a.right_u, 2) * map_->LevelInformation(a.level) > 7.8) {
-        continue;
-      }
-      if (b.right_u >= 0.0f &&
-          std::pow(uvr_b.z() - b.right_u, 2) * map_->LevelInformation(b.level) > 7.8) {
         continue;
       }
       const Eigen::Vector3d p_world = world_from_kf * p_a;

@@ -24,9 +24,6 @@ struct LocalMapperOptions {
   int ba_max_fixed = 20;          // boundary keyframes held fixed
   float fusion_radius_px = 3.0f;  // × level scale
   int fusion_max_hamming = 50;
-  // Triangulation: the best descriptor on the epipolar line must beat every other one away from
-  // it by this ratio (best < ratio × other).
-  float triangulation_ratio = 0.8f;
   float min_found_ratio = 0.25f;    // points matched in fewer of the frames that should see them
   float redundant_fraction = 0.9f;  // keyframe culling (ORB-SLAM)
   int max_keyframes_culled_per_step = 2;
