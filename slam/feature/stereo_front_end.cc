@@ -46,9 +46,9 @@ void StereoFrontEnd::WorkerLoop() {
     cv_.wait(lock, [this] { return stop_ || job_pending_; });
     if (stop_) return;
     job_pending_ = false;
-    const std::function<void()> job = std::move(job_);
+    const std::function<void()>* job = job_;
     lock.unlock();
-    job();
+    (*job)();
     lock.lock();
     job_done_ = true;
     cv_.notify_all();
@@ -80,7 +80,7 @@ void StereoFrontEnd::ExtractBoth(const std::function<void()>& left,
   }
   {
     std::lock_guard<std::mutex> lock(mutex_);
-    job_ = right;
+    job_ = &right;
     job_done_ = false;
     job_pending_ = true;
   }

@@ -47,7 +47,9 @@ class StereoFrontEnd {
 
   std::mutex mutex_;
   std::condition_variable cv_;
-  std::function<void()> job_;  // the right image's extraction; guarded by mutex_
+  // The right image's extraction, owned by the ExtractBoth call that waits for it (so it is
+  // not copied each frame); guarded by mutex_.
+  const std::function<void()>* job_ = nullptr;
   bool job_pending_ = false;
   bool job_done_ = false;
   bool stop_ = false;
