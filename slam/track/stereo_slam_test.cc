@@ -1,11 +1,14 @@
 // End-to-end tests of the estimator on synthetic stereo features with exact ground truth:
-// a room of textured points, distinct descriptors per point, pixel noise, no images.
+// a room of textured points, distinct descriptors per point (one test adds rows of "bricks"
+// sharing one), pixel noise, no images.
 #include "slam/track/stereo_slam.h"
 
 #include "tests/eval/trajectory_eval.h"
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <memory>
 #include <random>
@@ -304,6 +307,98 @@ TEST(StereoSlamTest, ResetStartsANewMapFromTheNextFrame) {
   EXPECT_GE(slam.map().NumKeyframes(), 2u);
   EXPECT_GT(slam.map().NumPoints(), 500u);
   for (const auto& [id, kf] : slam.map().keyframes()) EXPECT_GT(id, last_before);
+}
+
+// A rig that pans on the spot and stops, in a room with a "brick" course: rows of points sharing
+// one descriptor a row, spaced on a cylinder around the camera centre by exactly one frame's
+// yaw. When the pan starts (the motion model predicts standing still) and when it stops (it
+// predicts one more step), every brick of the prediction lands on its neighbour's feature, with
+// the neighbour's depth: the search finds only look-alikes (distinct points are a step, 15 px,
+// off) and the pose optimisation agrees with a pose one step (1.9°, 15 px) wrong. Such a frame
+// has far fewer inliers than the last one (46 against 575), and the tracker searches it again
+// around the last pose (TrackerOptions::min_inlier_fraction_of_last). Without that retry the
+// wrong pose is reported trusted, and the tracker stays locked on the bricks, its yaw frozen
+// while the rig turns: 1.9° off at the start, 57° at the stop, every frame "tracked".
+struct PanResult {
+  int frames = 0;
+  int trusted = 0;
+  double worst_jump_deg = 0.0;  // rotation error at the pan's start and stop frames
+  double worst_other_deg = 0.0;
+  double worst_position_m = 0.0;  // every frame
+  TrackerStats stats;
+};
+
+constexpr int kPanStart = 10, kPanStop = 40, kPanFrames = 60, kBrickColumns = 190;
+constexpr double kPanStepRad = 2.0 * M_PI / kBrickColumns;
+
+Rigid3d PanPose(int k) {  // world_from_cam
+  const double yaw = kPanStepRad * std::clamp(k - kPanStart + 1, 0, kPanStop - kPanStart);
+  return Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(yaw, Eigen::Vector3d::UnitY())),
+                 Eigen::Vector3d(0.5, 0.1, 0.0));
+}
+
+PanResult RunPan(float min_inlier_fraction_of_last) {
+  const StereoIntrinsics camera = Camera();
+  World world = MakeWorld(6000, 11);
+  std::mt19937 rng(12);
+  std::uniform_int_distribution<int> byte(0, 255);
+  const Eigen::Vector3d centre = PanPose(0).translation();
+  for (const double height : {-0.9, 0.0, 0.9}) {
+    OrbDescriptor brick;
+    for (auto& b : brick) b = static_cast<uint8_t>(byte(rng));
+    for (int c = 0; c < kBrickColumns; ++c) {
+      const double a = kPanStepRad * c;
+      world.points.push_back(centre +
+                             Eigen::Vector3d(3.5 * std::sin(a), height, 3.5 * std::cos(a)));
+      world.descriptors.push_back(brick);
+      world.levels.push_back(0);
+    }
+  }
+  StereoSlamOptions options;
+  options.threaded_mapping = false;
+  options.tracker.min_inlier_fraction_of_last = min_inlier_fraction_of_last;
+  StereoSlam slam(camera, 0.0, options);
+  slam.SetInitialPose(PanPose(0).Inverse());
+  StereoFeatures f;
+  PanResult r;
+  for (int k = 0; k < kPanFrames; ++k) {
+    const Rigid3d truth = PanPose(k);
+    RenderFeatures(world, camera, truth, &rng, &f);
+    const FrameReport report = slam.Process(f, 50'000'000LL * k);
+    ++r.frames;
+    if (!report.Trusted()) continue;
+    ++r.trusted;
+    const double error_deg = (report.cam_from_world * truth).AngleRad() * 180.0 / M_PI;
+    const bool jump = k == kPanStart || k == kPanStop;
+    double& worst = jump ? r.worst_jump_deg : r.worst_other_deg;
+    worst = std::max(worst, error_deg);
+    r.worst_position_m =
+        std::max(r.worst_position_m,
+                 (report.cam_from_world.Inverse().translation() - truth.translation()).norm());
+  }
+  slam.Finish();
+  r.stats = slam.tracker().stats();
+  std::printf(
+      "fraction %.2f: trusted %d/%d, fallbacks %ld, lost %ld, worst rotation error %.3f deg "
+      "at the jumps, %.3f deg elsewhere, worst position error %.4f m\n",
+      min_inlier_fraction_of_last, r.trusted, r.frames,
+      static_cast<long>(r.stats.reference_fallbacks), static_cast<long>(r.stats.times_lost),
+      r.worst_jump_deg, r.worst_other_deg, r.worst_position_m);
+  return r;
+}
+
+TEST(StereoSlamTest, AbruptPanStartAndStopAreSearchedAgainAroundTheLastPose) {
+  const PanResult r = RunPan(TrackerOptions().min_inlier_fraction_of_last);
+  EXPECT_EQ(r.trusted, r.frames);
+  EXPECT_EQ(r.stats.times_lost, 0);
+  EXPECT_LT(r.worst_jump_deg, 0.1);  // measured 0.028°
+  EXPECT_LT(r.worst_other_deg, 0.1);
+  EXPECT_LT(r.worst_position_m, 0.01);
+  EXPECT_EQ(r.stats.reference_fallbacks, 2);  // the start and the stop, none while panning
+  // The scene is a trap (else this test could not fail): without the retry the motion model's
+  // wrong pose is reported.
+  const PanResult without = RunPan(0.0f);
+  EXPECT_GT(without.worst_jump_deg, 1.0);
 }
 
 TEST(StereoSlamTest, TooFewStereoMatchesDoesNotInitialise) {
