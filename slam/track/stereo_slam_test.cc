@@ -10,6 +10,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <map>
 #include <memory>
 #include <random>
 
@@ -399,6 +400,111 @@ TEST(StereoSlamTest, AbruptPanStartAndStopAreSearchedAgainAroundTheLastPose) {
   // wrong pose is reported.
   const PanResult without = RunPan(0.0f);
   EXPECT_GT(without.worst_jump_deg, 1.0);
+}
+
+// Records what the estimator publishes and applies each map update to a mirror of the map, as
+// a viewer does.
+class MirrorPublisher : public SlamPublisher {
+ public:
+  void OnFrame(const FrameReport& report) override {
+    ++frames;
+    if (!report.Trusted()) {
+      untrusted_with_points += report.points != nullptr && !report.points->empty();
+      return;
+    }
+    min_confidence = std::min(min_confidence, report.confidence);
+    if (report.points == nullptr) return;
+    tracked_points += static_cast<int64_t>(report.points->size());
+    for (const TrackedPoint& t : *report.points) {
+      points_without_depth += !(t.depth_m > 0.0f);
+      points_without_id += t.id == kNoId;
+    }
+  }
+  void OnMapUpdate(const MapUpdate& update) override {
+    ++updates;
+    overflowed += update.diff.overflowed;
+    removed_keyframes += static_cast<int64_t>(update.diff.removed_keyframes.size());
+    removed_points += static_cast<int64_t>(update.diff.removed_points.size());
+    moved_points += static_cast<int64_t>(update.diff.moved_points.size());
+    for (KeyframeId id : update.diff.removed_keyframes) keyframes.erase(id);
+    for (PointId id : update.diff.removed_points) points.erase(id);
+    for (const auto& [id, pose] : update.keyframe_poses) keyframes[id] = pose;
+    for (const auto& [id, position] : update.point_positions) points[id] = position;
+    last_num_keyframes = update.num_keyframes;
+    last_num_points = update.num_points;
+  }
+  int64_t frames = 0, updates = 0, overflowed = 0, untrusted_with_points = 0;
+  int64_t tracked_points = 0, points_without_depth = 0, points_without_id = 0;
+  int64_t removed_keyframes = 0, removed_points = 0, moved_points = 0;
+  float min_confidence = 1.0f;
+  size_t last_num_keyframes = 0, last_num_points = 0;
+  std::map<KeyframeId, Rigid3d> keyframes;
+  std::map<PointId, Eigen::Vector3f> points;
+};
+
+// The publisher's per-frame reports and per-keyframe diffs: a viewer that applies the diffs
+// (added, moved, removed keyframes and points) ends with the map itself, pose for pose and
+// point for point, keyframe culling included; culled keyframes and their points are gone from
+// the map, not only from the diffs.
+TEST(StereoSlamTest, PublishedDiffsRebuildTheMapIncludingCulledKeyframes) {
+  const StereoIntrinsics camera = Camera();
+  const World world = MakeWorld(6000, 1);
+  MirrorPublisher mirror;
+  StereoSlamOptions options;
+  options.threaded_mapping = false;
+  StereoSlam slam(camera, 0.0, options, &mirror);
+  slam.SetInitialPose(PathPose(0, false).Inverse());
+  std::mt19937 rng(2);
+  StereoFeatures f;
+  constexpr int kFrames = 200;
+  for (int k = 0; k < kFrames; ++k) {
+    RenderFeatures(world, camera, PathPose(k, false), &rng, &f);
+    ASSERT_TRUE(slam.Process(f, 50'000'000LL * k).Trusted()) << "frame " << k;
+  }
+  slam.Finish();
+  const int64_t created = slam.tracker().stats().keyframes_created;
+  const LocalMapperStats ms = slam.mapper().Stats();
+  std::printf(
+      "frames %ld updates %ld keyframes created %ld culled %ld, points culled %ld; diffs "
+      "removed %ld keyframes, %ld points, moved %ld points\n",
+      static_cast<long>(mirror.frames), static_cast<long>(mirror.updates),
+      static_cast<long>(created), static_cast<long>(ms.keyframes_culled),
+      static_cast<long>(ms.points_culled), static_cast<long>(mirror.removed_keyframes),
+      static_cast<long>(mirror.removed_points), static_cast<long>(mirror.moved_points));
+  // Per frame: every frame, trusted, with its tracked points' ids and depths.
+  EXPECT_EQ(mirror.frames, kFrames);
+  EXPECT_GT(mirror.min_confidence, 0.0f);
+  EXPECT_GT(mirror.tracked_points, kFrames * 100);
+  EXPECT_EQ(mirror.points_without_depth, 0);
+  EXPECT_EQ(mirror.points_without_id, 0);
+  // Per keyframe: one update each; culling and BA happened, so every kind of change was sent.
+  EXPECT_EQ(mirror.updates, created);
+  EXPECT_EQ(mirror.overflowed, 0);
+  EXPECT_GT(ms.keyframes_culled, 0);
+  EXPECT_EQ(mirror.removed_keyframes, ms.keyframes_culled);
+  EXPECT_GT(mirror.removed_points, 0);
+  EXPECT_GT(mirror.moved_points, 0);
+  std::lock_guard lock(slam.map().mutex());
+  Map& map = slam.map();
+  EXPECT_EQ(static_cast<int64_t>(map.NumKeyframes()), created - ms.keyframes_culled);
+  EXPECT_EQ(mirror.last_num_keyframes, map.NumKeyframes());
+  EXPECT_EQ(mirror.last_num_points, map.NumPoints());
+  ASSERT_EQ(mirror.keyframes.size(), map.NumKeyframes());
+  ASSERT_EQ(mirror.points.size(), map.NumPoints());
+  for (const auto& [id, kf] : map.keyframes()) {
+    const auto it = mirror.keyframes.find(id);
+    ASSERT_NE(it, mirror.keyframes.end()) << "keyframe " << id;
+    EXPECT_LT((it->second.translation() - kf->cam_from_world.translation()).norm(), 1e-9);
+    EXPECT_LT(it->second.rotation().angularDistance(kf->cam_from_world.rotation()), 1e-9);
+  }
+  int64_t dangling = 0;
+  for (const auto& [id, p] : map.points()) {
+    const auto it = mirror.points.find(id);
+    ASSERT_NE(it, mirror.points.end()) << "point " << id;
+    EXPECT_LT((it->second - p->position_world.cast<float>()).norm(), 1e-6f) << "point " << id;
+    for (const auto& o : p->observations) dangling += map.keyframe(o.first) == nullptr;
+  }
+  EXPECT_EQ(dangling, 0);  // no point still observed by a culled keyframe
 }
 
 TEST(StereoSlamTest, TooFewStereoMatchesDoesNotInitialise) {
