@@ -13,4 +13,17 @@ if(TARGET fathom AND FATHOM_BUILD_TESTS)
     FATHOM_ATE_BOUND_PERCENT=0.06 FATHOM_SCALE_BOUND_PERCENT=0.15)
   add_dependencies(tests_slam_replay_accuracy_test fathom)
   set_tests_properties(tests/slam/replay_accuracy_test PROPERTIES FIXTURES_REQUIRED slam_tunnel)
+  # The replay command's outputs on a wall seen by a 22° convergent rig (60 pairs, 640x480).
+  include(${PROJECT_SOURCE_DIR}/tests/fixtures/rendered_datasets.cmake)
+  fathom_rendered_dataset(NAME convergent_wall_640x480_60
+    SCENE ${CMAKE_CURRENT_SOURCE_DIR}/convergent_wall.yaml FRAMES 60)
+  fathom_test(NAME replay_command_test SOURCES replay_command_test.cc
+    DEPS fathom_tests_eval fathom_slam_camera opencv_imgcodecs nlohmann_json::nlohmann_json
+    TIMEOUT 240)
+  target_compile_definitions(tests_slam_replay_command_test PRIVATE
+    FATHOM_BIN="$<TARGET_FILE:fathom>"
+    FATHOM_CONVERGENT_DIR="${FATHOM_DATASET_convergent_wall_640x480_60}")
+  add_dependencies(tests_slam_replay_command_test fathom)
+  set_tests_properties(tests/slam/replay_command_test PROPERTIES
+    FIXTURES_REQUIRED dataset_convergent_wall_640x480_60)
 endif()
