@@ -61,6 +61,28 @@ std::vector<StampedPose> ReadTum(const fs::path& path) {
   return poses;
 }
 
+nlohmann::json ReadStats(const fs::path& out) {
+  const std::string text = ReadFile(out / "stats.json");
+  const nlohmann::json stats = nlohmann::json::parse(text, nullptr, false);
+  EXPECT_FALSE(stats.is_discarded()) << text;
+  return stats;
+}
+
+// Tracking only, unthreaded: `fathom replay DATASET --out ROOT/NAME --config unthreaded.yaml
+// --no-survey --quiet EXTRA`. Its trajectory.tum, or false (a test failure with what it
+// printed) when it fails.
+bool TrackOnly(const fs::path& dataset, const std::string& name, const std::string& extra,
+               std::vector<StampedPose>* trajectory) {
+  std::string output;
+  const fs::path out = Root() / name;
+  const int code = Replay(dataset.string() + " --out " + out.string() + " --config " +
+                              UnthreadedConfig().string() + " --no-survey --quiet " + extra,
+                          &output);
+  EXPECT_EQ(code, 0) << output;
+  *trajectory = ReadTum(out / "trajectory.tum");
+  return code == 0;
+}
+
 // The dataset's cam0 timestamps (mav0/cam0/data.csv), nanoseconds.
 std::vector<int64_t> DatasetTimes(const fs::path& dataset) {
   std::ifstream in(dataset / "mav0/cam0/data.csv");
@@ -228,8 +250,7 @@ TEST_F(ReplayCommandTest, TrajectoryIsCam0InItsOwnFrameInTumOrderAtTheDatasetsTi
 }
 
 TEST_F(ReplayCommandTest, StatsJsonHasEveryFigureTheIssueNames) {
-  const nlohmann::json s = nlohmann::json::parse(ReadFile(*out_ / "stats.json"), nullptr, false);
-  ASSERT_FALSE(s.is_discarded()) << ReadFile(*out_ / "stats.json");
+  const nlohmann::json s = ReadStats(*out_);
   EXPECT_EQ(s["frames_in"], kFrames);
   EXPECT_EQ(s["frames_tracked"], kFrames);
   EXPECT_EQ(s["times_lost"], 0);
@@ -258,15 +279,9 @@ TEST_F(ReplayCommandTest, StatsJsonHasEveryFigureTheIssueNames) {
 
 // The built-in trajectory writer (--no-survey) and the survey writer's write the same poses.
 TEST_F(ReplayCommandTest, TrackingOnlyReplayWritesTheSameTrajectory) {
-  const fs::path out = Root() / "no_survey";
-  std::string output;
-  ASSERT_EQ(Replay(kDataset.string() + " --out " + out.string() + " --config " +
-                       UnthreadedConfig().string() + " --no-survey --quiet",
-                   &output),
-            0)
-      << output;
+  std::vector<StampedPose> b;
+  ASSERT_TRUE(TrackOnly(kDataset, "no_survey", "", &b));
   const std::vector<StampedPose> a = ReadTum(*out_ / "trajectory.tum");
-  const std::vector<StampedPose> b = ReadTum(out / "trajectory.tum");
   ASSERT_EQ(a.size(), b.size());
   for (size_t i = 0; i < a.size(); ++i) EXPECT_NEAR(a[i].t_s, b[i].t_s, 1e-9);
   const PoseError e = CompareTrajectories(a, b);
@@ -292,14 +307,8 @@ TEST_F(ReplayCommandTest, EurocBodyFrameDoesNotChangeTheTrajectory) {
                                      yaml.string(), &error, camera.rate_hz))
         << error;
   }
-  const fs::path out = Root() / "body_frame_out";
-  std::string output;
-  ASSERT_EQ(Replay(copy.string() + " --out " + out.string() + " --config " +
-                       UnthreadedConfig().string() + " --no-survey --quiet",
-                   &output),
-            0)
-      << output;
-  const std::vector<StampedPose> est = ReadTum(out / "trajectory.tum");
+  std::vector<StampedPose> est;
+  ASSERT_TRUE(TrackOnly(copy, "body_frame_out", "", &est));
   ASSERT_EQ(est.size(), static_cast<size_t>(kFrames));
   const PoseError e = CompareTrajectories(est, ReadTum(*out_ / "trajectory.tum"));
   EXPECT_LT(e.position_m, 0.002);
@@ -324,15 +333,9 @@ TEST_F(ReplayCommandTest, FramesWithoutATrustedPoseHaveNoLine) {
       ASSERT_TRUE(cv::imwrite(png.string(), black));
     }
   }
-  const fs::path out = Root() / "blackout_out";
-  std::string output;
-  ASSERT_EQ(Replay(copy.string() + " --out " + out.string() + " --config " +
-                       UnthreadedConfig().string() + " --no-survey --quiet",
-                   &output),
-            0)
-      << output;
-  const std::vector<StampedPose> est = ReadTum(out / "trajectory.tum");
-  const nlohmann::json s = nlohmann::json::parse(ReadFile(out / "stats.json"), nullptr, false);
+  std::vector<StampedPose> est;
+  ASSERT_TRUE(TrackOnly(copy, "blackout_out", "", &est));
+  const nlohmann::json s = ReadStats(Root() / "blackout_out");
   EXPECT_EQ(s["frames_in"], kFrames);
   EXPECT_EQ(s["times_lost"], 1);
   EXPECT_EQ(s["frames_tracked"].get<size_t>(), est.size());
@@ -381,17 +384,8 @@ TEST_F(ReplayCommandTest, CalibOptionReplacesTheDatasetsCalibration) {
 
   const std::vector<StampedPose> reference = ReadTum(*out_ / "trajectory.tum");
   std::vector<StampedPose> runs[2];
-  for (int k = 0; k < 2; ++k) {
-    const fs::path out = Root() / (k == 0 ? "calib_same" : "calib_wide");
-    std::string output;
-    ASSERT_EQ(Replay(kDataset.string() + " --out " + out.string() + " --calib " +
-                         (k == 0 ? same : wide).string() + " --config " +
-                         UnthreadedConfig().string() + " --no-survey --quiet",
-                     &output),
-              0)
-        << output;
-    runs[k] = ReadTum(out / "trajectory.tum");
-  }
+  ASSERT_TRUE(TrackOnly(kDataset, "calib_same", "--calib " + same.string(), &runs[0]));
+  ASSERT_TRUE(TrackOnly(kDataset, "calib_wide", "--calib " + wide.string(), &runs[1]));
   ASSERT_EQ(runs[0].size(), reference.size());
   const PoseError e = CompareTrajectories(runs[0], reference);
   EXPECT_LT(e.position_m, 0.002);
@@ -419,7 +413,7 @@ TEST_F(ReplayCommandTest, RealtimeReplayIsPacedAndPrintsProgress) {
                    &output),
             0)
       << output;
-  const nlohmann::json s = nlohmann::json::parse(ReadFile(out / "stats.json"), nullptr, false);
+  const nlohmann::json s = ReadStats(out);
   EXPECT_EQ(s["realtime"], true);
   EXPECT_EQ(s["frames_in"], 30);
   const std::vector<int64_t> times = DatasetTimes(kDataset);
@@ -472,14 +466,8 @@ TEST_F(ReplayCommandTest, KittiFolderReplaysToTheSameTrajectory) {
             << " 0 0 0 1 0\n";
     }
   }
-  const fs::path out = Root() / "kitti_out";
-  std::string output;
-  ASSERT_EQ(Replay(kitti.string() + " --out " + out.string() + " --config " +
-                       UnthreadedConfig().string() + " --no-survey --quiet",
-                   &output),
-            0)
-      << output;
-  const std::vector<StampedPose> est = ReadTum(out / "trajectory.tum");
+  std::vector<StampedPose> est;
+  ASSERT_TRUE(TrackOnly(kitti, "kitti_out", "", &est));
   ASSERT_EQ(est.size(), times.size());
   for (size_t i = 0; i < est.size(); ++i) EXPECT_NEAR(est[i].t_s, times[i] * 1e-9, 1e-6);
   const Rigid3d cam0_from_rect0(Eigen::Quaterniond(rectifier.RectFromCam(0).transpose()),
