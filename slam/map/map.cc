@@ -239,44 +239,59 @@ void Map::BestCovisible(const Keyframe& kf, int n, std::vector<Keyframe*>* out) 
 
 void Map::UpdatePointAppearance(MapPoint* p) {
   if (p->observations.empty()) return;
-  // Descriptor: the observation with least median distance to the others (ORB-SLAM).
-  const size_t n = p->observations.size();
-  std::vector<const OrbDescriptor*> descriptors;
-  descriptors.reserve(n);
+  // Descriptor: the observation with least median distance to the others (ORB-SLAM). One pass
+  // over the observations gathers the descriptors, the viewing directions and the reference
+  // keyframe's level; each pairwise distance is computed once (the matrix is symmetric).
+  appearance_descriptors_.clear();
   Eigen::Vector3d normal = Eigen::Vector3d::Zero();
+  const Keyframe* ref = nullptr;
+  int level = 0;
   for (const auto& [kf_id, feature] : p->observations) {
     const Keyframe* kf = keyframe(kf_id);
     if (kf == nullptr) continue;
-    descriptors.push_back(&kf->descriptors[feature]);
+    appearance_descriptors_.push_back(&kf->descriptors[feature]);
     normal += (p->position_world - kf->Centre()).normalized();
+    if (kf_id == p->reference_keyframe) {
+      ref = kf;
+      level = kf->features[feature].level;
+    }
   }
-  if (descriptors.empty()) return;
-  if (descriptors.size() == 1) {
-    p->descriptor = *descriptors[0];
+  const size_t n = appearance_descriptors_.size();
+  if (n == 0) return;
+  if (n == 1) {
+    p->descriptor = *appearance_descriptors_[0];
   } else {
-    int best = 0, best_median = 1 << 30;
-    std::vector<int> d(descriptors.size());
-    for (size_t i = 0; i < descriptors.size(); ++i) {
-      for (size_t j = 0; j < descriptors.size(); ++j) {
-        d[j] = DescriptorDistance(*descriptors[i], *descriptors[j]);
-      }
-      std::nth_element(d.begin(), d.begin() + (d.size() - 1) / 2, d.end());
-      const int median = d[(d.size() - 1) / 2];
-      if (median < best_median) {
-        best_median = median;
-        best = static_cast<int>(i);
+    appearance_distances_.resize(n * n);
+    int* d = appearance_distances_.data();
+    for (size_t i = 0; i < n; ++i) {
+      d[i * n + i] = 0;
+      for (size_t j = i + 1; j < n; ++j) {
+        d[i * n + j] = d[j * n + i] =
+            DescriptorDistance(*appearance_descriptors_[i], *appearance_descriptors_[j]);
       }
     }
-    p->descriptor = *descriptors[best];
+    // A row's median is below the best one so far exactly when more than `mid` of its entries
+    // are: one counting pass decides, and only a row that wins is copied and partitioned.
+    appearance_row_.resize(n);
+    const size_t mid = (n - 1) / 2;
+    int best = 0, best_median = 1 << 30;
+    for (size_t i = 0; i < n; ++i) {
+      const int* row = d + i * n;
+      size_t below = 0;
+      for (size_t j = 0; j < n; ++j) below += row[j] < best_median;
+      if (below <= mid) continue;
+      std::copy(row, row + n, appearance_row_.begin());
+      std::nth_element(appearance_row_.begin(), appearance_row_.begin() + mid,
+                       appearance_row_.end());
+      best_median = appearance_row_[mid];
+      best = static_cast<int>(i);
+    }
+    p->descriptor = *appearance_descriptors_[best];
   }
   if (normal.norm() > 0.0) p->normal = normal.normalized();
-  // Scale invariance: from the reference keyframe's observation.
-  const Keyframe* ref = keyframe(p->reference_keyframe);
+  // Scale invariance: from the reference keyframe's observation (level 0 if it has none).
+  if (ref == nullptr) ref = keyframe(p->reference_keyframe);
   if (ref == nullptr) return;
-  int level = 0;
-  for (const auto& [kf_id, feature] : p->observations) {
-    if (kf_id == ref->id) level = ref->features[feature].level;
-  }
   const float distance = static_cast<float>((p->position_world - ref->Centre()).norm());
   p->max_distance_m = distance * LevelScale(level);
   p->min_distance_m = p->max_distance_m / LevelScale(options_.num_levels - 1);

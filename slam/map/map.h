@@ -180,6 +180,9 @@ class Map {
   uint64_t version_ = 0;
   std::vector<float> level_scale_;
   std::vector<float> level_information_;
+  // UpdatePointAppearance's scratch (the caller holds the map's mutex): reused, not reallocated.
+  std::vector<const OrbDescriptor*> appearance_descriptors_;
+  std::vector<int> appearance_distances_, appearance_row_;
 
   // Pending diff, deduplicated; an id added and removed before TakeDiff appears in neither.
   std::unordered_set<KeyframeId> added_keyframes_, moved_keyframes_, removed_keyframes_;

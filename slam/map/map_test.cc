@@ -3,6 +3,9 @@
 
 #include <gtest/gtest.h>
 
+#include <algorithm>
+#include <random>
+
 namespace fathom {
 namespace {
 
@@ -129,6 +132,38 @@ TEST(MapTest, AppearanceGivesScaleRangeAndNormal) {
   EXPECT_NEAR(p->max_distance_m, 4.0 * 1.44, 1e-4);
   EXPECT_NEAR(p->min_distance_m, p->max_distance_m / std::pow(1.2, 7), 1e-4);
   EXPECT_NEAR(p->normal.z(), 1.0, 1e-9);
+}
+
+// The point's descriptor is the observation with the least median distance to the others
+// (the lowest observation on a tie), checked against the definition on random descriptors.
+TEST(MapTest, AppearanceDescriptorIsTheLeastMedianObservation) {
+  std::mt19937 rng(7);
+  for (int n : {2, 3, 4, 7, 12, 25}) {
+    Map map;
+    std::lock_guard lock(map.mutex());
+    std::vector<Keyframe*> kfs;
+    for (int k = 0; k < n; ++k) {
+      auto owned = MakeKeyframe(1, 0.1 * k);
+      for (auto& byte : owned->descriptors[0]) byte = static_cast<uint8_t>(rng() & rng() & 0xff);
+      kfs.push_back(map.AddKeyframe(std::move(owned), 640, 480));
+    }
+    MapPoint* p = map.AddPoint(Eigen::Vector3d(0, 0, 4), kfs[0], 0);
+    for (int k = 1; k < n; ++k) map.AddObservation(p, kfs[k], 0);
+    map.UpdatePointAppearance(p);
+    int best = 0, best_median = 1 << 30;
+    for (int i = 0; i < n; ++i) {
+      std::vector<int> d;
+      for (int j = 0; j < n; ++j) {
+        d.push_back(DescriptorDistance(kfs[i]->descriptors[0], kfs[j]->descriptors[0]));
+      }
+      std::sort(d.begin(), d.end());
+      if (d[(n - 1) / 2] < best_median) {
+        best_median = d[(n - 1) / 2];
+        best = i;
+      }
+    }
+    EXPECT_EQ(p->descriptor, kfs[best]->descriptors[0]) << n << " observations";
+  }
 }
 
 }  // namespace
