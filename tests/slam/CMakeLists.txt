@@ -17,13 +17,16 @@ if(TARGET fathom AND FATHOM_BUILD_TESTS)
   include(${PROJECT_SOURCE_DIR}/tests/fixtures/rendered_datasets.cmake)
   fathom_rendered_dataset(NAME convergent_wall_640x480_60
     SCENE ${CMAKE_CURRENT_SOURCE_DIR}/convergent_wall.yaml FRAMES 60)
+  fathom_rendered_dataset(NAME convergent_wall_still_100  # standing still: 10 us apart
+    SCENE ${CMAKE_CURRENT_SOURCE_DIR}/convergent_wall.yaml FRAMES 100 RATE 100000)
   fathom_test(NAME replay_command_test SOURCES replay_command_test.cc
     DEPS fathom_tests_eval fathom_slam_camera opencv_imgcodecs nlohmann_json::nlohmann_json
     TIMEOUT 240)
   target_compile_definitions(tests_slam_replay_command_test PRIVATE
     FATHOM_BIN="$<TARGET_FILE:fathom>"
-    FATHOM_CONVERGENT_DIR="${FATHOM_DATASET_convergent_wall_640x480_60}")
+    FATHOM_CONVERGENT_DIR="${FATHOM_DATASET_convergent_wall_640x480_60}"
+    FATHOM_STILL_DIR="${FATHOM_DATASET_convergent_wall_still_100}")
   add_dependencies(tests_slam_replay_command_test fathom)
   set_tests_properties(tests/slam/replay_command_test PROPERTIES
-    FIXTURES_REQUIRED dataset_convergent_wall_640x480_60)
+    FIXTURES_REQUIRED "dataset_convergent_wall_640x480_60;dataset_convergent_wall_still_100")
 endif()

@@ -103,16 +103,22 @@ struct PoseError {
   double rotation_deg = 0.0;
   int compared = 0;
 };
+// The ground-truth pose at `t_s` (within 1 µs), or null.
+const StampedPose* TruthAt(const std::vector<StampedPose>& gt, double t_s) {
+  for (const StampedPose& g : gt) {
+    if (std::abs(g.t_s - t_s) < 1e-6) return &g;
+  }
+  return nullptr;
+}
+
 PoseError CompareToTruth(const std::vector<StampedPose>& est, const std::vector<StampedPose>& gt,
                          const Rigid3d& cam0_from_frame = Rigid3d()) {
   PoseError e;
-  if (est.empty() || gt.empty()) return e;
-  const Rigid3d world0_from_scene = (gt.front().world_from_cam * cam0_from_frame).Inverse();
+  const StampedPose* first = est.empty() ? nullptr : TruthAt(gt, est.front().t_s);
+  if (first == nullptr) return e;
+  const Rigid3d world0_from_scene = (first->world_from_cam * cam0_from_frame).Inverse();
   for (const StampedPose& p : est) {
-    const StampedPose* truth = nullptr;
-    for (const StampedPose& g : gt) {
-      if (std::abs(g.t_s - p.t_s) < 1e-6) truth = &g;
-    }
+    const StampedPose* truth = TruthAt(gt, p.t_s);
     if (truth == nullptr) continue;
     const Rigid3d expected = world0_from_scene * truth->world_from_cam * cam0_from_frame;
     e.position_m =
@@ -315,8 +321,10 @@ TEST_F(ReplayCommandTest, EurocBodyFrameDoesNotChangeTheTrajectory) {
   EXPECT_LT(e.rotation_deg, 0.05);
 }
 
-// Untrusted frames have no line: six black pairs (lens covered) in the middle are lost, the
-// pairs around them are written, and the replay counts one loss.
+// Untrusted frames have no line. The first three pairs are black (lens cap on): the map starts
+// at the first pair with enough stereo matches, the world is cam0 there, and the pairs before
+// are not "lost" (not initialised yet). Six black pairs in the middle (lens covered) are lost,
+// the pairs around them are written, and the replay counts one loss.
 TEST_F(ReplayCommandTest, FramesWithoutATrustedPoseHaveNoLine) {
   const fs::path copy = CopyDataset("blackout");
   const std::vector<int64_t> times = DatasetTimes(kDataset);
@@ -325,8 +333,9 @@ TEST_F(ReplayCommandTest, FramesWithoutATrustedPoseHaveNoLine) {
                  cv::IMREAD_GRAYSCALE)
           .size(),
       CV_8UC1);
-  constexpr int kFirst = 30, kLast = 35;
-  for (int i = kFirst; i <= kLast; ++i) {
+  constexpr int kStart = 3, kFirst = 30, kLast = 35;
+  for (int i = 0; i <= kLast; ++i) {
+    if (i >= kStart && i < kFirst) continue;
     for (const char* cam : {"cam0", "cam1"}) {
       const fs::path png = copy / "mav0" / cam / "data" / (std::to_string(times[i]) + ".png");
       fs::remove(png);
@@ -345,17 +354,39 @@ TEST_F(ReplayCommandTest, FramesWithoutATrustedPoseHaveNoLine) {
       written[i] = written[i] || std::abs(p.t_s - times[i] * 1e-9) < 1e-6;
   }
   for (int i = 0; i < kFrames; ++i) {
-    if (i < kFirst) {
-      EXPECT_TRUE(written[i]) << "pair " << i;
-    } else if (i <= kLast) {
+    if (i < kStart || (i >= kFirst && i <= kLast)) {
       EXPECT_FALSE(written[i]) << "pair " << i << " is black";
+    } else if (i < kFirst) {
+      EXPECT_TRUE(written[i]) << "pair " << i;
     }
   }
+  ASSERT_FALSE(est.empty());
+  EXPECT_LT(est.front().world_from_cam.translation().norm(), 1e-6);
+  EXPECT_LT(est.front().world_from_cam.AngleRad(), 1e-6);
   // Relocalised after the blackout, and every written pose is right.
-  EXPECT_GE(static_cast<int>(est.size()), kFrames - (kLast - kFirst + 1) - 5);
+  EXPECT_GE(static_cast<int>(est.size()), kFrames - kStart - (kLast - kFirst + 1) - 5);
   const PoseError e = CompareToTruth(est, ReadTum(kDataset / "groundtruth.tum"));
   EXPECT_LT(e.position_m, 0.03);
   EXPECT_LT(e.rotation_deg, 0.5);
+}
+
+// A rig standing still (100 pairs 10 µs apart: the true motion is under a micrometre) adds no
+// keyframe after the first and drifts less than 5 mm (issue 6's target), on rendered images
+// whose noise flickers the features from pair to pair.
+TEST_F(ReplayCommandTest, StandingStillRigAddsNoKeyframesAndDoesNotDrift) {
+  const fs::path still = FATHOM_STILL_DIR;
+  ASSERT_TRUE(fs::exists(still / "groundtruth.tum")) << still << " is missing";
+  std::vector<StampedPose> est;
+  ASSERT_TRUE(TrackOnly(still, "still_out", "", &est));
+  const nlohmann::json s = ReadStats(Root() / "still_out");
+  EXPECT_EQ(s["frames_in"], 100);
+  EXPECT_EQ(s["frames_tracked"], 100);
+  EXPECT_EQ(s["keyframes_created"], 1);
+  double drift_m = 0.0;
+  for (const StampedPose& p : est)
+    drift_m = std::max(drift_m, p.world_from_cam.translation().norm());
+  std::printf("standing still: %zu poses, max drift %.2f mm\n", est.size(), drift_m * 1e3);
+  EXPECT_LT(drift_m, 0.005);
 }
 
 // --calib replaces the dataset's calibration: the same rig gives the same trajectory, a rig
