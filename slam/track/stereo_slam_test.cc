@@ -465,11 +465,12 @@ TEST(StereoSlamTest, PublishedDiffsRebuildTheMapIncludingCulledKeyframes) {
   const int64_t created = slam.tracker().stats().keyframes_created;
   const LocalMapperStats ms = slam.mapper().Stats();
   std::printf(
-      "frames %ld updates %ld keyframes created %ld culled %ld, points culled %ld; diffs "
-      "removed %ld keyframes, %ld points, moved %ld points\n",
+      "frames %ld updates %ld keyframes created %ld culled %ld, points culled %ld triangulated "
+      "%ld fused %ld; diffs removed %ld keyframes, %ld points, moved %ld points\n",
       static_cast<long>(mirror.frames), static_cast<long>(mirror.updates),
       static_cast<long>(created), static_cast<long>(ms.keyframes_culled),
-      static_cast<long>(ms.points_culled), static_cast<long>(mirror.removed_keyframes),
+      static_cast<long>(ms.points_culled), static_cast<long>(ms.points_triangulated),
+      static_cast<long>(ms.points_fused), static_cast<long>(mirror.removed_keyframes),
       static_cast<long>(mirror.removed_points), static_cast<long>(mirror.moved_points));
   // Per frame: every frame, trusted, with its tracked points' ids and depths.
   EXPECT_EQ(mirror.frames, kFrames);
@@ -481,6 +482,8 @@ TEST(StereoSlamTest, PublishedDiffsRebuildTheMapIncludingCulledKeyframes) {
   EXPECT_EQ(mirror.updates, created);
   EXPECT_EQ(mirror.overflowed, 0);
   EXPECT_GT(ms.keyframes_culled, 0);
+  EXPECT_GT(ms.points_triangulated, 0);  // across keyframes (the mono features), not stereo
+  EXPECT_GT(ms.points_fused, 0);
   EXPECT_EQ(mirror.removed_keyframes, ms.keyframes_culled);
   EXPECT_GT(mirror.removed_points, 0);
   EXPECT_GT(mirror.moved_points, 0);
