@@ -510,6 +510,76 @@ TEST(StereoSlamTest, PublishedDiffsRebuildTheMapIncludingCulledKeyframes) {
   EXPECT_EQ(dangling, 0);  // no point still observed by a culled keyframe
 }
 
+// A rig lost for long that reappears far from where it was lost (kidnapped, or frames dropped
+// while it moved on) is found by the sweep over the whole map (lost_frames_before_sweep): its
+// nearest keyframes and their covisible ones are all at the other end of a 13 m wall. This short
+// map keeps ~10 keyframes, so the candidates per frame are cut from 8 to 2 to stand for a real
+// map's hundreds of keyframes against 8.
+struct KidnapResult {
+  int relocalized_at = -1;  // frame, or −1
+  double error_m = 0.0;     // position error at that frame
+  size_t keyframes = 0;
+};
+
+KidnapResult RunKidnap(int lost_frames_before_sweep) {
+  const StereoIntrinsics camera = Camera();
+  World world;
+  std::mt19937 rng(21);
+  std::uniform_real_distribution<double> u(0.0, 1.0);
+  std::uniform_int_distribution<int> byte(0, 255), level(0, 2);
+  for (int i = 0; i < 3000; ++i) {  // a wall 3 m ahead of the path, with some relief
+    world.points.emplace_back(-2.0 + 13.0 * u(rng), -1.5 + 3.0 * u(rng), 3.0 + 0.3 * u(rng));
+    OrbDescriptor d;
+    for (auto& b : d) b = static_cast<uint8_t>(byte(rng));
+    world.descriptors.push_back(d);
+    world.levels.push_back(level(rng));
+  }
+  // Along the wall, 5 cm a frame, to x = 8 m; blacked out for 10 frames; then standing at x = 1.
+  constexpr int kWalk = 160, kDark = 10, kFrames = kWalk + kDark + 40;
+  auto truth = [](int k) {
+    const double x = k <= kWalk ? 0.05 * k : 1.0;
+    return Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(x, 0.0, 0.0));
+  };
+  StereoSlamOptions options;
+  options.threaded_mapping = false;
+  options.tracker.lost_frames_before_sweep = lost_frames_before_sweep;
+  options.tracker.relocalization_candidates = 2;
+  StereoSlam slam(camera, 0.0, options);
+  slam.SetInitialPose(truth(0).Inverse());
+  StereoFeatures f, empty;
+  KidnapResult r;
+  for (int k = 0; k < kFrames; ++k) {
+    const bool dark = k > kWalk && k <= kWalk + kDark;
+    if (!dark) RenderFeatures(world, camera, truth(k), &rng, &f);
+    const FrameReport report = slam.Process(dark ? empty : f, 50'000'000LL * k);
+    if (k <= kWalk) {
+      EXPECT_TRUE(report.Trusted()) << "frame " << k;
+    } else if (k > kWalk + kDark && report.Trusted()) {
+      r.relocalized_at = k;
+      r.error_m = (report.cam_from_world.Inverse().translation() - truth(k).translation()).norm();
+      break;
+    }
+  }
+  slam.Finish();
+  std::lock_guard lock(slam.map().mutex());
+  r.keyframes = slam.map().NumKeyframes();
+  std::printf(
+      "sweep after %d lost frames: %zu keyframes, relocalised %d frames after the rig "
+      "reappeared (-1: never), %.4f m off\n",
+      lost_frames_before_sweep, r.keyframes,
+      r.relocalized_at < 0 ? -1 : r.relocalized_at - kWalk - kDark, r.error_m);
+  return r;
+}
+
+TEST(StereoSlamTest, RigLostFarFromWhereItReappearsIsFoundBySweepingTheMap) {
+  const KidnapResult r = RunKidnap(TrackerOptions().lost_frames_before_sweep);
+  ASSERT_GE(r.relocalized_at, 0);
+  EXPECT_LT(r.error_m, 0.03);
+  // Without the sweep (never lost long enough) the nearest keyframes are all it tries.
+  const KidnapResult without = RunKidnap(1 << 30);
+  EXPECT_LT(without.relocalized_at, 0);
+}
+
 TEST(StereoSlamTest, TooFewStereoMatchesDoesNotInitialise) {
   const StereoIntrinsics camera = Camera();
   StereoSlamOptions options;
