@@ -580,6 +580,49 @@ TEST(StereoSlamTest, RigLostFarFromWhereItReappearsIsFoundBySweepingTheMap) {
   EXPECT_LT(without.relocalized_at, 0);
 }
 
+// Laps of a closed path (a circle of 1.2 m radius, 6 cm a frame, the rig looking outwards):
+// once the first lap has mapped the room, later laps re-use the map, so the map stops growing
+// and the error stops growing with it (issue 6: nothing grows without bound; a revisit adds no
+// new layer of keyframes and points).
+TEST(StereoSlamTest, RevisitingLapsDoNotGrowTheMap) {
+  const StereoIntrinsics camera = Camera();
+  const World world = MakeWorld(6000, 31);
+  constexpr int kLapFrames = 126, kLaps = 3;  // 2π · 1.2 m / 6 cm
+  auto truth = [](int k) {
+    const double a = 2.0 * M_PI * k / kLapFrames;
+    return Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(a, Eigen::Vector3d::UnitY())),
+                   Eigen::Vector3d(1.2 * std::sin(a), 0.1, 1.2 * std::cos(a)));
+  };
+  StereoSlamOptions options;
+  options.threaded_mapping = false;
+  StereoSlam slam(camera, 0.0, options);
+  slam.SetInitialPose(truth(0).Inverse());
+  std::mt19937 rng(32);
+  StereoFeatures f;
+  size_t keyframes[kLaps] = {}, points[kLaps] = {};
+  double worst_m[kLaps] = {};
+  for (int k = 0; k < kLaps * kLapFrames; ++k) {
+    const int lap = k / kLapFrames;
+    RenderFeatures(world, camera, truth(k), &rng, &f);
+    const FrameReport report = slam.Process(f, 50'000'000LL * k);
+    ASSERT_TRUE(report.Trusted()) << "frame " << k;
+    worst_m[lap] =
+        std::max(worst_m[lap],
+                 (report.cam_from_world.Inverse().translation() - truth(k).translation()).norm());
+    if ((k + 1) % kLapFrames == 0) {
+      std::lock_guard lock(slam.map().mutex());
+      keyframes[lap] = slam.map().NumKeyframes();
+      points[lap] = slam.map().NumPoints();
+      std::printf("lap %d: %zu keyframes, %zu points, %ld created so far, worst error %.4f m\n",
+                  lap + 1, keyframes[lap], points[lap],
+                  static_cast<long>(slam.tracker().stats().keyframes_created), worst_m[lap]);
+    }
+  }
+  EXPECT_LE(keyframes[kLaps - 1], keyframes[0] + 3);
+  EXPECT_LT(static_cast<double>(points[kLaps - 1]), 1.2 * static_cast<double>(points[0]));
+  EXPECT_LT(worst_m[kLaps - 1], worst_m[0] + 0.03);
+}
+
 TEST(StereoSlamTest, TooFewStereoMatchesDoesNotInitialise) {
   const StereoIntrinsics camera = Camera();
   StereoSlamOptions options;
