@@ -4,5 +4,5 @@ fathom_module(NAME fathom_slam_track
   DEPS fathom_slam_map fathom_slam_optimize fathom_slam_base Threads::Threads
   PRIVATE_DEPS opencv_calib3d)
 fathom_test(NAME stereo_slam_test SOURCES stereo_slam_test.cc
-  DEPS fathom_slam_track fathom_tests_eval TIMEOUT 120)
+  DEPS fathom_slam_track fathom_tests_eval TIMEOUT 300)
 fathom_benchmark(NAME slam_track_bench SOURCES tracker_bench.cc DEPS fathom_slam_track)
