@@ -338,13 +338,16 @@ Rigid3d PanPose(int k) {  // world_from_cam
                  Eigen::Vector3d(0.5, 0.1, 0.0));
 }
 
-PanResult RunPan(float min_inlier_fraction_of_last) {
+// `brick_rows` rows 0.9 m apart (3) or 0.15 m apart (more), centred on the camera's height.
+PanResult RunPan(float min_inlier_fraction_of_last, int brick_rows = 3) {
   const StereoIntrinsics camera = Camera();
   World world = MakeWorld(6000, 11);
   std::mt19937 rng(12);
   std::uniform_int_distribution<int> byte(0, 255);
   const Eigen::Vector3d centre = PanPose(0).translation();
-  for (const double height : {-0.9, 0.0, 0.9}) {
+  const double row_spacing_m = brick_rows <= 3 ? 0.9 : 0.15;
+  for (int row = 0; row < brick_rows; ++row) {
+    const double height = (row - 0.5 * (brick_rows - 1)) * row_spacing_m;
     OrbDescriptor brick;
     for (auto& b : brick) b = static_cast<uint8_t>(byte(rng));
     for (int c = 0; c < kBrickColumns; ++c) {
@@ -400,6 +403,15 @@ TEST(StereoSlamTest, AbruptPanStartAndStopAreSearchedAgainAroundTheLastPose) {
   // wrong pose is reported.
   const PanResult without = RunPan(0.0f);
   EXPECT_GT(without.worst_jump_deg, 1.0);
+}
+
+// Known limit (docs/slam-issue6-audit.md): with 17 rows of bricks the wrong pose keeps 297 of
+// 828 inliers (0.36, above the retry's 0.25), so it is reported tracked with confidence 1.0,
+// 1.9° and then up to 57° off. Run with --gtest_also_run_disabled_tests; enable once fixed.
+TEST(StereoSlamTest, DISABLED_DenseLookAlikesAreNotTrackedToAWrongPose) {
+  const PanResult r = RunPan(TrackerOptions().min_inlier_fraction_of_last, 17);
+  EXPECT_LT(r.worst_jump_deg, 0.1);
+  EXPECT_LT(r.worst_other_deg, 0.1);
 }
 
 // Records what the estimator publishes and applies each map update to a mirror of the map, as
