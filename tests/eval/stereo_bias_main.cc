@@ -12,9 +12,11 @@
 //     point) against the true depth along that keyframe feature's ray from the keyframe's
 //     ground-truth pose: the map's scale, which is what the trajectory's scale error follows;
 //  3. every frame's tracked map points whose depth is off by more than 20 % from the scene's
-//     (wrong map points the pose optimisation used), and the trajectory twice: as tracked, and
-//     ORB-SLAM2's way (each frame relative to its reference keyframe, composed with that
-//     keyframe's last pose at the end).
+//     (wrong map points the pose optimisation used), the distinct ones by origin (stereo depth
+//     in the keyframe that made them, or triangulated there from a mono feature), every frame's
+//     stereo matches whose depth is off by > 20 % (by level), and the trajectory twice: as
+//     tracked, and ORB-SLAM2's way (each frame relative to its reference keyframe, composed with
+//     that keyframe's last pose at the end).
 #include "drivers/virtual/scene.h"
 #include "firmware/daemon/tracking_pipeline.h"
 #include "slam/camera/rig_io.h"
@@ -179,6 +181,11 @@ int Main(int argc, char** argv) {
   int tracked = 0;
   int64_t tracked_points = 0, wrong_points = 0, wrong_near = 0, wrong_far = 0, wrong_half = 0;
   int frames_with_wrong = 0;
+  // Every frame's stereo matches against the scene's depth at the keypoint (and 3 px around).
+  int64_t stereo_matches = 0, stereo_wrong = 0, stereo_wrong_by_level[8] = {};
+  // The distinct wrong map points by origin: stereo depth in the keyframe that made them, or
+  // triangulated across keyframes (mono there); frames each was tracked in.
+  std::map<PointId, std::pair<int, int>> wrong_ids;  // id -> (origin 1 stereo / 0 mono, frames)
   std::vector<StampedPose> trajectory;
   struct RelativePose {
     double t_s;
@@ -240,12 +247,42 @@ int Main(int argc, char** argv) {
           continue;
         }
         ++wrong;
+        auto [it, inserted] = wrong_ids.try_emplace(t.id, -1, 0);
+        ++it->second.second;
+        if (inserted) {
+          Map& map = pipeline->slam().map();
+          std::lock_guard lock(map.mutex());
+          const MapPoint* p = map.point(t.id);
+          const Keyframe* kf = p != nullptr ? map.keyframe(p->first_keyframe) : nullptr;
+          if (kf != nullptr) {
+            for (const auto& [okf, feature] : p->observations) {
+              if (okf == kf->id) it->second.first = kf->features[feature].right_u >= 0.0f;
+            }
+          }
+        }
       }
       wrong_points += wrong;
       frames_with_wrong += wrong > 0;
     }
-    if (i % step != 0) continue;
     const StereoFeatures& f = pipeline->features();
+    for (int k = 0; k < f.left.size(); ++k) {
+      if (!f.HasDepth(k)) continue;
+      const Keypoint& kp = f.left.keypoints[k];
+      double z_min = 1e9, z_max = 0.0;
+      for (const auto& [du, dv] : {std::pair{0, 0}, {3, 0}, {-3, 0}, {0, 3}, {0, -3}}) {
+        const double z = true_depth(pose, kp.x + du, kp.y + dv);
+        if (z <= 0.0) continue;
+        z_min = std::min(z_min, z);
+        z_max = std::max(z_max, z);
+      }
+      if (z_max <= 0.0) continue;
+      ++stereo_matches;
+      if (f.depth[k] < 0.8 * z_min || f.depth[k] > 1.2 * z_max) {
+        ++stereo_wrong;
+        ++stereo_wrong_by_level[std::clamp(kp.level, 0, 7)];
+      }
+    }
+    if (i % step != 0) continue;
     for (int k = 0; k < f.left.size(); ++k) {
       if (f.right_x[k] < 0.0f) continue;
       const Keypoint& kp = f.left.keypoints[k];
@@ -277,6 +314,21 @@ int Main(int argc, char** argv) {
       static_cast<long long>(wrong_points), static_cast<long long>(tracked_points),
       static_cast<long long>(wrong_near), static_cast<long long>(wrong_half),
       static_cast<long long>(wrong_far), frames_with_wrong, tracked);
+  {
+    int n_by[3] = {}, f_by[3] = {};
+    for (const auto& [id, w] : wrong_ids) {
+      n_by[w.first + 1] += 1;
+      f_by[w.first + 1] += w.second;
+    }
+    std::printf(
+        "wrong map points: %zu distinct; made from stereo %d (%d frames), triangulated %d (%d "
+        "frames), unknown %d (%d frames)\n",
+        wrong_ids.size(), n_by[2], f_by[2], n_by[1], f_by[1], n_by[0], f_by[0]);
+  }
+  std::printf("stereo matches with depth off by > 20 %%: %lld of %lld, by level:",
+              static_cast<long long>(stereo_wrong), static_cast<long long>(stereo_matches));
+  for (int64_t w : stereo_wrong_by_level) std::printf(" %lld", static_cast<long long>(w));
+  std::printf("\n");
   {
     std::vector<StampedPose> matched_gt, matched_est;
     AssociateByTime(gt, trajectory, 0.002, &matched_gt, &matched_est);
