@@ -17,7 +17,8 @@ Map::Map(const MapOptions& options) : options_(options) {
   level_information_.resize(options_.num_levels);
   for (int l = 0; l < options_.num_levels; ++l) {
     level_scale_[l] = std::pow(options_.scale_factor, static_cast<float>(l));
-    level_information_[l] = 1.0f / (level_scale_[l] * level_scale_[l]);
+    const float sigma = options_.keypoint_sigma_px * level_scale_[l];
+    level_information_[l] = 1.0f / (sigma * sigma);
   }
 }
 

@@ -96,6 +96,12 @@ struct MapDiff {
 struct MapOptions {
   float scale_factor = 1.2f;  // ORB pyramid scale between levels
   int num_levels = 8;
+  // The keypoint noise model, the one place every residual is weighed by (tracking's pose
+  // optimisation, local BA, the mapper's triangulation and fusion gates): σ = keypoint_sigma_px
+  // · scale_factor^l at level l. Measured on the rendered scenes with sub-pixel keypoints:
+  // 0.22–0.30 px at every level (tests/slam/README.md, "Accuracy round 2"). At 1 px (the
+  // weights of before) the χ² gates passed residuals of ~8 real σ and wrong points stayed in.
+  float keypoint_sigma_px = 0.3f;
   size_t max_diff_entries = 200000;  // bound of the pending diff (see MapDiff::overflowed)
 };
 
@@ -159,7 +165,8 @@ class Map {
   // Moves out the changes recorded since the previous call.
   MapDiff TakeDiff();
 
-  // Pyramid scale of `level` (scale_factor^level) and its squared inverse (information).
+  // Pyramid scale of `level` (scale_factor^level) and the information of a keypoint there,
+  // 1 / (keypoint_sigma_px · scale)², pixels⁻².
   float LevelScale(int level) const { return level_scale_[Clamp(level)]; }
   float LevelInformation(int level) const { return level_information_[Clamp(level)]; }
 

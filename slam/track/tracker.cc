@@ -25,9 +25,7 @@ Tracker::Tracker(const StereoIntrinsics& camera, double cx_offset_px, Map* map, 
       map_(map),
       mapper_(mapper),
       publisher_(publisher),
-      options_(options),
-      keypoint_information_(
-          1.0 / (static_cast<double>(options.keypoint_sigma_px) * options.keypoint_sigma_px)) {}
+      options_(options) {}
 
 void Tracker::BuildFrame(const StereoFeatures& f, int64_t t_ns) {
   const int n = f.left.size();
@@ -272,7 +270,8 @@ int Tracker::Optimize(PoseOptimizerResult* result) {
     o.point_world = frame_.match_world[i];
     o.pixel = Eigen::Vector2d(m.u, m.v);
     o.right_u = m.right_u;
-    o.information = map_->LevelInformation(m.level) * keypoint_information_;
+    // The map's noise model: its χ² gates and Huber threshold are 95 % quantiles of the noise.
+    o.information = map_->LevelInformation(m.level);
     observations_.push_back(o);
     observation_feature_.push_back(static_cast<int>(i));
   }

@@ -33,12 +33,6 @@ struct TrackerOptions {
   // With at least this many local-map matches the final pose optimisation of a frame uses map
   // points only, not the last frame's temporary stereo points (those only bridge sparse map).
   int min_map_matches_without_temporary = 50;
-  // Keypoint noise at pyramid level 0 (σ, pixels; σ_l = σ · 1.2^l at level l). The pose
-  // optimisation weighs each observation by 1/σ_l², so its χ² gates and Huber threshold are
-  // 95 % quantiles of this noise. Measured on the rendered scenes with sub-pixel keypoints:
-  // 0.22–0.30 px at every level (tests/slam/README.md, "Accuracy round 2"). At 1 px (σ_l =
-  // 1.2^l, the gates of before) a residual of 8 real σ still passed: wrong map points stayed in.
-  float keypoint_sigma_px = 0.3f;
   int max_local_keyframes = 20;  // bounds of the local map (cost independent of map size)
   int max_local_points = 6000;
   // Keyframe policy (ORB-SLAM's stereo criteria, without the elapsed-time rule).
@@ -165,7 +159,6 @@ class Tracker {
   LocalMapper* mapper_;
   SlamPublisher* publisher_;
   TrackerOptions options_;
-  double keypoint_information_;  // 1 / keypoint_sigma_px²
 
   TrackingState state_ = TrackingState::kNotInitialized;
   Rigid3d initial_pose_;

@@ -10,7 +10,7 @@ if(TARGET fathom AND FATHOM_BUILD_TESTS)
     DEPS fathom_tests_eval TIMEOUT 240)
   target_compile_definitions(tests_slam_replay_accuracy_test PRIVATE
     FATHOM_BIN="$<TARGET_FILE:fathom>" FATHOM_FIXTURE_DIR="${slam_fixture}"
-    FATHOM_ATE_BOUND_PERCENT=0.06 FATHOM_SCALE_BOUND_PERCENT=0.15)
+    FATHOM_ATE_BOUND_PERCENT=0.05 FATHOM_SCALE_BOUND_PERCENT=0.12)
   add_dependencies(tests_slam_replay_accuracy_test fathom)
   set_tests_properties(tests/slam/replay_accuracy_test PROPERTIES FIXTURES_REQUIRED slam_tunnel)
   # The replay command's outputs on a wall seen by a 22° convergent rig (60 pairs, 640x480).
