@@ -47,7 +47,7 @@ double MicrosecondHistogram::Quantile(double q) const {
 
 void CaptureStats::Reset() {
   for (auto* c : {&triggers_, &pairs_, &dropped_, &incomplete_, &missing_, &queue_full_, &timeouts_,
-                  &disconnects_, &reconnects_}) {
+                  &disconnects_, &reconnects_, &resyncs_}) {
     c->store(0, std::memory_order_relaxed);
   }
   capture_cpu_ns_.store(0, std::memory_order_relaxed);
@@ -81,6 +81,7 @@ CaptureCounters CaptureStats::Snapshot() const {
   c.timeouts = timeouts_.load(std::memory_order_relaxed);
   c.disconnects = disconnects_.load(std::memory_order_relaxed);
   c.reconnects = reconnects_.load(std::memory_order_relaxed);
+  c.resyncs = resyncs_.load(std::memory_order_relaxed);
   c.capture_cpu_s = capture_cpu_ns_.load(std::memory_order_relaxed) * 1e-9;
   std::lock_guard<std::mutex> lock(mutex_);
   c.skew_p50_us = skew_.Quantile(0.50);

@@ -44,6 +44,7 @@ class CaptureStats {
   void AddTimeout() { timeouts_.fetch_add(1, std::memory_order_relaxed); }
   void AddDisconnect() { disconnects_.fetch_add(1, std::memory_order_relaxed); }
   void AddReconnect() { reconnects_.fetch_add(1, std::memory_order_relaxed); }
+  void AddResync() { resyncs_.fetch_add(1, std::memory_order_relaxed); }
   // For backends that drop a pair for another reason (counted only in `dropped`).
   void AddDropped() { dropped_.fetch_add(1, std::memory_order_relaxed); }
   // The capture thread reports its CPU time (ThreadCpuNowNs) now and then.
@@ -57,7 +58,7 @@ class CaptureStats {
     dropped_.fetch_add(1, std::memory_order_relaxed);
   }
   std::atomic<uint64_t> triggers_{0}, pairs_{0}, dropped_{0}, incomplete_{0}, missing_{0},
-      queue_full_{0}, timeouts_{0}, disconnects_{0}, reconnects_{0};
+      queue_full_{0}, timeouts_{0}, disconnects_{0}, reconnects_{0}, resyncs_{0};
   std::atomic<int64_t> capture_cpu_ns_{0};
   mutable std::mutex mutex_;  // guards the histogram and the times
   MicrosecondHistogram skew_;

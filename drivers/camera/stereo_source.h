@@ -107,6 +107,7 @@ struct CaptureCounters {
   uint64_t timeouts = 0;     // NextPair calls that returned kTimeout
   uint64_t disconnects = 0;  // camera losses detected
   uint64_t reconnects = 0;   // successful reopenings after a loss
+  uint64_t resyncs = 0;      // pairings relearnt (a camera missed a trigger, ids ran off)
   // Host-side trigger dispatch skew: time between issuing the left and the right trigger.
   double skew_p50_us = 0.0;
   double skew_p99_us = 0.0;

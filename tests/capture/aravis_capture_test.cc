@@ -19,6 +19,21 @@ namespace {
 
 using std::chrono::milliseconds;
 
+// Pairing by causality rather than by counts or timing: a fake fills the frame of a trigger
+// only once that trigger's command reached it, and the source commands left then right,
+// trigger after trigger. So the right frame of a pair is never older than the pair's trigger
+// time (the midpoint of the two commands), and the left frame never older than the previous
+// pair's trigger. A stale frame matched to a new trigger breaks that.
+void ExpectPairedByCausality(const StereoFrame& frame, const FakeFrameStamp& left,
+                             const FakeFrameStamp& right, int64_t previous_trigger_ns) {
+  EXPECT_GE(right.fill_ns, frame.trigger_time_ns)
+      << "mis-paired: right frame " << right.count << " was filled before the trigger of pair "
+      << frame.sequence;
+  EXPECT_GT(left.fill_ns, previous_trigger_ns)
+      << "mis-paired: left frame " << left.count
+      << " was filled before the previous pair's trigger (pair " << frame.sequence << ")";
+}
+
 class AravisCaptureTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -48,6 +63,60 @@ class AravisCaptureTest : public ::testing::Test {
     o.gain_db = 0.0;
     o.timeout_ms = 2000;
     return o;
+  }
+
+  // Opens and starts a source on the fakes and takes `n` pairs (each within 2 s); the last one
+  // stays in `frame`.
+  static void StartAndTakePairs(const StereoSourceOptions& options, int n,
+                                std::unique_ptr<StereoSource>* source, StereoFrame* frame) {
+    *source = NewAravisStereoSource();
+    const CaptureStatus opened = (*source)->Open(options);
+    ASSERT_TRUE(opened.ok()) << opened.message;
+    ASSERT_TRUE((*source)->Start().ok());
+    for (int i = 0; i < n; ++i) {
+      CaptureStatus status = (*source)->NextPair(milliseconds(2000), frame);
+      ASSERT_TRUE(status.ok()) << status.message << " at pair " << i;
+    }
+  }
+
+  // Reads pairs for up to 10 s until the loss of the right camera is reported, with `why` in
+  // the message ("": any reason). Pairs that still come meanwhile update `previous_trigger_ns`.
+  static bool WaitForRightCameraLoss(StereoSource* source, const char* why,
+                                     int64_t* previous_trigger_ns) {
+    StereoFrame frame;
+    for (int i = 0; i < 100; ++i) {
+      CaptureStatus status = source->NextPair(milliseconds(100), &frame);
+      if (status.ok()) *previous_trigger_ns = frame.trigger_time_ns;
+      if (status.code != CaptureErrorCode::kDisconnected) continue;
+      EXPECT_NE(status.message.find("right camera"), std::string::npos) << status.message;
+      EXPECT_NE(status.message.find(why), std::string::npos) << status.message;
+      return true;
+    }
+    return false;
+  }
+
+  // After a recovery: reads up to `n` pairs within `tries` × 100 ms, each paired by causality
+  // and in sequence order. Returns how many came.
+  static int TakePairsAfterRecovery(StereoSource* source, int n, int tries,
+                                    int64_t* previous_trigger_ns) {
+    int pairs = 0;
+    uint64_t last_sequence = 0;
+    StereoFrame frame;
+    for (int i = 0; i < tries && pairs < n; ++i) {
+      CaptureStatus status = source->NextPair(milliseconds(100), &frame);
+      if (!status.ok()) continue;
+      FakeFrameStamp left, right;
+      EXPECT_TRUE(ReadFakeFrameStamp(frame.left, &left));
+      EXPECT_TRUE(ReadFakeFrameStamp(frame.right, &right));
+      ExpectPairedByCausality(frame, left, right, *previous_trigger_ns);
+      if (pairs > 0) {
+        EXPECT_GT(frame.sequence, last_sequence);
+      }
+      last_sequence = frame.sequence;
+      *previous_trigger_ns = frame.trigger_time_ns;
+      ++pairs;
+    }
+    return pairs;
   }
 
   FakeGigeRig rig_;
@@ -179,69 +248,113 @@ TEST_F(AravisCaptureTest, PacketLossDropsIncompletePairsAndNeverMisPairs) {
 }
 
 TEST_F(AravisCaptureTest, KilledCameraIsReportedReopenedAndPairsFlowAgain) {
-  auto source = NewAravisStereoSource();
   StereoSourceOptions options = Options();
   options.rate_hz = 50.0;
-  ASSERT_TRUE(source->Open(options).ok());
-  ASSERT_TRUE(source->Start().ok());
+  std::unique_ptr<StereoSource> source;
   StereoFrame frame;
-  for (int i = 0; i < 20; ++i) {
-    CaptureStatus status = source->NextPair(milliseconds(2000), &frame);
-    ASSERT_TRUE(status.ok()) << status.message;
-  }
+  ASSERT_NO_FATAL_FAILURE(StartAndTakePairs(options, 20, &source, &frame));
   // A pair triggered before the kill can still come out after the restart (its frames were on
   // the way), so the left frame's bound below starts from the last pair seen.
   int64_t previous_trigger_ns = frame.trigger_time_ns;
   frame = StereoFrame();
   rig_.Kill(1);
   const auto killed_at = std::chrono::steady_clock::now();
-  bool reported = false;
-  for (int i = 0; i < 100 && !reported; ++i) {
-    CaptureStatus status = source->NextPair(milliseconds(100), &frame);
-    if (status.ok()) previous_trigger_ns = frame.trigger_time_ns;
-    reported = status.code == CaptureErrorCode::kDisconnected;
-    if (reported) {
-      EXPECT_NE(status.message.find("right camera"), std::string::npos) << status.message;
-    }
-  }
-  ASSERT_TRUE(reported) << "the loss of the right camera was never reported";
+  ASSERT_TRUE(WaitForRightCameraLoss(source.get(), "", &previous_trigger_ns))
+      << "the loss of the right camera was never reported";
   const double report_s =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - killed_at).count();
   std::printf("loss reported after %.3f s\n", report_s);
 
-  // Pairing after the reconnect, by causality rather than by counts or timing: a fake fills the
-  // frame of a trigger only once that trigger's command reached it, and the source commands
-  // left then right, trigger after trigger. So the right frame of a pair is never older than
-  // the pair's trigger time (the midpoint of the two commands), and the left frame never older
-  // than the previous pair's trigger. A stale frame matched to a new trigger
-  // (left over from before the loss or from a trigger given up) breaks that. Fill counts cannot
-  // tell: they diverge legitimately when one camera misses a trigger and the source resyncs.
+  // Pairing after the reconnect by causality (ExpectPairedByCausality): a stale frame left over
+  // from before the loss or from a trigger given up breaks it. Fill counts cannot tell: they
+  // diverge legitimately when one camera misses a trigger and the source resyncs.
   std::string why;
   ASSERT_TRUE(rig_.Restart(1, &why)) << why;
-  int pairs_after = 0;
-  uint64_t last_sequence = 0;
-  for (int i = 0; i < 600 && pairs_after < 20; ++i) {
-    CaptureStatus status = source->NextPair(milliseconds(100), &frame);
-    if (!status.ok()) continue;
-    FakeFrameStamp left, right;
-    ASSERT_TRUE(ReadFakeFrameStamp(frame.left, &left));
-    ASSERT_TRUE(ReadFakeFrameStamp(frame.right, &right));
-    EXPECT_GE(right.fill_ns, frame.trigger_time_ns)
-        << "mis-paired after the reconnect: right frame " << right.count
-        << " was filled before the trigger of pair " << frame.sequence;
-    EXPECT_GT(left.fill_ns, previous_trigger_ns)
-        << "mis-paired after the reconnect: left frame " << left.count
-        << " was filled before the previous pair's trigger (pair " << frame.sequence << ")";
-    if (pairs_after > 0) {
-      EXPECT_GT(frame.sequence, last_sequence);
-    }
-    last_sequence = frame.sequence;
-    previous_trigger_ns = frame.trigger_time_ns;
-    ++pairs_after;
-  }
+  const int pairs_after = TakePairsAfterRecovery(source.get(), 20, 600, &previous_trigger_ns);
   EXPECT_EQ(pairs_after, 20) << "pairs did not flow again after the camera came back";
   source->Stop();
   const CaptureCounters c = source->Counters();
+  EXPECT_GE(c.disconnects, 1u);
+  EXPECT_GE(c.reconnects, 1u);
+}
+
+// A camera that misses a trigger command (the fake ignores it, as a camera still busy with
+// the last one does: no frame, no frame id step) shifts its frame ids one trigger behind; the
+// source sees its frames as late ones, relearns the pairing after three of them (Resync) and
+// pairs flow again, each still one trigger's: the right camera's fill count then lags the
+// left's by the one trigger it missed. One trigger at a time (rate 0), so the ids, not the
+// timestamps, find the shift.
+TEST_F(AravisCaptureTest, CameraThatMissesATriggerIsResynchronisedAndPairsFlowAgain) {
+  StereoSourceOptions options = Options();
+  options.timeout_ms = 400;  // a frame later than this is given up (here: the missed one)
+  std::unique_ptr<StereoSource> source;
+  StereoFrame frame;
+  ASSERT_NO_FATAL_FAILURE(StartAndTakePairs(options, 0, &source, &frame));
+  FakeFrameStamp left, right;
+  for (int i = 0; i < 20; ++i) {
+    CaptureStatus status = source->NextPair(milliseconds(2000), &frame);
+    ASSERT_TRUE(status.ok()) << status.message;
+    ASSERT_TRUE(ReadFakeFrameStamp(frame.left, &left));
+    ASSERT_TRUE(ReadFakeFrameStamp(frame.right, &right));
+    ASSERT_EQ(left.count, right.count) << "pair " << i;
+  }
+  const uint64_t triggers_before = source->Counters().triggers;
+  rig_.IgnoreNextTriggers(1, 1);
+  // Pairs resume within a bounded number of triggers: the missed one, three refused as late,
+  // one after the resync (and the few in flight when it was armed).
+  int shifted = 0;
+  uint64_t triggers_to_resume = 0;
+  int64_t previous_trigger_ns = frame.trigger_time_ns;
+  for (int i = 0; i < 40 && shifted < 20; ++i) {
+    CaptureStatus status = source->NextPair(milliseconds(2000), &frame);
+    if (status.code == CaptureErrorCode::kTimeout) continue;
+    ASSERT_TRUE(status.ok()) << CaptureErrorName(status.code) << " " << status.message;
+    ASSERT_TRUE(ReadFakeFrameStamp(frame.left, &left));
+    ASSERT_TRUE(ReadFakeFrameStamp(frame.right, &right));
+    ExpectPairedByCausality(frame, left, right, previous_trigger_ns);
+    previous_trigger_ns = frame.trigger_time_ns;
+    const int64_t lag = static_cast<int64_t>(left.count) - static_cast<int64_t>(right.count);
+    ASSERT_TRUE(lag == 0 || lag == 1) << "mis-paired: left frame " << left.count << ", right "
+                                      << right.count << " (pair " << frame.sequence << ")";
+    ASSERT_FALSE(lag == 0 && shifted > 0) << "an unshifted pair after the shifted ones";
+    if (lag == 1 && shifted++ == 0) {
+      triggers_to_resume = source->Counters().triggers - triggers_before;
+    }
+  }
+  source->Stop();
+  const CaptureCounters c = source->Counters();
+  std::printf(
+      "missed 1 trigger: pairs resumed %lu triggers later; resyncs %lu, missing %lu, "
+      "disconnects %lu\n",
+      static_cast<unsigned long>(triggers_to_resume), static_cast<unsigned long>(c.resyncs),
+      static_cast<unsigned long>(c.missing), static_cast<unsigned long>(c.disconnects));
+  EXPECT_EQ(rig_.triggers_ignored(1), 1u) << "the fault was not injected";
+  EXPECT_EQ(shifted, 20) << "pairs did not flow again after the missed trigger";
+  EXPECT_GE(c.resyncs, 1u);
+  EXPECT_EQ(c.disconnects, 0u) << "recovered by reopening the camera, not by resynchronising";
+  EXPECT_GE(c.missing, 1u);
+  EXPECT_LE(triggers_to_resume, 10u);
+}
+
+// The backstop: a camera that answers the trigger commands but takes no frame for them (it
+// ignores every one) is reported lost after a second without frames and reopened; once it
+// takes frames again, pairs flow, each one trigger's.
+TEST_F(AravisCaptureTest, CameraThatIgnoresEveryTriggerIsReportedLostAndReopened) {
+  StereoSourceOptions options = Options();
+  options.timeout_ms = 400;
+  std::unique_ptr<StereoSource> source;
+  StereoFrame frame;
+  ASSERT_NO_FATAL_FAILURE(StartAndTakePairs(options, 10, &source, &frame));
+  rig_.IgnoreNextTriggers(1, 1 << 30);
+  int64_t previous_trigger_ns = frame.trigger_time_ns;
+  ASSERT_TRUE(WaitForRightCameraLoss(source.get(), "no frames", &previous_trigger_ns))
+      << "a camera that takes no frames was never reported lost";
+  EXPECT_GE(rig_.triggers_ignored(1), 5u);
+  rig_.IgnoreNextTriggers(1, 0);
+  const int pairs_after = TakePairsAfterRecovery(source.get(), 10, 100, &previous_trigger_ns);
+  source->Stop();
+  const CaptureCounters c = source->Counters();
+  EXPECT_EQ(pairs_after, 10) << "pairs did not flow again after the camera took frames again";
   EXPECT_GE(c.disconnects, 1u);
   EXPECT_GE(c.reconnects, 1u);
 }

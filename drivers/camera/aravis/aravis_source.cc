@@ -914,6 +914,7 @@ void AravisStereoSource::DropAllPending(bool missing) {
 
 void AravisStereoSource::Resync(Camera* cam, const char* why) {
   spdlog::warn("{}: {}; dropping the pairs in flight and resynchronising", cam->Label(), why);
+  stats_.AddResync();
   DropAllPending();
   for (Camera& c : cams_) {
     c.have_id = false;

@@ -40,6 +40,45 @@ void FillStamped(ArvBuffer* buffer, void* data, guint32 exposure_us, guint32 gai
   if (bytes >= sizeof(stamp)) std::memcpy(pixels, &stamp, sizeof(stamp));
 }
 
+// The fakes with a trigger fault armed, by their ArvFakeCamera (read on the fakes' threads).
+constexpr int kMaxFaultyFakes = 4;
+std::array<std::atomic<ArvFakeCamera*>, kMaxFaultyFakes> g_faulty_fakes{};
+std::array<std::atomic<FakeGigeRig::Counter*>, kMaxFaultyFakes> g_faulty_counters{};
+
+void RegisterFaultyFake(ArvFakeCamera* fake, FakeGigeRig::Counter* counter) {
+  for (int i = 0; i < kMaxFaultyFakes; ++i) {
+    if (g_faulty_fakes[i].load() == fake) return;
+  }
+  for (int i = 0; i < kMaxFaultyFakes; ++i) {
+    if (g_faulty_fakes[i].load() == nullptr) {
+      g_faulty_counters[i].store(counter);
+      g_faulty_fakes[i].store(fake);
+      return;
+    }
+  }
+}
+
+void UnregisterFaultyFake(ArvFakeCamera* fake) {
+  for (int i = 0; i < kMaxFaultyFakes; ++i) {
+    if (g_faulty_fakes[i].load() == fake) g_faulty_fakes[i].store(nullptr);
+  }
+}
+
+// True when `fake` is to ignore this trigger command (and counts it).
+bool IgnoreThisTrigger(ArvFakeCamera* fake) {
+  for (int i = 0; i < kMaxFaultyFakes; ++i) {
+    if (g_faulty_fakes[i].load() != fake) continue;
+    FakeGigeRig::Counter* counter = g_faulty_counters[i].load();
+    int left = counter->ignore_next.load();
+    while (left > 0 && !counter->ignore_next.compare_exchange_weak(left, left - 1)) {
+    }
+    if (left <= 0) return false;
+    counter->ignored.fetch_add(1);
+    return true;
+  }
+  return false;
+}
+
 bool AddressOnLoopback(const std::string& address) {
   ifaddrs* list = nullptr;
   if (getifaddrs(&list) != 0) return false;
@@ -110,6 +149,8 @@ bool FakeGigeRig::StartOne(int index, std::string* why) {
   arv_fake_camera_set_fill_pattern(fake, &FillStamped, &counters_[index]);
   arv_fake_camera_set_trigger_frequency(fake, trigger_poll_hz_);
   counters_[index].count = 0;
+  counters_[index].ignore_next = 0;
+  counters_[index].ignored = 0;
   cameras_[index] = camera;
   return true;
 }
@@ -125,6 +166,7 @@ bool FakeGigeRig::SetUserName(int index, const std::string& name) {
 
 void FakeGigeRig::Kill(int index) {
   if (cameras_[index] == nullptr) return;
+  UnregisterFaultyFake(arv_gv_fake_camera_get_fake_camera(cameras_[index]));
   g_object_unref(cameras_[index]);
   cameras_[index] = nullptr;
 }
@@ -138,6 +180,12 @@ void FakeGigeRig::SetLostPacketRatio(double ratio) {
   }
 }
 
+void FakeGigeRig::IgnoreNextTriggers(int index, int count) {
+  if (cameras_[index] == nullptr) return;
+  RegisterFaultyFake(arv_gv_fake_camera_get_fake_camera(cameras_[index]), &counters_[index]);
+  counters_[index].ignore_next.store(count);
+}
+
 void FakeGigeRig::SetTriggerPollHz(double hz) {
   trigger_poll_hz_ = hz;
   for (ArvGvFakeCamera* camera : cameras_) {
@@ -148,3 +196,19 @@ void FakeGigeRig::SetTriggerPollHz(double hz) {
 }
 
 }  // namespace fathom
+
+// Aravis' fake camera thread asks this whether a software trigger came, after handling the
+// GVCP commands of its poll period. libaravis calls it through its PLT, and the linker exports
+// this definition from the executable (a shared library it links defines the same symbol), so
+// it replaces the library's for every fake in the process. It does what the library's does
+// (consume the TriggerSoftware register) and then, for a fake with a fault armed, drops the
+// trigger: no frame, no frame id step. `triggers_ignored` shows that the fault took effect.
+extern "C" gboolean arv_fake_camera_check_and_acknowledge_software_trigger(ArvFakeCamera* camera) {
+  guint32 value = 0;
+  if (!arv_fake_camera_read_register(camera, ARV_FAKE_CAMERA_REGISTER_TRIGGER_SOFTWARE, &value) ||
+      value != 1) {
+    return FALSE;
+  }
+  arv_fake_camera_write_register(camera, ARV_FAKE_CAMERA_REGISTER_TRIGGER_SOFTWARE, 0);
+  return fathom::IgnoreThisTrigger(camera) ? FALSE : TRUE;
+}

@@ -56,6 +56,12 @@ class FakeGigeRig {
   // fake, the way a user names a camera with its vendor's tool.
   bool SetUserName(int index, const std::string& name);
   uint64_t frames_filled(int index) const { return counters_[index].count.load(); }
+  // Fault injection: the running fake `index` ignores its next `count` software-trigger
+  // commands, as a busy camera does with a trigger it gets while still exposing: the command
+  // is acknowledged on the wire, but no frame is taken and the frame id does not advance.
+  void IgnoreNextTriggers(int index, int count);
+  // Trigger commands ignored so far by fake `index` (since Start or Restart).
+  uint64_t triggers_ignored(int index) const { return counters_[index].ignored.load(); }
 
   std::string address(int index) const { return addresses_[index]; }
   std::string serial(int index) const { return serials_[index]; }
@@ -63,6 +69,8 @@ class FakeGigeRig {
   struct Counter {
     std::atomic<uint64_t> count{0};
     uint32_t camera = 0;
+    std::atomic<int> ignore_next{0};  // trigger commands still to ignore
+    std::atomic<uint64_t> ignored{0};
   };
 
  private:
