@@ -45,10 +45,12 @@ struct StereoMatcherOptions {
   float lr_check_px = 0.0f;
   // Depth-border check: each half of the SAD window (left, right, top, bottom) matched alone on
   // level 0 must give the match's disparity within this many pixels. 0 = off. On Middlebury
-  // motorcycle it lifts the share of matches within 1 px from 89% to 96% (with max_hamming 90
-  // and outlier_factor 3 recovering most of the count); corners on depth borders are poor
-  // landmarks anyway, their appearance changes with the viewpoint.
-  float halves_check_px = 0.5f;
+  // motorcycle it lifts the share of matches within 1 px from 89% (off) to 97.2% at 0.5 px and
+  // 95.6% at 0.75 px (with max_hamming 90 and outlier_factor 3 recovering most of the count).
+  // 0.75, not 0.5: the SLAM gains more from the extra right matches than it loses to the few
+  // wrong ones, which its pose optimisation rejects (tests/slam/README.md, "Accuracy round 5":
+  // sum of the eight 150-pair ATEs −8 %); at 1 px motorcycle falls below 95 %.
+  float halves_check_px = 0.75f;
 };
 
 // The stereo features of one rectified pair. Per-left-keypoint vectors have left.size() entries.

@@ -163,9 +163,9 @@ void CheckScene(const Scene& scene, double min_share, Quality* ours_out, Quality
   *cv_out = cv_orb;
 }
 
-// Measured (1500 features, x86-64): aloe 97.9% within 1 px (mean error 0.30 px), cv::ORB's
-// features through the same matcher 98.9%; motorcycle 96.1% (0.15 px), cv::ORB 94.4%. The
-// issue's target is 95% on both.
+// Measured (1500 features, x86-64, halves_check_px 0.75): aloe 98.3% within 1 px (mean error
+// 0.31 px), cv::ORB's features through the same matcher 98.8%; motorcycle 95.6% (0.17 px),
+// cv::ORB 91.9%. The target is 95% on both.
 TEST(MiddleburyTest, AloeAndMotorcycle) {
   Scene aloe, motorcycle;
   ASSERT_TRUE(LoadAloe(&aloe)) << kOpenCvData << "aloeL/R.jpg, aloeGT.png: cannot read "
