@@ -160,6 +160,20 @@ int Main(int argc, char** argv) {
     if (!std::isfinite(t)) return -1.0;
     return t / ray_rect.norm();
   };
+  // The true depths at pixel (u, v) and 3 px around it (a corner on a depth border is right at
+  // either side's depth); false when every ray misses.
+  auto true_depth_range = [&](const Rigid3d& world_from_cam0, double u, double v, double* z_min,
+                              double* z_max) {
+    *z_min = 1e9;
+    *z_max = 0.0;
+    for (const auto& [du, dv] : {std::pair{0, 0}, {3, 0}, {-3, 0}, {0, 3}, {0, -3}}) {
+      const double z = true_depth(world_from_cam0, u + du, v + dv);
+      if (z <= 0.0) continue;
+      *z_min = std::min(*z_min, z);
+      *z_max = std::max(*z_max, z);
+    }
+    return *z_max > 0.0;
+  };
   auto gt_at = [&](int64_t t_ns, Rigid3d* pose) {
     const double t = t_ns * 1e-9;
     for (const StampedPose& p : gt) {
@@ -227,16 +241,8 @@ int Main(int argc, char** argv) {
       int wrong = 0;
       for (const TrackedPoint& t : *report.points) {
         if (t.depth_m <= 0.0f) continue;
-        // The true depths at the pixel and 3 px around it: a corner on a depth border is
-        // right at either side's depth.
-        double z_min = 1e9, z_max = 0.0;
-        for (const auto& [du, dv] : {std::pair{0, 0}, {3, 0}, {-3, 0}, {0, 3}, {0, -3}}) {
-          const double z = true_depth(pose, t.u + du, t.v + dv);
-          if (z <= 0.0) continue;
-          z_min = std::min(z_min, z);
-          z_max = std::max(z_max, z);
-        }
-        if (z_max <= 0.0) continue;
+        double z_min, z_max;
+        if (!true_depth_range(pose, t.u, t.v, &z_min, &z_max)) continue;
         ++tracked_points;
         if (t.depth_m < 0.8 * z_min) {
           ++wrong_near;
@@ -268,14 +274,8 @@ int Main(int argc, char** argv) {
     for (int k = 0; k < f.left.size(); ++k) {
       if (!f.HasDepth(k)) continue;
       const Keypoint& kp = f.left.keypoints[k];
-      double z_min = 1e9, z_max = 0.0;
-      for (const auto& [du, dv] : {std::pair{0, 0}, {3, 0}, {-3, 0}, {0, 3}, {0, -3}}) {
-        const double z = true_depth(pose, kp.x + du, kp.y + dv);
-        if (z <= 0.0) continue;
-        z_min = std::min(z_min, z);
-        z_max = std::max(z_max, z);
-      }
-      if (z_max <= 0.0) continue;
+      double z_min, z_max;
+      if (!true_depth_range(pose, kp.x, kp.y, &z_min, &z_max)) continue;
       ++stereo_matches;
       if (f.depth[k] < 0.8 * z_min || f.depth[k] > 1.2 * z_max) {
         ++stereo_wrong;
