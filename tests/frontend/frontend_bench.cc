@@ -254,9 +254,9 @@ void BM_FrontEndPair(benchmark::State& state) {
   if (parallel) state.SetLabel(std::to_string(kSizes[s].width) + " two threads");
 }
 
-// Rectification of both raw images and the whole front end, one core: what the tracking
-// thread spends per pair before tracking (TrackingPipeline::Process: both images rectified
-// into images of their own, which the front end copies into its pyramids).
+// Rectification of both raw images and the whole front end, one core, in two steps: both
+// images rectified into images of their own, which the front end copies into its pyramids
+// (TrackingPipeline::Process rectifies straight into the pyramids: the next benchmark).
 void BM_RectifyAndFrontEndPair(benchmark::State& state) {
   const int s = static_cast<int>(state.range(0));
   RawSetup r;
