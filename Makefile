@@ -10,7 +10,8 @@ JOBS   ?= 2
 export CCACHE_BASEDIR  := $(CURDIR)
 export CCACHE_NOHASHDIR := 1
 
-.PHONY: all deps configure build test test-arm deb test-install bench demo format lint clean
+.PHONY: all deps configure build test test-arm deb test-install bench demo format lint clean \
+        soak fuzz test-asan test-faults
 
 all: build
 
@@ -42,6 +43,12 @@ deb: build
 # (toolchain/test-install.sh, as root; several minutes). Not part of `make test`.
 test-install: deb
 	@toolchain/test-install.sh $(BUILD)
+
+# fathomd on the virtual rig for HOURS hours, driven as a surveyor would, its RSS/fds/threads/
+# latency curve in build/soak/run/curve.csv; fails on growth (tests/soak/soak_main.cc).
+HOURS ?= 0.05
+soak: configure
+	@tests/soak/run.sh $(BUILD) $(HOURS)
 
 bench: build
 	@tests/bench/run.sh $(BUILD)
