@@ -1,7 +1,7 @@
 # The virtual rig: rendered stereo worlds with exact ground truth (fathom_drivers_virtual_render)
 # served as two GigE Vision cameras over loopback (fathom_drivers_virtual_rig).
 fathom_module(NAME fathom_drivers_virtual_render
-  SOURCES texture.cc camera_path.cc scene.cc rig_model.cc renderer.cc euroc_writer.cc
+  SOURCES texture.cc camera_path.cc scene.cc rig_model.cc renderer.cc water.cc euroc_writer.cc
   DEPS fathom_slam_base fathom_slam_camera opencv_core opencv_imgproc opencv_imgcodecs
   PRIVATE_DEPS yaml-cpp Threads::Threads)
 # The renderer reads neither errno nor FP exception flags: without both GCC keeps its pixel
@@ -11,7 +11,7 @@ set(fathom_renderer_flags -fno-math-errno -fno-trapping-math)
 if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU")
   list(APPEND fathom_renderer_flags -fvect-cost-model=dynamic)
 endif()
-set_source_files_properties(renderer.cc PROPERTIES COMPILE_OPTIONS "${fathom_renderer_flags}")
+set_source_files_properties(renderer.cc water.cc PROPERTIES COMPILE_OPTIONS "${fathom_renderer_flags}")
 
 fathom_test(NAME camera_path_test SOURCES camera_path_test.cc DEPS fathom_drivers_virtual_render)
 fathom_test(NAME render_geometry_test SOURCES render_geometry_test.cc
@@ -45,3 +45,4 @@ if(TARGET PkgConfig::ARAVIS)
 endif()
 
 fathom_benchmark(NAME virtual_render_bench SOURCES render_bench.cc DEPS fathom_drivers_virtual_render)
+fathom_test(NAME water_test SOURCES water_test.cc DEPS fathom_drivers_virtual_render)

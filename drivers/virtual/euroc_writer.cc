@@ -26,6 +26,13 @@ bool RenderEurocDataset(const std::string& scene_name_or_path, const RenderDatas
   auto scene = std::make_shared<Scene>();
   if (!LoadScene(scene_name_or_path, scene.get(), error)) return false;
   if (options.fisheye) UseFisheyeLens(&scene->rig);
+  SceneWater water = scene->water;
+  if (options.caustics >= 0) water.caustics = options.caustics;
+  if (options.fish >= 0) water.fish = options.fish;
+  if (options.snow >= 0) water.snow = options.snow;
+  if (options.snow_light >= 0) water.snow_light = options.snow_light;
+  if (options.attenuation >= 0) water.attenuation = options.attenuation;
+  if (!SetSceneWater(water, scene.get(), error)) return false;
   if (options.frames <= 0) return fail("--frames: expected a positive number of frames");
   if (options.format != PixelFormat::kMono8 && options.format != PixelFormat::kBayerRG8) {
     return fail("--format: expected Mono8 or BayerRG8");
@@ -44,6 +51,9 @@ bool RenderEurocDataset(const std::string& scene_name_or_path, const RenderDatas
   std::error_code ec;
   for (int cam = 0; cam < 2; ++cam) {
     fs::create_directories(root / "mav0" / ("cam" + std::to_string(cam)) / "data", ec);
+    if (!ec && options.labels) {
+      fs::create_directories(root / "mav0" / ("cam" + std::to_string(cam)) / "labels", ec);
+    }
     if (ec) return fail(options.out_dir + ": cannot create the folder (" + ec.message() + ")");
   }
   const RigCalibration calibration = renderer.Calibration();
@@ -83,6 +93,11 @@ bool RenderEurocDataset(const std::string& scene_name_or_path, const RenderDatas
       const fs::path png =
           root / "mav0" / ("cam" + std::to_string(cam)) / "data" / (std::to_string(stamp) + ".png");
       write_ok[cam] = cv::imwrite(png.string(), images[cam].Mat());
+      if (options.labels && write_ok[cam]) {
+        const fs::path labels = root / "mav0" / ("cam" + std::to_string(cam)) / "labels" /
+                                (std::to_string(stamp) + ".png");
+        write_ok[cam] = cv::imwrite(labels.string(), renderer.Labels(cam).Mat());
+      }
     };
     if (options.threads >= 2) {
       std::thread second(render_one, 1);
@@ -115,7 +130,10 @@ bool RenderEurocDataset(const std::string& scene_name_or_path, const RenderDatas
        << "\n"
        << "start_time_s: " << options.start_time_s << "\n"
        << "seed: " << options.seed << "\n"
-       << "path_length_m: " << renderer.path().LengthM() << "\n";
+       << "path_length_m: " << renderer.path().LengthM() << "\n"
+       << "water: {caustics: " << scene->water.caustics << ", fish: " << scene->water.fish
+       << ", snow: " << scene->water.snow << ", snow_light: " << scene->water.snow_light
+       << ", attenuation: " << scene->water.attenuation << "}\n";
   for (int cam = 0; cam < 2; ++cam) {
     if (!csv[cam].good()) return fail(options.out_dir + ": data.csv could not be written");
   }

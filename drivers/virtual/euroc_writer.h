@@ -24,11 +24,20 @@ struct RenderDatasetOptions {
   // Motion blur from K whole sub-frames (exact, slower) instead of along each pixel's motion.
   bool subframe_blur = false;
   bool fisheye = false;  // the scene's rig with a fisheye (KB4) lens (UseFisheyeLens)
+  // The scene's water effects (SceneWater), each replaced when ≥ 0.
+  float caustics = -1.0f;
+  int fish = -1;
+  float snow = -1.0f;
+  float snow_light = -1.0f;
+  float attenuation = -1.0f;
+  // Also writes OUT/mav0/cam{0,1}/labels/<t_ns>.png: what each pixel saw (255 a fish, 128
+  // marine snow, 0 the static world; RigRenderer::Labels).
+  bool labels = false;
 };
 
 // Writes OUT/mav0/cam{0,1}/{data.csv,data/<t_ns>.png,sensor.yaml} (T_BS: body = cam0), OUT/rig.yaml
 // (fathom's rig calibration), OUT/groundtruth.tum (cam0 in world, every frame, time in seconds,
-// the exposure centre) and OUT/render.yaml (scene, size, exposure, format). Frame i is at path
+// the exposure centre), OUT/render.yaml (scene, size, exposure, format). Frame i is at path
 // time start + i / rate; its timestamp is 1 s + i / rate in nanoseconds (EuRoC style). False
 // with one sentence in `error` on a write failure.
 bool RenderEurocDataset(const std::string& scene_name_or_path, const RenderDatasetOptions& options,

@@ -1,5 +1,7 @@
 #include "drivers/virtual/renderer.h"
 
+#include "drivers/virtual/water.h"
+
 #include <Eigen/Geometry>
 #include <Eigen/LU>
 
@@ -189,6 +191,7 @@ CameraRenderer::CameraRenderer(std::shared_ptr<const Scene> scene, const CameraM
   bearings_.assign(n_tiles * 3 * kTilePixels, nan);
   cos4_.assign(static_cast<size_t>(w) * h, nan);
   distances_.assign(static_cast<size_t>(w) * h, 0.0f);
+  piece_ids_.assign(static_cast<size_t>(w) * h, -1);
   for (int y = 0; y < h; ++y) {
     // A pinhole camera's rays are found by Newton steps on the projection, started from the
     // previous pixel's solution (two or three steps instead of Unproject's dozen from the
@@ -257,6 +260,7 @@ CameraRenderer::CameraRenderer(std::shared_ptr<const Scene> scene, const CameraM
     }
   }
   BuildFrustum(0, 0, w, h, &image_frustum_);
+  caustics_ = std::make_unique<CausticsField>(scene_->water);
   frame_pieces_.resize(scene_->pieces.size());
   visible_.reserve(scene_->pieces.size());
   coarse_candidates_.reserve(scene_->pieces.size());
@@ -339,13 +343,20 @@ bool CameraRenderer::Culled(const Frustum& frustum, const FramePiece& fp) {
   return false;
 }
 
-void CameraRenderer::PreparePieces(const Rigid3d& world_from_cam) {
+void CameraRenderer::PreparePieces(const Rigid3d& world_from_cam, double time_s) {
   const Rigid3d cam_from_world = world_from_cam.Inverse();
-  const Eigen::Matrix3d r = cam_from_world.RotationMatrix();
+  const Eigen::Matrix3d r_world = cam_from_world.RotationMatrix();
+  // A fish's pieces are in its body frame: cam_from_body at this time, once per mover.
+  mover_from_body_.resize(scene_->movers.size());
+  for (size_t m = 0; m < scene_->movers.size(); ++m) {
+    mover_from_body_[m] = cam_from_world * WorldFromMover(scene_->movers[m], time_s);
+  }
   for (size_t i = 0; i < scene_->pieces.size(); ++i) {
     const ScenePiece& piece = scene_->pieces[i];
     FramePiece& fp = frame_pieces_[i];
-    const Eigen::Vector3d o = cam_from_world * piece.origin;
+    const Rigid3d& cam_from_piece = piece.mover >= 0 ? mover_from_body_[piece.mover] : cam_from_world;
+    const Eigen::Matrix3d r = piece.mover >= 0 ? cam_from_piece.RotationMatrix() : r_world;
+    const Eigen::Vector3d o = cam_from_piece * piece.origin;
     const Eigen::Vector3d u = r * piece.edge_u, v = r * piece.edge_v;
     const Eigen::Vector3d n = u.cross(v).normalized();
     const Eigen::Vector3d ua = v.cross(n) / u.dot(v.cross(n));
@@ -406,8 +417,9 @@ void CameraRenderer::PreparePieces(const Rigid3d& world_from_cam) {
 }
 
 void CameraRenderer::RenderRadiance(const Rigid3d& world_from_cam, float weight, bool accumulate,
-                                    float* out, Radiance radiance, const MosaicPattern& mosaic) {
-  PreparePieces(world_from_cam);
+                                    float* out, Radiance radiance, const MosaicPattern& mosaic,
+                                    double time_s) {
+  PreparePieces(world_from_cam, time_s);
   switch (radiance) {
     case Radiance::kLuminance:
       RenderTiles<Radiance::kLuminance>(weight, accumulate, out, mosaic);
@@ -824,6 +836,7 @@ void CameraRenderer::RenderTiles(float weight, bool accumulate, float* rgb,
             // The first channel this pixel holds (the photosite's, for a mosaic).
             const int ch = kRadiance == Radiance::kMosaic ? mosaic[((y & 1) << 1) | (x & 1)] : 0;
             distances_[index] = best_t[i];
+            piece_ids_[index] = best_id[i];
             if (best_id[i] < 0) {
               for (int k = 0; k < kChannels; ++k)
                 value[k] = best_t[i] > 0.0f ? background[ch + k] : 0.0f;
@@ -909,14 +922,158 @@ FATHOM_VECTOR_CLONES void CameraRenderer::PixelMotion(const Rigid3d& start_from_
   }
 }
 
+void CameraRenderer::ApplyWater(const Rigid3d& world_from_cam, double time_s, float* out,
+                                Radiance radiance, const MosaicPattern& mosaic) {
+  const SceneWater& water = scene_->water;
+  if (!water.Any()) return;
+  const int w = camera_.width;
+  const int channels = radiance == Radiance::kRgb ? 3 : 1;
+  const SceneLight& light = scene_->light;
+  const bool caustics = water.caustics > 0.0f;
+  const bool attenuation = water.attenuation > 0.0f;
+  if (caustics || attenuation) {
+    const Eigen::Matrix3f r = world_from_cam.RotationMatrix().cast<float>();
+    const Eigen::Vector3f c = world_from_cam.translation().cast<float>();
+    const float t = static_cast<float>(time_s);
+    const float haze_beta = light.haze_beta_per_m;
+    const Eigen::Vector3f beta = water.attenuation * water.attenuation_per_m;
+    const Eigen::Vector3f a = light.haze_colour;
+    const float luma_w[3] = {0.299f, 0.587f, 0.114f};
+    for (size_t tile_index = 0; tile_index < tiles_.size(); ++tile_index) {
+      const Tile& tile = tiles_[tile_index];
+      const float* bx = &bearings_[tile_index * 3 * kTilePixels];
+      const float* by = bx + kTilePixels;
+      const float* bz = by + kTilePixels;
+      for (int y = tile.y0; y < tile.y1; ++y) {
+        for (int x = tile.x0; x < tile.x1; ++x) {
+          const int i = (y - tile.y0) * kTile + (x - tile.x0);
+          const size_t index = static_cast<size_t>(y) * w + x;
+          const float d = distances_[index];
+          if (!(d > 0.0f)) continue;  // no bearing
+          const bool hit = piece_ids_[index] >= 0;
+          float* v = &out[index * channels];
+          // The channels this pixel holds: R, G, B; the photosite's; or luminance (−1).
+          int chs[3] = {0, 1, 2};
+          int n = channels;
+          if (radiance == Radiance::kMosaic) chs[0] = mosaic[((y & 1) << 1) | (x & 1)];
+          if (radiance == Radiance::kLuminance) chs[0] = -1;
+          const float haze_t = hit && haze_beta > 0.0f ? ExpNegative(-haze_beta * d) : 1.0f;
+          float gain = 1.0f;
+          if (caustics && hit) {
+            const Eigen::Vector3f p = c + d * (r * Eigen::Vector3f(bx[i], by[i], bz[i]));
+            gain = caustics_->Gain(p.x(), p.y(), p.z(), t);
+          }
+          for (int k = 0; k < n; ++k) {
+            const int ch = chs[k];
+            float a_ch = 0.0f;
+            if (ch < 0) {
+              a_ch = Luma(a);
+            } else {
+              a_ch = a[ch];
+            }
+            if (gain != 1.0f) {
+              // Only the light from the surface is modulated, not the haze in front of it.
+              const float surface = std::max(0.0f, v[k] - a_ch * (1.0f - haze_t));
+              v[k] += (gain - 1.0f) * surface;
+            }
+            if (attenuation) {
+              if (ch < 0) {
+                // A grey pixel: the luminance of the three channels' losses.
+                float t_l = 0.0f, a_l = 0.0f;
+                for (int j = 0; j < 3; ++j) {
+                  const float tj = hit ? ExpNegative(-beta[j] * d) : 0.0f;
+                  t_l += luma_w[j] * tj;
+                  a_l += luma_w[j] * a[j] * (1.0f - tj);
+                }
+                v[k] = v[k] * t_l + a_l;
+              } else {
+                const float tc = hit ? ExpNegative(-beta[ch] * d) : 0.0f;
+                v[k] = v[k] * tc + a_ch * (1.0f - tc);
+              }
+            }
+          }
+        }
+      }
+    }
+  }
+  if (water.snow > 0.0f) DrawSnow(world_from_cam, time_s, out, radiance, mosaic);
+}
+
+void CameraRenderer::DrawSnow(const Rigid3d& world_from_cam, double time_s, float* out,
+                              Radiance radiance, const MosaicPattern& mosaic) {
+  const SceneWater& water = scene_->water;
+  const int w = camera_.width, h = camera_.height;
+  const int channels = radiance == Radiance::kRgb ? 3 : 1;
+  snow_.assign(static_cast<size_t>(w) * h, 0);
+  MarineSnow(water, scene_->light.ambient, world_from_cam, time_s, &snow_particles_);
+  const Eigen::Vector3f beta =
+      water.attenuation * water.attenuation_per_m +
+      Eigen::Vector3f::Constant(scene_->light.haze_beta_per_m);
+  const float luma_w[3] = {0.299f, 0.587f, 0.114f};
+  for (const SnowParticle& particle : snow_particles_) {
+    Eigen::Vector2d pixel;
+    const Eigen::Vector3f& p = particle.position_cam;
+    if (!camera_.Project(p.cast<double>(), &pixel)) continue;
+    const float z = p.norm();
+    const float radius = 0.5f * water.snow_size_m * static_cast<float>(camera_.fx) / z;
+    // A particle under a pixel keeps its light: it covers a share of a 0.7 px blob.
+    const float sigma = std::max(radius, 0.7f);
+    const float peak = std::min(1.0f, (radius * radius) / (sigma * sigma));
+    const int reach = static_cast<int>(std::ceil(2.5f * sigma));
+    const int px = static_cast<int>(std::lround(pixel.x())), py = static_cast<int>(std::lround(pixel.y()));
+    if (px + reach < 0 || py + reach < 0 || px - reach >= w || py - reach >= h) continue;
+    float colour[3];
+    for (int j = 0; j < 3; ++j) colour[j] = particle.radiance * ExpNegative(-beta[j] * z);
+    const float grey = luma_w[0] * colour[0] + luma_w[1] * colour[1] + luma_w[2] * colour[2];
+    const float inv_two_s2 = 1.0f / (2.0f * sigma * sigma);
+    for (int y = std::max(0, py - reach); y <= std::min(h - 1, py + reach); ++y) {
+      for (int x = std::max(0, px - reach); x <= std::min(w - 1, px + reach); ++x) {
+        const size_t index = static_cast<size_t>(y) * w + x;
+        if (!(distances_[index] > z)) continue;  // behind the surface (or no bearing)
+        const float dx = static_cast<float>(x - pixel.x()), dy = static_cast<float>(y - pixel.y());
+        const float alpha = peak * ExpNegative(-(dx * dx + dy * dy) * inv_two_s2);
+        if (alpha < 0.02f) continue;
+        float* v = &out[index * channels];
+        if (radiance == Radiance::kRgb) {
+          for (int k = 0; k < 3; ++k) v[k] += alpha * (colour[k] - v[k]);
+        } else if (radiance == Radiance::kMosaic) {
+          const int ch = mosaic[((y & 1) << 1) | (x & 1)];
+          v[0] += alpha * (colour[ch] - v[0]);
+        } else {
+          v[0] += alpha * (grey - v[0]);
+        }
+        if (alpha >= 0.25f) snow_[index] = 1;
+      }
+    }
+  }
+}
+
+void CameraRenderer::Labels(uint8_t* out) const {
+  const size_t n = piece_ids_.size();
+  const bool snow = snow_.size() == n && scene_->water.snow > 0.0f;
+  for (size_t i = 0; i < n; ++i) {
+    const int32_t id = piece_ids_[i];
+    uint8_t label = kLabelStatic;
+    if (id >= 0 && scene_->pieces[id].mover >= 0) label = kLabelMover;
+    if (snow && snow_[i] != 0) label = kLabelSnow;
+    out[i] = label;
+  }
+}
+
 bool CameraRenderer::CastRay(const Rigid3d& world_from_cam, const Eigen::Vector3d& bearing_cam,
-                             double* distance_m, int* piece_index) const {
+                             double* distance_m, int* piece_index, double time_s) const {
   const Eigen::Vector3d origin = world_from_cam.translation();
   const Eigen::Vector3d dir = world_from_cam.rotation() * bearing_cam.normalized();
   double best = std::numeric_limits<double>::infinity();
   int best_index = -1;
   for (size_t i = 0; i < scene_->pieces.size(); ++i) {
-    const ScenePiece& piece = scene_->pieces[i];
+    ScenePiece piece = scene_->pieces[i];
+    if (piece.mover >= 0) {
+      const Rigid3d world_from_body = WorldFromMover(scene_->movers[piece.mover], time_s);
+      piece.origin = world_from_body * piece.origin;
+      piece.edge_u = world_from_body.rotation() * piece.edge_u;
+      piece.edge_v = world_from_body.rotation() * piece.edge_v;
+    }
     Eigen::Matrix3d a;
     a << piece.edge_u, piece.edge_v, -dir;
     const Eigen::FullPivLU<Eigen::Matrix3d> lu(a);
@@ -1031,11 +1188,18 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
     for (int k = 0; k < k_frames; ++k) {
       const double t = t_s + ((k + 0.5) / k_frames - 0.5) * exposure_s;
       renderer.RenderRadiance(WorldFromCam(index, t), 1.0f / static_cast<float>(k_frames), k > 0,
-                              radiance.data(), radiance_kind, pattern);
+                              radiance.data(), radiance_kind, pattern, t);
+    }
+    if (scene_->water.Any()) {
+      renderer.ApplyWater(WorldFromCam(index, t_s), t_s, radiance.data(), radiance_kind, pattern);
     }
   } else {
     const Rigid3d world_from_cam = WorldFromCam(index, t_s);
-    renderer.RenderRadiance(world_from_cam, 1.0f, false, radiance.data(), radiance_kind, pattern);
+    renderer.RenderRadiance(world_from_cam, 1.0f, false, radiance.data(), radiance_kind, pattern,
+                            t_s);
+    if (scene_->water.Any()) {
+      renderer.ApplyWater(world_from_cam, t_s, radiance.data(), radiance_kind, pattern);
+    }
     // Each pixel integrates its own surface's motion over the exposure: K samples of the sharp
     // frame along the pixel's motion vector, centred on it (K as SubframesForBlur).
     const Rigid3d start_from_cam =
@@ -1106,6 +1270,17 @@ void RigRenderer::Render(int index, double t_s, const ExposureSettings& settings
       }
     }
   }
+}
+
+Image RigRenderer::Labels(int index) const {
+  Image image = Image::Allocate(width(index), height(index), PixelFormat::kMono8);
+  std::vector<uint8_t> labels(static_cast<size_t>(width(index)) * height(index));
+  cameras_[index]->Labels(labels.data());
+  for (int y = 0; y < height(index); ++y) {
+    std::memcpy(image.data() + static_cast<ptrdiff_t>(y) * image.stride(),
+                labels.data() + static_cast<size_t>(y) * width(index), width(index));
+  }
+  return image;
 }
 
 Image RigRenderer::Render(int index, double t_s, const ExposureSettings& settings,

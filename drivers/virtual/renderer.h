@@ -4,6 +4,7 @@
 #include "drivers/virtual/camera_path.h"
 #include "drivers/virtual/rig_model.h"
 #include "drivers/virtual/scene.h"
+#include "drivers/virtual/water.h"
 #include "slam/base/image.h"
 #include "slam/base/rigid3.h"
 #include "slam/camera/camera_model.h"
@@ -80,8 +81,21 @@ class CameraRenderer {
   // The radiance seen from `world_from_cam` (row-major, width×height, `radiance` says how many
   // floats a pixel); `weight` scales it, and `accumulate` adds to `out` instead of writing.
   // `mosaic` is the photosites' channels for Radiance::kMosaic.
+  // `time_s` places the scene's movers (fish).
   void RenderRadiance(const Rigid3d& world_from_cam, float weight, bool accumulate, float* out,
-                      Radiance radiance = Radiance::kRgb, const MosaicPattern& mosaic = {});
+                      Radiance radiance = Radiance::kRgb, const MosaicPattern& mosaic = {},
+                      double time_s = 0.0);
+  // The scene's water (Scene::water) on a radiance image of the last RenderRadiance from
+  // `world_from_cam` at `time_s`: caustics on the surfaces, colour loss with range, marine snow
+  // in front (its pixels marked in labels()). A no-op when the scene has no water.
+  void ApplyWater(const Rigid3d& world_from_cam, double time_s, float* out, Radiance radiance,
+                  const MosaicPattern& mosaic = {});
+  // The piece each pixel saw in the last RenderRadiance (row-major; −1 for none).
+  const int32_t* piece_ids() const { return piece_ids_.data(); }
+  // Per pixel of the last frame: kLabelStatic, kLabelMover (a fish) or kLabelSnow (a marine
+  // snow particle in front of whatever is behind it), row-major.
+  static constexpr uint8_t kLabelStatic = 0, kLabelMover = 255, kLabelSnow = 128;
+  void Labels(uint8_t* out) const;
   // The distance (metres along the ray) of every pixel's hit in the last RenderRadiance
   // (row-major; +inf where the ray hits nothing, 0 where the pixel has no bearing).
   const float* distances() const { return distances_.data(); }
@@ -92,7 +106,7 @@ class CameraRenderer {
   // The first scene hit along a camera-frame ray; false when it hits nothing. Brute force over
   // every piece (a reference for tests).
   bool CastRay(const Rigid3d& world_from_cam, const Eigen::Vector3d& bearing_cam,
-               double* distance_m, int* piece = nullptr) const;
+               double* distance_m, int* piece = nullptr, double time_s = 0.0) const;
 
  private:
   // Four planes through the camera centre (inward unit normals) that contain every pixel ray
@@ -112,7 +126,9 @@ class CameraRenderer {
   template <Radiance kRadiance>
   void RenderTiles(float weight, bool accumulate, float* out, const MosaicPattern& mosaic);
   bool BuildFrustum(int x0, int y0, int x1, int y1, Frustum* frustum) const;
-  void PreparePieces(const Rigid3d& world_from_cam);
+  void PreparePieces(const Rigid3d& world_from_cam, double time_s);
+  void DrawSnow(const Rigid3d& world_from_cam, double time_s, float* out, Radiance radiance,
+                const MosaicPattern& mosaic);
   // True when no ray of `frustum` can hit piece `fp` (all its corners are outside one plane).
   static bool Culled(const Frustum& frustum, const FramePiece& fp);
   // The mip level (from the footprint, texels a pixel) and the texel position of the pixels of
@@ -127,6 +143,11 @@ class CameraRenderer {
   std::vector<float> bearings_;   // per tile: x[256], y[256], z[256]; NaN where none
   std::vector<float> cos4_;       // row-major
   std::vector<float> distances_;  // row-major, from the last RenderRadiance
+  std::vector<int32_t> piece_ids_;  // row-major, from the last RenderRadiance
+  std::vector<uint8_t> snow_;       // row-major: 1 where ApplyWater drew marine snow
+  std::vector<Rigid3d> mover_from_body_;  // per mover: cam_from_body of the current frame
+  std::vector<SnowParticle> snow_particles_;
+  std::unique_ptr<CausticsField> caustics_;
   std::vector<Tile> tiles_;       // fine tiles, row-major
   std::vector<Tile> coarse_;      // blocks of kCoarse×kCoarse fine tiles (x0.. in tile units)
   Frustum image_frustum_;
@@ -160,6 +181,12 @@ class RigRenderer {
   void Render(int index, double t_s, const ExposureSettings& settings, uint64_t noise_seed,
               uint8_t* out, int stride);
   Image Render(int index, double t_s, const ExposureSettings& settings, uint64_t noise_seed);
+  // What camera `index`'s pixels of its last Render saw (CameraRenderer::Labels): 255 a fish,
+  // 128 marine snow, 0 the static world (Mono8, the camera's size).
+  Image Labels(int index) const;
+  // The distance along each pixel's ray of camera `index`'s last Render (CameraRenderer::
+  // distances(); row-major, the camera's size).
+  const float* Distances(int index) const { return cameras_[index]->distances(); }
 
   // Changes one camera's resolution (intrinsics scaled, see ScaleCamera). Allocates: call it
   // when a consumer changes Width/Height, not per frame.

@@ -1,5 +1,7 @@
 #include "drivers/virtual/scene.h"
 
+#include "drivers/virtual/water.h"
+
 #include <Eigen/Geometry>
 #include <yaml-cpp/yaml.h>
 
@@ -464,7 +466,84 @@ bool ReadPath(const YAML::Node& node, PathSpec* path, YamlContext* ctx) {
   return true;
 }
 
+bool ReadWater(const YAML::Node& node, SceneWater* water, YamlContext* ctx) {
+  const std::initializer_list<std::pair<const char*, float*>> floats = {
+      {"caustics", &water->caustics},
+      {"caustics_scale_m", &water->caustics_scale_m},
+      {"caustics_speed_hz", &water->caustics_speed_hz},
+      {"fish_every_s", &water->fish_every_s},
+      {"fish_depth_m", &water->fish_depth_m},
+      {"fish_speed_mps", &water->fish_speed_mps},
+      {"fish_length_m", &water->fish_length_m},
+      {"fish_large_m", &water->fish_large_m},
+      {"snow", &water->snow},
+      {"snow_light", &water->snow_light},
+      {"snow_size_m", &water->snow_size_m},
+      {"attenuation", &water->attenuation}};
+  std::vector<std::string> keys = {"fish", "attenuation_per_m", "seed"};
+  for (const auto& [key, value] : floats) keys.push_back(key);
+  if (!CheckKeys(node, "water", keys, ctx)) return false;
+  double v;
+  for (const auto& [key, value] : floats) {
+    if (!node[key]) continue;
+    if (!ReadDouble(node[key], std::string("water.") + key, &v, ctx)) return false;
+    *value = static_cast<float>(v);
+  }
+  if (node["fish"]) {
+    if (!ReadDouble(node["fish"], "water.fish", &v, ctx)) return false;
+    water->fish = static_cast<int>(v);
+  }
+  if (node["seed"]) {
+    if (!ReadDouble(node["seed"], "water.seed", &v, ctx)) return false;
+    water->seed = static_cast<uint32_t>(v);
+  }
+  if (node["attenuation_per_m"]) {
+    Eigen::Vector3d beta;
+    if (!ReadVector<3>(node["attenuation_per_m"], "water.attenuation_per_m", &beta, ctx))
+      return false;
+    water->attenuation_per_m = beta.cast<float>();
+  }
+  return true;
+}
+
 }  // namespace
+
+bool SetSceneWater(const SceneWater& water, Scene* scene, std::string* error) {
+  auto fail = [&](const std::string& message) {
+    if (error != nullptr) *error = "scene " + scene->name + ": water." + message;
+    return false;
+  };
+  for (auto [key, value] : std::initializer_list<std::pair<const char*, float>>{
+           {"caustics", water.caustics}, {"snow", water.snow}, {"snow_light", water.snow_light},
+           {"attenuation", water.attenuation}}) {
+    if (!(value >= 0.0f)) return fail(std::string(key) + ": expected a strength of 0 or more");
+  }
+  if (water.snow > 1.0f) return fail("snow: expected a share of cells between 0 and 1");
+  if (water.fish < 0 || water.fish > 1000) return fail("fish: expected 0 to 1000 fish");
+  if (!(water.caustics_scale_m > 0.0f) || !(water.fish_every_s > 0.0f) ||
+      !(water.fish_length_m > 0.0f) || !(water.fish_large_m > 0.0f) ||
+      !(water.fish_depth_m > 0.0f) || !(water.snow_size_m > 0.0f)) {
+    return fail("caustics_scale_m, fish_every_s, fish_*_m, snow_size_m: expected positive values");
+  }
+  // Fish already there (a scene set twice) are replaced.
+  std::vector<ScenePiece> kept;
+  for (const ScenePiece& piece : scene->pieces) {
+    if (piece.mover < 0) kept.push_back(piece);
+  }
+  scene->pieces = std::move(kept);
+  scene->movers.clear();
+  scene->water = water;
+  if (water.fish == 0) return true;
+  const std::string fish_texture = "skimage:chelsea.png";
+  auto it = std::find(scene->texture_files.begin(), scene->texture_files.end(), fish_texture);
+  const int texture = static_cast<int>(it - scene->texture_files.begin());
+  if (it == scene->texture_files.end()) {
+    scene->texture_files.push_back(fish_texture);
+    if (!LoadTextures(scene, "scene " + scene->name, error)) return false;
+  }
+  AddFish(water, texture, scene);
+  return true;
+}
 
 void AddBox(const Eigen::Vector3d& base, const Eigen::Vector3d& size, double yaw_rad,
             const ScenePiece& piece, std::vector<ScenePiece>* pieces) {
@@ -506,7 +585,7 @@ void UseFisheyeLens(SceneRigSpec* spec) {
 }
 
 std::vector<std::string> BuiltinSceneNames() {
-  return {"tunnel", "facade", "seabed", "bright-background"};
+  return {"tunnel", "facade", "seabed", "bright-background", "seabed-water"};
 }
 
 bool BuiltinScene(std::string_view name, Scene* scene, std::string* error) {
@@ -519,10 +598,22 @@ bool BuiltinScene(std::string_view name, Scene* scene, std::string* error) {
     BuildSeabed(scene);
   } else if (name == "bright-background") {
     BuildBrightBackground(scene);
+  } else if (name == "seabed-water") {
+    // The seabed under real water: every effect on at its default strength.
+    BuildSeabed(scene);
+    scene->name = "seabed-water";
+    SceneWater water;
+    water.caustics = 0.5f;
+    water.fish = 6;
+    water.snow = 0.3f;
+    water.attenuation = 1.0f;
+    if (!LoadTextures(scene, "scene seabed-water", error)) return false;
+    return SetSceneWater(water, scene, error);
   } else {
     if (error != nullptr) {
       *error = "scene '" + std::string(name) +
-               "': not a built-in scene (tunnel, facade, seabed, bright-background) nor a file";
+               "': not a built-in scene (tunnel, facade, seabed, bright-background, seabed-water) "
+               "nor a file";
     }
     return false;
   }
@@ -542,7 +633,7 @@ bool LoadSceneYaml(const std::string& path, Scene* scene, std::string* error) {
   }
   try {
     if (!CheckKeys(root, "",
-                   {"name", "textures", "pieces", "light", "path", "rig", "randomize_textures"},
+                   {"name", "textures", "pieces", "light", "path", "rig", "randomize_textures", "water"},
                    &ctx)) {
       return false;
     }
@@ -633,10 +724,15 @@ bool LoadSceneYaml(const std::string& path, Scene* scene, std::string* error) {
     }
     if (!root["path"]) return ctx.Fail("path", "missing (waypoints the rig moves through)");
     if (!ReadPath(root["path"], &scene->path, &ctx)) return false;
+    if (const YAML::Node water = root["water"]) {
+      if (!ReadWater(water, &scene->water, &ctx)) return false;
+    }
   } catch (const YAML::Exception& e) {
     return ctx.Fail("line " + std::to_string(e.mark.line + 1), "unexpected value (" + e.msg + ")");
   }
-  return LoadTextures(scene, path, error);
+  if (!LoadTextures(scene, path, error)) return false;
+  const SceneWater water = scene->water;
+  return SetSceneWater(water, scene, error);
 }
 
 bool LoadScene(const std::string& name_or_path, Scene* scene, std::string* error) {

@@ -31,6 +31,52 @@ struct ScenePiece {
   // Multiplies the texture's albedo per colour channel (R, G, B); above 1 for lit or emitting
   // surfaces (a bright wall, the sky).
   Eigen::Vector3f tint = Eigen::Vector3f::Ones();
+  // ≥ 0: the piece belongs to Scene::movers[mover] (a fish) and is given in that mover's body
+  // frame; −1: it is part of the static world (the ground truth geometry).
+  int mover = -1;
+};
+
+// A body moving through the scene on its own (a fish): straight at `velocity_mps`, passing
+// `position_m` at `time_s`, heading along its velocity and swaying its yaw by
+// `sway_rad`·sin(2π·`sway_hz`·t).
+struct SceneMover {
+  Eigen::Vector3d position_m = Eigen::Vector3d::Zero();
+  Eigen::Vector3d velocity_mps = Eigen::Vector3d::UnitX();
+  double time_s = 0.0;
+  double sway_rad = 0.15;
+  double sway_hz = 1.0;
+};
+
+// Under-water effects (drivers/virtual/water.h renders them). Each is off at 0.
+struct SceneWater {
+  // Sunlight caustics: a moving light net multiplies the surface radiance by
+  // 1 + caustics·(P/mean(P) − 1), P the net's brightness, cells `caustics_scale_m` across,
+  // changing at `caustics_speed_hz`.
+  float caustics = 0.0f;
+  float caustics_scale_m = 0.6f;
+  float caustics_speed_hz = 0.4f;
+  // Fish: `fish` of them cross under the rig's path, one every `fish_every_s` (the first half
+  // of that after the start), `fish_depth_m` below the rig, at `fish_speed_mps`; length
+  // `fish_length_m`, every third one `fish_large_m` long and 1 m below the rig (a quarter of
+  // the view).
+  int fish = 0;
+  float fish_every_s = 3.0f;
+  float fish_depth_m = 0.8f;
+  float fish_speed_mps = 0.35f;
+  float fish_length_m = 0.3f;
+  float fish_large_m = 0.9f;
+  // Marine snow: particles `snow_size_m` across, about `snow` of them per 0.15 m cell (0..1)
+  // between 0.15 m and 2.5 m from the camera, drifting; radiance (ambient + light/d²), so a
+  // light on the rig (`snow_light`, radiance of a white particle at 1 m) makes backscatter.
+  float snow = 0.0f;
+  float snow_light = 0.0f;
+  float snow_size_m = 0.004f;
+  // Colour loss: I_c = I_c·e^(−k·β_c·d) + A_c·(1 − e^(−k·β_c·d)) per channel, k = attenuation,
+  // β = `attenuation_per_m` (red lost first), A the scene's haze colour.
+  float attenuation = 0.0f;
+  Eigen::Vector3f attenuation_per_m = Eigen::Vector3f(0.45f, 0.09f, 0.05f);
+  uint32_t seed = 1;
+  bool Any() const { return caustics > 0 || fish > 0 || snow > 0 || attenuation > 0; }
 };
 
 // Light and medium. Radiance of a surface point = ambient × tint × albedo; with haze (water),
@@ -71,6 +117,8 @@ struct Scene {
   SceneLight light;
   PathSpec path;
   SceneRigSpec rig;
+  std::vector<SceneMover> movers;  // the pieces with mover ≥ 0 ride on these
+  SceneWater water;
 };
 
 // The built-in scenes: "tunnel", "facade", "seabed", "bright-background".
@@ -82,6 +130,10 @@ bool BuiltinScene(std::string_view name, Scene* scene, std::string* error);
 bool LoadSceneYaml(const std::string& path, Scene* scene, std::string* error);
 // A built-in name, or else a YAML file path.
 bool LoadScene(const std::string& name_or_path, Scene* scene, std::string* error);
+
+// Sets `water` on a loaded scene: its fish are added as moving pieces (with their texture) and
+// the other effects are stored for the renderer; false with one sentence for a bad value.
+bool SetSceneWater(const SceneWater& water, Scene* scene, std::string* error);
 
 // Adds the five visible faces (not the bottom) of a box standing on z = `base.z()`, centred
 // at `base` in x/y, rotated by `yaw_rad` about z. `piece` gives texture and tint.

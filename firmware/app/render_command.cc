@@ -32,7 +32,10 @@ std::string Stamp(const RenderArgs& a) {
     << " exposure=" << a.options.exposure_us << " gain=" << a.options.gain_db
     << " start=" << a.options.start_time_s << " format=" << a.format << " seed=" << a.options.seed
     << " blur=" << (a.options.subframe_blur ? "subframes" : "pixel")
-    << (a.options.fisheye ? " lens=fisheye" : "")
+    << (a.options.fisheye ? " lens=fisheye" : "") << " caustics=" << a.options.caustics
+    << " fish=" << a.options.fish << " snow=" << a.options.snow
+    << " snow_light=" << a.options.snow_light << " attenuation=" << a.options.attenuation
+    << (a.options.labels ? " labels" : "")
     << " renderer=3";  // bump when the renderer's pixels change
   return s.str();
 }
@@ -107,6 +110,20 @@ void RegisterRenderCommands(CLI::App& app) {
   render->add_flag("--fisheye", args->options.fisheye,
                    "Fisheye (Kannala-Brandt) lenses: TUM-VI's camera scaled to the width, ~150° "
                    "across");
+  render->add_option("--caustics", args->options.caustics,
+                     "Sunlight caustics: strength of the moving light net (0 off; default: the "
+                     "scene's)");
+  render->add_option("--fish", args->options.fish,
+                     "Fish crossing under the path (0 off; every third fills a quarter of the view)");
+  render->add_option("--snow", args->options.snow,
+                     "Marine snow: share of 0.15 m cells holding a particle, 0-1 (0 off)");
+  render->add_option("--snow-light", args->options.snow_light,
+                     "A light on the rig: radiance of a white particle at 1 m (backscatter)");
+  render->add_option("--attenuation", args->options.attenuation,
+                     "Colour loss with range: multiplies the water's per-channel attenuation "
+                     "(red first; 0 off)");
+  render->add_flag("--labels", args->options.labels,
+                   "Also write mav0/camN/labels/<t>.png: 255 fish, 128 marine snow, 0 static");
   render->add_flag("--subframe-blur", args->options.subframe_blur,
                    "Motion blur from whole sub-frames (exact, slower) instead of per-pixel motion");
   render->add_flag("--if-changed", args->if_changed,
