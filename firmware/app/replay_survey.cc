@@ -91,6 +91,7 @@ bool SurveySink::Begin(const ReplayContext& context, std::string* error) {
   CaptureConfig c;
   c.mode = config.survey.capture_mode;
   c.overlap = config.survey.overlap;
+  c.new_points_min_gsd_m = config.survey.gsd_min_mm * 1e-3;
   c.timed_period_ns = static_cast<int64_t>(1e9 / std::max(0.01, config.survey.timed_rate_hz));
   policy_.set_config(c);
   if (!config.survey.targets_file.empty()) {
@@ -151,11 +152,13 @@ void SurveySink::OnFrame(const ReplayFrame& frame) {
 
   point_ids_.clear();
   point_pixels_.clear();
+  point_depths_.clear();
   if (report.points != nullptr) {
     for (const TrackedPoint& tp : *report.points) {
       if (tp.id == kNoId || tp.depth_m <= 0.0f) continue;
       point_ids_.push_back(static_cast<uint64_t>(tp.id));
       point_pixels_.emplace_back(tp.u, tp.v);
+      point_depths_.push_back(tp.depth_m);
       PointStats& s = point_stats_[static_cast<uint64_t>(tp.id)];
       s.depth_sum_m += tp.depth_m;
       ++s.depth_count;
@@ -169,8 +172,9 @@ void SurveySink::OnFrame(const ReplayFrame& frame) {
   cin.width = rect.width;
   cin.height = rect.height;
   cin.focal_px = rect.focal_px;
-  cin.new_points =
-      new_points_.CountOnNewSurface(point_ids_, point_pixels_, rect.width, rect.height);
+  cin.new_points = new_points_.CountOnNewSurface(
+      point_ids_, point_pixels_, point_depths_,
+      policy_.config().new_points_min_gsd_m * rect.focal_px, rect.width, rect.height);
   bool saved = false;
   if (policy_.Decide(cin).save && frame.raw_left != nullptr && frame.raw_right != nullptr &&
       !frame.raw_left->empty() && !frame.raw_right->empty()) {

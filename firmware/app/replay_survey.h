@@ -61,6 +61,7 @@ class SurveySink : public ReplaySink {
   std::vector<StereoPoint> points_;
   std::vector<uint64_t> point_ids_;
   std::vector<Eigen::Vector2f> point_pixels_;  // the tracked points' left-image positions
+  std::vector<float> point_depths_;            // and their depths
   std::vector<Observation> observations_;
   std::unordered_map<uint64_t, PointStats> point_stats_;
 };

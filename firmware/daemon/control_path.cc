@@ -92,6 +92,7 @@ LiveSettings LiveSettingsFromConfig(const FathomConfig& config) {
   s.guidance.blur_tolerance_px = config.survey.blur_tolerance_px;
   s.capture.mode = config.survey.capture_mode;
   s.capture.overlap = config.survey.overlap;
+  s.capture.new_points_min_gsd_m = config.survey.gsd_min_mm * 1e-3;
   s.capture.timed_period_ns =
       static_cast<int64_t>(1e9 / std::max(0.01, config.survey.timed_rate_hz));
   s.exposure.mode = config.survey.exposure_mode;

@@ -70,11 +70,13 @@ bool SurveySaving::OnFrame(const StereoFrame& frame, const FrameReport& report,
 void SurveySaving::CollectTrackedPoints(const FrameReport& report) {
   point_ids_.clear();
   point_pixels_.clear();
+  point_depths_.clear();
   if (report.points == nullptr) return;
   for (const TrackedPoint& tp : *report.points) {
     if (tp.id == kNoId || tp.depth_m <= 0.0f) continue;
     point_ids_.push_back(tp.id);
     point_pixels_.emplace_back(tp.u, tp.v);
+    point_depths_.push_back(tp.depth_m);
   }
 }
 
@@ -90,8 +92,9 @@ bool SurveySaving::SaveIfDue(const StereoFrame& frame, const FrameReport& report
   cin.height = rect.height;
   cin.focal_px = rect.focal_px;
   CollectTrackedPoints(report);
-  cin.new_points =
-      new_points_.CountOnNewSurface(point_ids_, point_pixels_, rect.width, rect.height);
+  cin.new_points = new_points_.CountOnNewSurface(
+      point_ids_, point_pixels_, point_depths_,
+      policy_.config().new_points_min_gsd_m * rect.focal_px, rect.width, rect.height);
   cin.requested = mark_pending_;
   if (!policy_.Decide(cin).save) return false;
   ImageRow row;

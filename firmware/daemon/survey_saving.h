@@ -81,6 +81,7 @@ class SurveySaving {
   bool warned_stopped_ = false;
   std::vector<uint64_t> point_ids_;            // this frame's tracked map points
   std::vector<Eigen::Vector2f> point_pixels_;  // and their left-image positions
+  std::vector<float> point_depths_;            // and their depths
   std::vector<Observation> observations_;
 };
 

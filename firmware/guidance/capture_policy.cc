@@ -267,8 +267,21 @@ int NewPointCounter::Count(std::span<const uint64_t> point_ids) const {
 int NewPointCounter::CountOnNewSurface(std::span<const uint64_t> point_ids,
                                        std::span<const Eigen::Vector2f> pixels, int width,
                                        int height, int cells_across) {
+  return CountOnNewSurface(point_ids, pixels, {}, 0.0, width, height, cells_across);
+}
+
+int NewPointCounter::CountOnNewSurface(std::span<const uint64_t> point_ids,
+                                       std::span<const Eigen::Vector2f> pixels,
+                                       std::span<const float> depths_m, double min_depth_m,
+                                       int width, int height, int cells_across) {
+  const bool by_depth = depths_m.size() == point_ids.size() && min_depth_m > 0.0;
+  auto near = [&](size_t i) { return by_depth && !(depths_m[i] >= min_depth_m); };
   if (width <= 0 || height <= 0 || cells_across <= 0 || pixels.size() != point_ids.size()) {
-    return Count(point_ids);
+    int n = 0;
+    for (size_t i = 0; i < point_ids.size(); ++i) {
+      n += in_survey_.count(point_ids[i]) == 0 && !near(i);
+    }
+    return n;
   }
   const double cell = static_cast<double>(width) / cells_across;
   const int cols = cells_across, rows = std::max(1, static_cast<int>(std::ceil(height / cell)));
@@ -283,7 +296,7 @@ int NewPointCounter::CountOnNewSurface(std::span<const uint64_t> point_ids,
   }
   int n = 0;
   for (size_t i = 0; i < point_ids.size(); ++i) {
-    n += in_survey_.count(point_ids[i]) == 0 && covered_[index(pixels[i])] == 0;
+    n += in_survey_.count(point_ids[i]) == 0 && covered_[index(pixels[i])] == 0 && !near(i);
   }
   return n;
 }

@@ -42,6 +42,9 @@ struct CaptureConfig {
   double overlap = 0.8;                     // wanted overlap between successive saved pairs
   int64_t timed_period_ns = 1'000'000'000;  // kTimed
   int new_points_min = 150;                 // kNewPoints
+  // kNewPoints: points nearer than this GSD's depth (gsd·f: too close, e.g. a fish between the
+  // rig and the surface) are not new surface (NewPointCounter::CountOnNewSurface); 0 counts all.
+  double new_points_min_gsd_m = 0.0;
   double target_distance_m = 0.15;          // kTargets: within this distance...
   double target_angle_rad = 0.26;           // ...and this angle (15°) of a target
   bool save_first = true;                   // the first good frame starts the survey's network
@@ -156,6 +159,12 @@ class NewPointCounter {
   int CountOnNewSurface(std::span<const uint64_t> point_ids,
                         std::span<const Eigen::Vector2f> pixels, int width, int height,
                         int cells_across = 16);
+  // The same, leaving out points nearer than `min_depth_m` (`depths_m` in the same order): a
+  // fish between the rig and the surface (closer than the target GSD range) is not new surface,
+  // however many points it brings.
+  int CountOnNewSurface(std::span<const uint64_t> point_ids,
+                        std::span<const Eigen::Vector2f> pixels, std::span<const float> depths_m,
+                        double min_depth_m, int width, int height, int cells_across = 16);
   // A pair was saved: its points are in the survey from now on.
   void MarkSaved(std::span<const uint64_t> point_ids);
   // A new survey: no point is in it.
