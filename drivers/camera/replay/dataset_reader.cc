@@ -8,6 +8,7 @@
 #include <spdlog/spdlog.h>
 #include <sys/stat.h>
 #include <unistd.h>
+#include <yaml-cpp/yaml.h>
 
 #include <algorithm>
 #include <cerrno>
@@ -43,29 +44,36 @@ std::string_view Trim(std::string_view text) {
 
 // The Bayer pattern of a folder rendered by `fathom render --format BayerRG8`: its images are
 // the raw mosaics as grey PNGs (as a colour camera delivers them), and only render.yaml, beside
-// mav0/ or one level up, says so. kMono8 when there is no such file or it names Mono8.
+// mav0/ or one level up, says so. kMono8 when there is no such file or it has no top-level
+// pixel_format. The file is read as YAML (quoted values, trailing comments, any key order); a
+// file that is not a YAML map, or a pixel_format that is not a string naming Mono8 or a Bayer
+// 8-bit format, is an error naming the file and the key.
 bool ReadRenderedPixelFormat(const fs::path& root, PixelFormat* format, std::string* error) {
   *format = PixelFormat::kMono8;
   std::error_code ec;
   fs::path file = root / "render.yaml";
   if (!fs::is_regular_file(file, ec)) file = root.parent_path() / "render.yaml";
   if (!fs::is_regular_file(file, ec)) return true;
-  std::ifstream in(file);
-  std::string line;
-  while (std::getline(in, line)) {
-    const std::string_view text = Trim(line);
-    constexpr std::string_view kKey = "pixel_format:";
-    if (text.substr(0, kKey.size()) != kKey) continue;
-    const std::string_view name = Trim(text.substr(kKey.size()));
-    PixelFormat parsed;
-    if (!ParsePixelFormat(name, &parsed) || (parsed != PixelFormat::kMono8 && !IsBayer(parsed))) {
-      return SetError(error, file.string() + ": pixel_format: expected Mono8 or a Bayer 8-bit " +
-                                 "format (BayerRG8, BayerGR8, BayerGB8, BayerBG8), got '" +
-                                 std::string(name) + "'.");
-    }
-    *format = parsed;
-    return true;
+  YAML::Node doc;
+  try {
+    doc = YAML::LoadFile(file.string());
+  } catch (const YAML::Exception& e) {
+    return SetError(error, file.string() + ": not valid YAML (" + e.what() + ").");
   }
+  if (doc.IsNull()) return true;
+  if (!doc.IsMap()) return SetError(error, file.string() + ": expected a YAML map of keys.");
+  const YAML::Node node = doc["pixel_format"];
+  if (!node) return true;
+  const std::string expected =
+      ": pixel_format: expected Mono8 or a Bayer 8-bit format (BayerRG8, BayerGR8, BayerGB8, "
+      "BayerBG8), got ";
+  if (!node.IsScalar()) return SetError(error, file.string() + expected + "a list or map.");
+  const std::string name = node.Scalar();
+  PixelFormat parsed;
+  if (!ParsePixelFormat(name, &parsed) || (parsed != PixelFormat::kMono8 && !IsBayer(parsed))) {
+    return SetError(error, file.string() + expected + "'" + name + "'.");
+  }
+  *format = parsed;
   return true;
 }
 

@@ -124,6 +124,40 @@ TEST(DatasetReader, BadCalibrationIsAnErrorNamingTheFile) {
   EXPECT_NE(error.find("cam1/sensor.yaml: T_BS: expected a map"), std::string::npos) << error;
 }
 
+// render.yaml is YAML: a quoted value with a trailing comment is read, and a pixel_format
+// nested under another key is not the folder's (a line scanner took the first
+// "pixel_format:" line, nested or not, and refused the comment).
+TEST(DatasetReader, RenderYamlIsReadAsYaml) {
+  const std::string dir = WriteEuroc(TestDir());
+  std::ofstream(fs::path(dir) / "render.yaml")
+      << "# How this folder was rendered (fathom render)\n"
+      << "source:\n  pixel_format: BayerGB8   # what the scene file asked for\n"
+      << "pixel_format: \"BayerRG8\"   # what was written\n";
+  DatasetReader reader;
+  std::string error;
+  ASSERT_TRUE(reader.Open(dir, &error)) << error;
+  EXPECT_EQ(reader.pixel_format(), PixelFormat::kBayerRG8);
+}
+
+TEST(DatasetReader, BadRenderYamlIsAnErrorNamingTheFileAndKey) {
+  const std::string dir = WriteEuroc(TestDir());
+  const fs::path render = fs::path(dir) / "render.yaml";
+  DatasetReader reader;
+  std::string error;
+  std::ofstream(render) << "pixel_format: [BayerRG8\n";
+  EXPECT_FALSE(reader.Open(dir, &error));
+  EXPECT_NE(error.find(render.string() + ": not valid YAML ("), std::string::npos) << error;
+  std::ofstream(render) << "pixel_format: RGB8\n";
+  EXPECT_FALSE(reader.Open(dir, &error));
+  EXPECT_EQ(error, render.string() +
+                       ": pixel_format: expected Mono8 or a Bayer 8-bit format (BayerRG8, "
+                       "BayerGR8, BayerGB8, BayerBG8), got 'RGB8'.");
+  std::ofstream(render) << "pixel_format: {a: 1}\n";
+  EXPECT_FALSE(reader.Open(dir, &error));
+  EXPECT_NE(error.find("pixel_format: expected Mono8 or a Bayer 8-bit format"), std::string::npos)
+      << error;
+}
+
 TEST(DatasetReader, MalformedCsvLineIsAnErrorWithTheLineNumber) {
   const std::string dir = WriteEuroc(TestDir());
   std::ofstream(fs::path(dir) / "mav0/cam0/data.csv", std::ios::app) << "12x,frame.png\n";
