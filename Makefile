@@ -28,7 +28,27 @@ build: configure
 	@cmake --build $(BUILD) -j $(JOBS)
 
 test: build
-	@cd $(BUILD) && ctest --output-on-failure --no-tests=error -j $(JOBS)
+	@cd $(BUILD) && ctest --output-on-failure --no-tests=error -j $(JOBS) -LE faults
+
+# The fault suites too long for make test (ctest label "faults": camera unplugs, slow card,
+# signals during map save/load, power loss); tests/e2e/fathomd_faults_*.cc.
+test-faults: build
+	@cd $(BUILD) && ctest --output-on-failure --no-tests=error -L faults
+
+# The unit suites (tests beside the code) and the fuzz corpus replays built with ASan+UBSan
+# (preset asan, build-asan/, Debug; a whole second build: run it niced on a quiet machine).
+ASAN_UNITS := '^tests/(e2e|browser|capture|slam|survey|frontend|arm|eval)/'
+test-asan: deps
+	@cmake --preset asan -DFATHOM_BUILD_BENCHMARKS=OFF >/dev/null
+	@cmake --build build-asan -j $(JOBS)
+	@cd build-asan && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 \
+	  UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
+	  ctest --output-on-failure --no-tests=error -j $(JOBS) -E $(ASAN_UNITS) -LE faults
+
+# libFuzzer harnesses (clang, preset fuzz, build-fuzz/), FUZZ_SECONDS each (tests/fuzz/run.sh).
+FUZZ_SECONDS ?= 60
+fuzz: deps
+	@FUZZ_SECONDS=$(FUZZ_SECONDS) tests/fuzz/run.sh
 
 # The front end cross-built for aarch64 (build-arm/) and its tests run under qemu-aarch64, its
 # output compared with this build's (toolchain/test-arm.sh). Not part of `make test`.

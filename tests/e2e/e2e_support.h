@@ -171,6 +171,12 @@ inline const std::string kBin = std::string(FATHOM_BINARY_DIR) + "/bin/";
 class RigAndDaemonTest : public ::testing::Test {
  protected:
   RigAndDaemonTest(std::string folder, int port) : folder_(std::move(folder)), port_(port) {}
+  // A rig of its own on `address0`/`address1` with serials `serial`0/1, apart from the other
+  // suites' 127.0.0.1/.2 (for suites that run outside ctest's gige lock, e.g. make test-faults).
+  RigAndDaemonTest(std::string folder, int port, std::string address0, std::string address1,
+                   std::string serial)
+      : address0_(std::move(address0)), address1_(std::move(address1)),
+        serial_(std::move(serial)), folder_(std::move(folder)), port_(port) {}
 
   void SetUp() override {
     dir_ = fs::path(FATHOM_BINARY_DIR) / "tests" / folder_;
@@ -185,7 +191,7 @@ class RigAndDaemonTest : public ::testing::Test {
     std::ofstream(dir_ / "fathom.yaml")
         << "device:\n  name: e2e\n  data_dir: " << dir_.string() << "/data\n"
         << "cameras:\n  backend: aravis\n"
-        << "  left: {id: FATHOM-VR0}\n  right: {id: FATHOM-VR1}\n"
+        << "  left: {id: " << serial_ << "0}\n  right: {id: " << serial_ << "1}\n"
         << "  pixel_format: BayerRG8\n  width: 320\n  height: 256\n"
         << "  rate_hz: 8\n  exposure_us: 3000\n"
         << "  calibration: " << calib << "\n"
@@ -207,7 +213,9 @@ class RigAndDaemonTest : public ::testing::Test {
     const fs::path calib = dir_ / "rig.yaml";
     fs::remove(calib);
     rig_ = Spawn({kBin + "fathom-virtual-rig", "--scene", scene, "--time", "realtime", "--rate",
-                  "8", "--width", "320", "--height", "256", "--calibration-out", calib.string()},
+                  "8", "--width", "320", "--height", "256", "--address0", address0_, "--address1",
+                  address1_, "--serial0", serial_ + "0", "--serial1", serial_ + "1",
+                  "--calibration-out", calib.string()},
                  (dir_ / "virtual-rig.log").string());
     for (int i = 0; i < 100 && !fs::exists(calib); ++i) {
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
@@ -229,6 +237,7 @@ class RigAndDaemonTest : public ::testing::Test {
   }
   std::string DaemonLog() { return ReadFile(dir_ / "fathomd.log"); }
 
+  std::string address0_ = "127.0.0.1", address1_ = "127.0.0.2", serial_ = "FATHOM-VR";
   fs::path dir_;
   pid_t rig_ = -1;
   pid_t daemon_ = -1;
