@@ -21,6 +21,8 @@ endif()
 option(FATHOM_WERROR "Treat warnings as errors (CI)" OFF)
 option(FATHOM_BUILD_TESTS "Build the test suites" ON)
 option(FATHOM_BUILD_BENCHMARKS "Build the benchmarks" ON)
+# libFuzzer binaries of tests/fuzz (preset "fuzz", clang; make fuzz) instead of their replays.
+option(FATHOM_FUZZ "Build the libFuzzer harnesses (clang)" OFF)
 # Only slam/base, slam/camera, slam/feature and their tests, with only their dependencies: the
 # aarch64 build that `make test-arm` runs under qemu (toolchain/test-arm.sh).
 option(FATHOM_FRONT_END_ONLY "Build only the stereo front end and its tests" OFF)

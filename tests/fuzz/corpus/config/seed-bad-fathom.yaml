@@ -1,0 +1,2 @@
+survey:
+  gsd_min_mm: -1
