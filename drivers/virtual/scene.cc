@@ -603,7 +603,7 @@ bool BuiltinScene(std::string_view name, Scene* scene, std::string* error) {
     BuildSeabed(scene);
     scene->name = "seabed-water";
     SceneWater water;
-    water.caustics = 0.5f;
+    water.caustics = 1.0f;
     water.fish = 6;
     water.snow = 0.3f;
     water.attenuation = 1.0f;

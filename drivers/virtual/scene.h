@@ -50,8 +50,9 @@ struct SceneMover {
 // Under-water effects (drivers/virtual/water.h renders them). Each is off at 0.
 struct SceneWater {
   // Sunlight caustics: a moving light net multiplies the surface radiance by
-  // 1 + caustics·(P/mean(P) − 1), P the net's brightness, cells `caustics_scale_m` across,
-  // changing at `caustics_speed_hz`.
+  // 1 + caustics·(P − mean(P))/(1 − mean(P)), P ∈ [0, 1] the net's brightness (so the mean gain
+  // is 1 and the net's lines get 1 + caustics), cells `caustics_scale_m` across, changing at
+  // `caustics_speed_hz`.
   float caustics = 0.0f;
   float caustics_scale_m = 0.6f;
   float caustics_speed_hz = 0.4f;

@@ -79,10 +79,9 @@ void AddFish(const SceneWater& water, int texture, Scene* scene) {
 }
 
 CausticsField::CausticsField(const SceneWater& water)
-    : strength_(water.caustics),
-      inv_scale_(static_cast<float>(2.0 * kPi) / std::max(water.caustics_scale_m, 1e-3f)),
+    : inv_scale_(static_cast<float>(2.0 * kPi) / std::max(water.caustics_scale_m, 1e-3f)),
       omega_(static_cast<float>(2.0 * kPi) * water.caustics_speed_hz) {
-  if (strength_ <= 0.0f) return;
+  if (water.caustics <= 0.0f) return;
   // The net's mean over a patch of many cells and a few instants (so Gain's mean is 1).
   double sum = 0.0;
   int n = 0;
@@ -95,7 +94,8 @@ CausticsField::CausticsField(const SceneWater& water)
       }
     }
   }
-  inv_mean_ = sum > 0 ? static_cast<float>(n / sum) : 1.0f;
+  mean_ = static_cast<float>(sum / n);
+  scale_ = water.caustics / std::max(1.0f - mean_, 1e-3f);
 }
 
 void MarineSnow(const SceneWater& water, float ambient, const Rigid3d& world_from_cam, double t_s,

@@ -31,7 +31,8 @@ inline float FastCos(float x) {
 }
 
 // The caustics' light net: Gain(p, t) multiplies the radiance of the surface at world point p;
-// its mean over the plane is 1 and it is 1 everywhere when water.caustics is 0.
+// its mean over the plane is 1, its peak (on the net's lines) 1 + water.caustics, and it is 1
+// everywhere when water.caustics is 0.
 class CausticsField {
  public:
   explicit CausticsField(const SceneWater& water);
@@ -49,11 +50,12 @@ class CausticsField {
   }
   float Gain(float x_m, float y_m, float z_m, float t_s) const {
     // The net is cast from above: a surface lower down sees it shifted a little.
-    return 1.0f + strength_ * (Net(x_m + 0.25f * z_m, y_m + 0.15f * z_m, t_s) * inv_mean_ - 1.0f);
+    return 1.0f + scale_ * (Net(x_m + 0.25f * z_m, y_m + 0.15f * z_m, t_s) - mean_);
   }
 
  private:
-  float strength_, inv_scale_, omega_, inv_mean_ = 1.0f;
+  float inv_scale_, omega_;
+  float mean_ = 0.0f, scale_ = 0.0f;  // Gain = 1 + scale·(Net − mean): mean 1, peak 1 + strength
 };
 
 // A marine snow particle seen from a camera: position in the camera frame and radiance (before

@@ -70,7 +70,7 @@ TEST(WaterTest, CausticsChangeTheImageOverTimeAtAFixedPose) {
   const auto clear0 = RenderAt(Seabed(water), pose, 0.0, CameraRenderer::Radiance::kLuminance);
   const auto clear1 = RenderAt(Seabed(water), pose, 1.0, CameraRenderer::Radiance::kLuminance);
   EXPECT_EQ(clear0, clear1);  // without caustics time changes nothing at a fixed pose
-  water.caustics = 0.5f;
+  water.caustics = 1.0f;
   const auto scene = Seabed(water);
   const auto lit0 = RenderAt(scene, pose, 0.0, CameraRenderer::Radiance::kLuminance);
   const auto lit1 = RenderAt(scene, pose, 1.0, CameraRenderer::Radiance::kLuminance);
@@ -218,7 +218,7 @@ TEST(WaterTest, MarineSnowIsBrightNearTheCameraAndBrighterWithALight) {
 TEST(WaterTest, GroundTruthIsTheSameWithEveryEffect) {
   const auto clear = Seabed(SceneWater());
   SceneWater water;
-  water.caustics = 0.5f;
+  water.caustics = 1.0f;
   water.fish = 6;
   water.snow = 0.3f;
   water.attenuation = 1.0f;

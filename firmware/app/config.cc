@@ -190,6 +190,7 @@ std::vector<Key> Schema(FathomConfig* c) {
       DoubleKey("tracking.fisheye_hfov_deg", &c->tracking.fisheye_hfov_deg, 30.0, 150.0),
       BoolKey("tracking.threaded_mapping", &c->tracking.threaded_mapping),
       BoolKey("tracking.loop_closing", &c->tracking.loop_closing),
+      BoolKey("tracking.reject_moving_points", &c->tracking.reject_moving_points),
       IntKey("tracking.replay_mapping_lag_keyframes", &c->tracking.replay_mapping_lag_keyframes, -1,
              8),
 

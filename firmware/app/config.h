@@ -71,6 +71,9 @@ struct TrackingConfig {
   // The global map: place index, loop detection and pose-graph correction (slam/loop). false
   // keeps the map local: revisits are joined only by the tracker's nearby-keyframe search.
   bool loop_closing = false;
+  // Under water: map points the pose keeps rejecting (fish, drifting snow) or no longer finds
+  // where they are are erased, and rejected features make no new points (TrackerOptions).
+  bool reject_moving_points = true;
   // `fathom replay` only (fathomd never waits): with threaded mapping, the tracker waits while
   // local mapping holds more than this many keyframes, and local BA always runs; −1 lets
   // mapping fall behind and skip BA as on the device (figures then vary with the load).

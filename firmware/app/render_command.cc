@@ -36,7 +36,7 @@ std::string Stamp(const RenderArgs& a) {
     << " fish=" << a.options.fish << " snow=" << a.options.snow
     << " snow_light=" << a.options.snow_light << " attenuation=" << a.options.attenuation
     << (a.options.labels ? " labels" : "")
-    << " renderer=3";  // bump when the renderer's pixels change
+    << " renderer=3 water=2";  // bump when the renderer's pixels change
   return s.str();
 }
 

@@ -57,6 +57,8 @@ tracking:
                                 # thread (slower, a replay then repeats exactly)
   loop_closing: false           # the global map (place index, loops, pose graph); off until
                                 # validated (docs/slam-issue15.md)
+  reject_moving_points: true    # erase map points that move (fish, drifting snow) or are no
+                                # longer found; keep rejected features out of new points
   replay_mapping_lag_keyframes: 2  # fathom replay, threaded: the tracker waits while mapping
                                 # holds more keyframes, BA always runs; -1: as live, [-1, 8]
 

@@ -324,6 +324,7 @@ bool Daemon::Start(std::string* error) {
   tp.fisheye_hfov_deg = config.tracking.fisheye_hfov_deg;
   tp.threaded_mapping = config.tracking.threaded_mapping;
   tp.loop_closing = config.tracking.loop_closing;
+  tp.reject_moving_points = config.tracking.reject_moving_points;
   d.pipeline = TrackingPipeline::Create(d.rig, tp, &d, error);
   if (!d.pipeline) return false;
 

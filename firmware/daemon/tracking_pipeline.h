@@ -27,6 +27,7 @@ struct TrackingPipelineOptions {
   bool parallel_front_end = true;      // right image's ORB on a second thread
   bool threaded_mapping = true;        // local mapping on its own thread
   bool loop_closing = false;           // StereoSlamOptions::loop_closing
+  bool reject_moving_points = true;    // TrackerOptions::reject_moving_points
   int max_mapping_lag_keyframes = -1;  // StereoSlamOptions' (replays: ≥ 0)
 };
 
@@ -93,12 +94,12 @@ class TrackingPipeline {
   const RigCalibration& rig() const { return rectifier_.rig(); }
   // Lets local mapping finish and stops its thread.
   void Finish() { slam_->Finish(); }
-
- private:
-  TrackingPipeline() = default;
   // A tracking-resolution rectified pixel of camera `cam` in that camera's raw image; false
   // when it falls outside it.
   bool RawPixel(int cam, double u_rect, double v_rect, Eigen::Vector2d* raw) const;
+
+ private:
+  TrackingPipeline() = default;
 
   StereoRectifier rectifier_;
   Rigid3d cam0_from_rect0_;

@@ -17,6 +17,7 @@ void Tracker::Frame::Reset(size_t n) {
   match_world.resize(n);
   matched.assign(n, 0);
   match_distance.assign(n, 256);
+  rejected.assign(n, 0);
 }
 
 Tracker::Tracker(const StereoIntrinsics& camera, double cx_offset_px, Map* map, LocalMapper* mapper,
@@ -48,10 +49,52 @@ void Tracker::BuildFrame(const StereoFeatures& f, int64_t t_ns) {
       m.depth = -1.0f;
     }
   }
+  if (options_.reject_floating_points) DropFloatingStereo();
   std::copy(f.left.descriptors.begin(), f.left.descriptors.begin() + n, frame_.descriptors.begin());
   frame_.grid.Build(n, camera_.width, camera_.height, [this](int i) {
     return Eigen::Vector2f(frame_.features[i].u, frame_.features[i].v);
   });
+}
+
+void Tracker::DropFloatingStereo() {
+  // Stereo depths binned in 64 px cells; a feature is compared with the median of the 3×3 cells
+  // around its own.
+  constexpr int kCell = 64;
+  const int cols = (camera_.width + kCell - 1) / kCell, rows = (camera_.height + kCell - 1) / kCell;
+  if (cols <= 0 || rows <= 0) return;
+  cell_depths_.resize(static_cast<size_t>(cols) * rows);
+  for (auto& cell : cell_depths_) cell.clear();
+  auto cell_of = [&](const MapFeature& m, int* c, int* r) {
+    *c = std::clamp(static_cast<int>(m.u) / kCell, 0, cols - 1);
+    *r = std::clamp(static_cast<int>(m.v) / kCell, 0, rows - 1);
+  };
+  for (const MapFeature& m : frame_.features) {
+    if (m.depth <= 0.0f) continue;
+    int c, r;
+    cell_of(m, &c, &r);
+    cell_depths_[static_cast<size_t>(r) * cols + c].push_back(m.depth);
+  }
+  std::vector<float>& around = scratch_depths_;
+  for (MapFeature& m : frame_.features) {
+    if (m.depth <= 0.0f) continue;
+    int c, r;
+    cell_of(m, &c, &r);
+    around.clear();
+    for (int y = std::max(0, r - 1); y <= std::min(rows - 1, r + 1); ++y) {
+      for (int x = std::max(0, c - 1); x <= std::min(cols - 1, c + 1); ++x) {
+        const auto& cell = cell_depths_[static_cast<size_t>(y) * cols + x];
+        around.insert(around.end(), cell.begin(), cell.end());
+      }
+    }
+    if (static_cast<int>(around.size()) < options_.floating_min_neighbours) continue;
+    auto mid = around.begin() + around.size() / 2;
+    std::nth_element(around.begin(), mid, around.end());
+    if (m.depth < options_.floating_depth_ratio * *mid) {
+      m.right_u = -1.0f;  // a particle (or a fish's edge) well in front of its surroundings
+      m.depth = -1.0f;
+      ++stats_.floating_stereo_dropped;
+    }
+  }
 }
 
 void Tracker::FollowMapCorrection(bool current_frame) {
@@ -110,6 +153,11 @@ FrameReport Tracker::Track(const StereoFeatures& features, int64_t t_ns) {
     }
     const bool confident = ok && confidence_ >= options_.min_confidence;
     stats_.low_confidence_frames += ok && !confident;
+    // What the frame's final pose rejected, judged only when that pose is trusted.
+    if (confident && options_.reject_moving_points) {
+      std::lock_guard lock(map_->mutex());
+      EraseMovingPoints();
+    }
     // A low-confidence frame makes no keyframe: its points would carry its pose's error.
     if (confident && NeedKeyframe()) {
       CreateKeyframe();
@@ -327,6 +375,7 @@ int Tracker::Optimize(PoseOptimizerResult* result) {
     observation_feature_.push_back(static_cast<int>(i));
   }
   Rigid3d pose = frame_.cam_from_world;
+  rejected_points_.clear();  // only the frame's last optimisation counts
   *result = OptimizePose(camera_, observations_, &pose, &is_outlier_, options_.pose);
   if (!result->valid) return 0;
   frame_.cam_from_world = pose;
@@ -335,6 +384,8 @@ int Tracker::Optimize(PoseOptimizerResult* result) {
   for (size_t k = 0; k < observations_.size(); ++k) {
     const int i = observation_feature_[k];
     if (is_outlier_[k]) {
+      if (frame_.match_id[i] != kNoId) rejected_points_.push_back(frame_.match_id[i]);
+      frame_.rejected[i] = 1;
       frame_.matched[i] = 0;
       frame_.match_id[i] = kNoId;
     } else if (frame_.match_id[i] != kNoId) {
@@ -775,6 +826,40 @@ bool Tracker::TrackLocalMap(float radius_scale) {
   return result.valid && map_inliers >= needed;
 }
 
+void Tracker::EraseMovingPoints() {
+  // The points rejected this frame (each once, however many optimisations rejected it).
+  std::sort(rejected_points_.begin(), rejected_points_.end());
+  rejected_points_.erase(std::unique(rejected_points_.begin(), rejected_points_.end()),
+                         rejected_points_.end());
+  for (PointId id : rejected_points_) {
+    MapPoint* p = map_->point(id);
+    if (p == nullptr) continue;
+    const int rejections = ++rejections_[id];
+    if (rejections >= options_.moving_outlier_frames && 3 * rejections > p->found) {
+      map_->ErasePoint(id);
+      rejections_.erase(id);
+      ++stats_.moving_points_erased;
+    }
+  }
+  rejected_points_.clear();
+  for (PointId id : visible_) {
+    const MapPoint* p = map_->point(id);
+    if (p == nullptr || p->visible < options_.stale_min_visible ||
+        p->FoundRatio() >= options_.stale_max_found_ratio) {
+      continue;
+    }
+    map_->ErasePoint(id);
+    rejections_.erase(id);
+    ++stats_.stale_points_erased;
+  }
+  // Forget the counts of points the mapper erased meanwhile (bounded by the map's size).
+  if (rejections_.size() > 4 * map_->NumPoints() + 1024) {
+    for (auto it = rejections_.begin(); it != rejections_.end();) {
+      it = map_->point(it->first) == nullptr ? rejections_.erase(it) : std::next(it);
+    }
+  }
+}
+
 bool Tracker::NeedKeyframe() const {
   if (mapper_ != nullptr && mapper_->QueueSize() + 1 >= 3) return false;
   const Rigid3d motion = frame_.cam_from_world * reference_pose_.Inverse();
@@ -836,6 +921,8 @@ void Tracker::CreateKeyframe() {
   int created = 0;
   for (const auto& [depth, i] : by_depth) {
     if (depth > options_.close_depth_m && created >= options_.new_points_per_keyframe) break;
+    // A feature whose match the pose rejected is on something that moves (or a mismatch).
+    if (options_.reject_moving_points && frame_.rejected[i]) continue;
     const MapFeature& m = kf->features[i];
     Eigen::Vector3d p;
     if (!camera_.Triangulate(m.u, m.v, m.right_u, &p)) continue;

@@ -13,6 +13,7 @@
 #include "slam/track/publisher.h"
 
 #include <cstdint>
+#include <unordered_map>
 #include <vector>
 
 namespace fathom {
@@ -88,6 +89,25 @@ struct TrackerOptions {
   // tracked pose's local-map inliers.
   float verification_min_gain = 1.5f;
   int verification_candidates = 4;  // the reference keyframe and its best covisible ones
+  // Moving things (fish, drifting marine snow: tests/slam/README.md, "Under water"). A map point
+  // the final pose optimisation rejects in `moving_outlier_frames` frames, more often than a
+  // third of the frames it was found in, is erased from the map; so is one predicted in view
+  // `stale_min_visible` times and found in fewer than `stale_max_found_ratio` of them (left in
+  // mid-water when its fish swam off, or under caustics that keep changing its look). Features
+  // the pose optimisation rejected make no new map point at a keyframe.
+  bool reject_moving_points = true;
+  // Marine snow near the camera (backscatter): a stereo feature nearer than
+  // `floating_depth_ratio` × the median depth of the stereo features within ±1 cell of 64 px
+  // around it (at least `floating_min_neighbours` of them) keeps its left keypoint but loses
+  // its depth, so it makes no map point. Off: measured not enough (marine snow points went
+  // from 1063 to 553 of 1645) and, with every effect on, it starved initialisation
+  // (tests/slam/README.md, "Under water").
+  bool reject_floating_points = false;
+  float floating_depth_ratio = 0.6f;
+  int floating_min_neighbours = 8;
+  int moving_outlier_frames = 3;
+  int stale_min_visible = 12;
+  float stale_max_found_ratio = 0.3f;
   PoseOptimizerOptions pose;
 };
 
@@ -109,6 +129,9 @@ struct TrackerStats {
   int64_t verifications = 0;             // VerifyAgainstMap calls
   int64_t verification_corrections = 0;  // of which replaced the tracked pose
   int64_t place_candidates_tried = 0;    // relocalisation candidates from the place index
+  int64_t moving_points_erased = 0;      // map points erased as moving (TrackerOptions)
+  int64_t stale_points_erased = 0;       // map points erased as no longer found where they are
+  int64_t floating_stereo_dropped = 0;   // stereo depths dropped as floating (marine snow)
 };
 
 // Tracks one stereo camera; call Track from one thread (the tracking thread). It reads and
@@ -159,6 +182,7 @@ class Tracker {
     std::vector<Eigen::Vector3d> match_world;
     std::vector<uint8_t> matched;  // 1 when match_world is valid
     std::vector<int> match_distance;
+    std::vector<uint8_t> rejected;  // 1: the pose optimisation rejected its match this frame
     FeatureGrid grid;
     void Reset(size_t n);
   };
@@ -272,6 +296,14 @@ class Tracker {
   std::vector<PoseObservation> observations_;
   std::vector<int> observation_feature_;
   std::vector<uint8_t> is_outlier_;
+  // Moving-point rejection (TrackerOptions::reject_moving_points): the map points rejected by
+  // the last pose optimisation, and each point's count of trusted frames it was rejected in.
+  std::vector<PointId> rejected_points_;
+  std::unordered_map<PointId, int> rejections_;
+  void EraseMovingPoints();  // the caller holds the map's lock
+  void DropFloatingStereo();  // on frame_'s features
+  std::vector<std::vector<float>> cell_depths_;
+  std::vector<float> scratch_depths_;
   std::vector<int> candidates_;
   std::vector<FeatureMatch> matches_;
   std::vector<PointId> visible_;  // local points predicted in view this frame

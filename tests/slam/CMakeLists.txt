@@ -40,4 +40,36 @@ if(TARGET fathom AND FATHOM_BUILD_TESTS)
   add_dependencies(tests_slam_replay_command_test fathom)
   set_tests_properties(tests/slam/replay_command_test PROPERTIES
     FIXTURES_REQUIRED "dataset_convergent_wall_640x480_60;dataset_convergent_wall_still_100")
+  # Under water (issue 22): the seabed at 752x480 with each water effect alone and all together,
+  # 200 pairs (10 s, three fish: the second fills a quarter of the view), with pixel labels.
+  set(water_frames 200)
+  foreach(effect clear caustics fish snow attenuation all)
+    set(water_args --labels)
+    if(effect STREQUAL "caustics" OR effect STREQUAL "all")
+      list(APPEND water_args --caustics 1)
+    endif()
+    if(effect STREQUAL "fish" OR effect STREQUAL "all")
+      list(APPEND water_args --fish 3)
+    endif()
+    if(effect STREQUAL "snow" OR effect STREQUAL "all")
+      list(APPEND water_args --snow 0.3 --snow-light 1)
+    endif()
+    if(effect STREQUAL "attenuation" OR effect STREQUAL "all")
+      list(APPEND water_args --attenuation 1)
+    endif()
+    fathom_rendered_dataset(NAME water_${effect} SCENE seabed FRAMES ${water_frames}
+      WIDTH 752 HEIGHT 480 ARGS ${water_args})
+    list(APPEND water_fixtures dataset_water_${effect})
+  endforeach()
+  # RunReplay in process (its sources are the fathom tool's, firmware/app).
+  set(replay_sources ${PROJECT_SOURCE_DIR}/firmware/app/replay.cc
+    ${PROJECT_SOURCE_DIR}/firmware/app/replay_ate.cc ${PROJECT_SOURCE_DIR}/firmware/app/replay_survey.cc)
+  fathom_test(NAME water_tracking_test SOURCES water_tracking_test.cc ${replay_sources}
+    DEPS fathom_firmware_app fathom_firmware_daemon fathom_firmware_survey fathom_slam_track
+    fathom_slam_feature fathom_drivers_replay fathom_tests_eval opencv_imgcodecs spdlog::spdlog
+    TIMEOUT 900)
+  target_compile_definitions(tests_slam_water_tracking_test PRIVATE
+    FATHOM_FIXTURE_ROOT="${CMAKE_BINARY_DIR}/fixtures" FATHOM_WATER_ATE_BOUND_PERCENT=0.1)
+  set_tests_properties(tests/slam/water_tracking_test PROPERTIES
+    FIXTURES_REQUIRED "${water_fixtures}")
 endif()
