@@ -15,6 +15,15 @@
 namespace fathom {
 namespace {
 
+// An image size read from a file: two whole numbers in [1, 65536] (a larger one, or a
+// fraction, is refused before the cast to int, which would be undefined out of range).
+bool WholeResolution(const std::vector<double>& list) {
+  for (const double v : list) {
+    if (!(v >= 1 && v <= 65536) || v != std::floor(v)) return false;
+  }
+  return true;
+}
+
 // Tolerances for a matrix that should be a rotation: max |RᵀR − I| and |det R − 1|. Files
 // written with 6 significant digits still pass; a hand-edited wrong entry does not.
 constexpr double kRotationTolerance = 1e-4;
@@ -464,8 +473,7 @@ bool ReadEurocSensorYaml(const std::string& path, EurocCamera* camera, std::stri
         !f.DoubleList(v, "resolution", 2, 2, &list)) {
       return false;
     }
-    if (list[0] < 1 || list[1] < 1 || list[0] != std::floor(list[0]) ||
-        list[1] != std::floor(list[1])) {
+    if (!WholeResolution(list)) {
       return f.Fail("resolution", "expected two positive whole numbers [width, height]");
     }
     out.camera.width = static_cast<int>(list[0]);
@@ -800,8 +808,7 @@ bool KalibrCamera(Fields& f, const YAML::Node& node, const std::string& path, Ca
       !f.DoubleList(v, Join(path, "resolution"), 2, 2, &list)) {
     return false;
   }
-  if (list[0] < 1 || list[1] < 1 || list[0] != std::floor(list[0]) ||
-      list[1] != std::floor(list[1])) {
+  if (!WholeResolution(list)) {
     return f.Fail(Join(path, "resolution"), "expected two positive whole numbers [width, height]");
   }
   camera->width = static_cast<int>(list[0]);

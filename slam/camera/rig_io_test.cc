@@ -547,6 +547,11 @@ TEST(Kalibr, ErrorsNameTheFileAndTheField) {
        "cam0.intrinsics", "4 numbers"},
       {"resolution: [752, 480]\n  rostopic: /cam1", "resolution: 752\n  rostopic: /cam1",
        "cam1.resolution", "2 numbers"},
+      // Found by fuzzing (tests/fuzz/corpus/calibration/crash-9d8a5dcc...): a size beyond int
+      // was cast to int (undefined) before any check.
+      {"resolution: [752, 480]\n  rostopic: /cam1",
+       "resolution: [5123060000000, 480]\n  rostopic: /cam1", "cam1.resolution",
+       "expected two positive whole numbers"},
       {"cam1:\n", "camB:\n", "cam1", "missing key"},
   };
   for (const Case& c : cases) {

@@ -21,8 +21,8 @@ class FeatureGrid {
     cell_of_.resize(count);
     for (int i = 0; i < count; ++i) {
       const Eigen::Vector2f p = xy(i);
-      const int c = Clamp(static_cast<int>(p.x() / cell_px_), cols_);
-      const int r = Clamp(static_cast<int>(p.y() / cell_px_), rows_);
+      const int c = Clamp(p.x() / cell_px_, cols_);
+      const int r = Clamp(p.y() / cell_px_, rows_);
       cell_of_[i] = r * cols_ + c;
       ++start_[cell_of_[i] + 1];
     }
@@ -36,10 +36,10 @@ class FeatureGrid {
   // `radius` around (x, y); the caller checks the exact distance.
   void Query(float x, float y, float radius, std::vector<int>* out) const {
     if (cols_ == 0) return;
-    const int c0 = Clamp(static_cast<int>((x - radius) / cell_px_), cols_);
-    const int c1 = Clamp(static_cast<int>((x + radius) / cell_px_), cols_);
-    const int r0 = Clamp(static_cast<int>((y - radius) / cell_px_), rows_);
-    const int r1 = Clamp(static_cast<int>((y + radius) / cell_px_), rows_);
+    const int c0 = Clamp((x - radius) / cell_px_, cols_);
+    const int c1 = Clamp((x + radius) / cell_px_, cols_);
+    const int r0 = Clamp((y - radius) / cell_px_, rows_);
+    const int r1 = Clamp((y + radius) / cell_px_, rows_);
     for (int r = r0; r <= r1; ++r) {
       for (int c = c0; c <= c1; ++c) {
         const int cell = r * cols_ + c;
@@ -49,7 +49,12 @@ class FeatureGrid {
   }
 
  private:
-  static int Clamp(int v, int n) { return v < 0 ? 0 : (v >= n ? n - 1 : v); }
+  // The cell index of `v` (in cells) clamped to [0, n), in float before the cast: a pixel read
+  // from a file may be anything (1e30, NaN), and an out-of-range float-to-int cast is undefined.
+  static int Clamp(float v, int n) {
+    if (!(v >= 0.0f)) return 0;  // negative or NaN
+    return v >= static_cast<float>(n - 1) ? n - 1 : static_cast<int>(v);
+  }
 
   int cell_px_ = 24;
   int cols_ = 0;

@@ -32,14 +32,14 @@ for t in $targets; do
   # Known noise of the harnesses' own temporary files is not a leak of the code under test.
   ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 UBSAN_OPTIONS=print_stacktrace=1 \
     build-fuzz/bin/fuzz_"$t" -max_total_time="$seconds" -print_final_stats=1 -timeout=10 \
-    -rss_limit_mb=2048 -max_len=65536 -artifact_prefix="$corpus/crash-" "$work" "$corpus" \
+    -rss_limit_mb=2048 -max_len=65536 -artifact_prefix="$corpus/" "$work" "$corpus" \
     >"$log" 2>&1
   rc=$?
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
   last=$(grep -E '^#[0-9]+' "$log" | tail -1)
   cov=$(sed -n 's/.* cov: \([0-9]*\).*/\1/p' <<<"$last")
   ft=$(sed -n 's/.* ft: \([0-9]*\).*/\1/p' <<<"$last")
-  crashes=$(grep -c '^artifact_prefix\|Test unit written to' "$log")
+  crashes=$(grep -c "Test unit written to" "$log")
   # Keep what added coverage (the tree's corpus stays small: -merge only adds new features).
   build-fuzz/bin/fuzz_"$t" -merge=1 -max_len=65536 "$corpus" "$work" >>"$log" 2>&1
   line="fuzz $t: ${seconds} s, ${execs:-?} executions, cov ${cov:-?} ft ${ft:-?}, crashes $crashes (exit $rc), corpus $(ls "$corpus" | wc -l) files"
