@@ -101,19 +101,11 @@ int rename(const char* from, const char* to) {
   if (!real) real = (int (*)(const char*, const char*))dlsym(RTLD_NEXT, "rename");
   const int r = real(from, to);
   const char* dir = ShimDir();
+  /* fathom renames by absolute paths (the survey folder's): both are journaled as given. */
   if (r == 0 && dir && strstr(to, dir)) {
-    char a[PATH_MAX], b[PATH_MAX], line[2 * PATH_MAX + 16];
-    if (realpath(to, b)) {
-      /* `from` no longer exists: its folder is `to`'s when it is a bare name in the same one. */
-      const char* slash = strrchr(from, '/');
-      if (slash && from[0] == '/') {
-        snprintf(a, sizeof(a), "%s", from);
-      } else {
-        snprintf(a, sizeof(a), "%s", from);
-      }
-      const int n = snprintf(line, sizeof(line), "rename %s\t%s\n", a, b);
-      if (n > 0 && (size_t)n < sizeof(line)) Journal(line, (size_t)n);
-    }
+    char line[2 * PATH_MAX + 16];
+    const int n = snprintf(line, sizeof(line), "rename %s\t%s\n", from, to);
+    if (n > 0 && (size_t)n < sizeof(line)) Journal(line, (size_t)n);
   }
   return r;
 }
