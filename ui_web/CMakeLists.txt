@@ -4,7 +4,8 @@ file(GLOB FATHOM_UI_SOURCES CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/src/*)
 set(FATHOM_UI_DIR ${PROJECT_BINARY_DIR}/ui_web CACHE INTERNAL "The built viewer")
 if(FATHOM_NODE AND EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/node_modules/esbuild)
   add_custom_command(
-    OUTPUT ${FATHOM_UI_DIR}/index.html ${FATHOM_UI_DIR}/main.js
+    OUTPUT ${FATHOM_UI_DIR}/index.html ${FATHOM_UI_DIR}/main.js ${FATHOM_UI_DIR}/report.js
+           ${FATHOM_UI_DIR}/report.css
     COMMAND ${FATHOM_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/build.mjs --out ${FATHOM_UI_DIR}
     DEPENDS ${FATHOM_UI_SOURCES} ${CMAKE_CURRENT_SOURCE_DIR}/build.mjs
             ${CMAKE_CURRENT_SOURCE_DIR}/icon_png.mjs

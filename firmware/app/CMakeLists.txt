@@ -23,7 +23,7 @@ target_sources(fathom PRIVATE replay_command.cc replay.cc replay_ate.cc replay_s
 target_link_libraries(fathom PRIVATE fathom_firmware_daemon fathom_slam_track fathom_slam_feature
   fathom_drivers_replay fathom_tests_eval)
 # export colmap|metashape, survey check (engineer G).
-target_sources(fathom PRIVATE export_command.cc survey_command.cc)
+target_sources(fathom PRIVATE export_command.cc survey_command.cc report_command.cc)
 target_link_libraries(fathom PRIVATE fathom_firmware_survey)
 
 # fathom capture: bench check of a rig through the StereoSource factory (engineer K).

@@ -172,6 +172,7 @@ std::vector<Key> Schema(FathomConfig* c) {
       StringKey("cameras.calibration", &c->cameras.calibration, true),
       StringKey("cameras.replay.path", &c->cameras.replay.path, true),
       BoolKey("cameras.replay.realtime", &c->cameras.replay.realtime),
+      BoolKey("cameras.replay.survey_only", &c->cameras.replay.survey_only),
 
       BoolKey("gpio.enabled", &c->gpio.enabled),
       StringKey("gpio.chip", &c->gpio.chip, false),
@@ -203,6 +204,10 @@ std::vector<Key> Schema(FathomConfig* c) {
       StringKey("survey.targets_file", &c->survey.targets_file, true),
       ChoiceKey("survey.exposure_mode", &c->survey.exposure_mode, exposure_modes),
       DoubleKey("survey.exposure_target", &c->survey.exposure_target, 0.05, 0.95),
+      BoolKey("survey.sparse.filter", &c->survey.sparse.filter),
+      IntKey("survey.sparse.min_pairs", &c->survey.sparse.min_pairs, 1, 1000),
+      DoubleKey("survey.sparse.min_parallax_deg", &c->survey.sparse.min_parallax_deg, 0.0, 90.0),
+      DoubleKey("survey.sparse.max_error_px", &c->survey.sparse.max_error_px, 0.05, 100.0),
 
       IntKey("web.port", &c->web.port, 0, 65535),
       StringKey("web.bind", &c->web.bind, false),

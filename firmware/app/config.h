@@ -25,6 +25,10 @@ struct DeviceConfig {
 struct ReplayConfig {
   std::string path;       // dataset folder (EuRoC/ASL, KITTI odometry, fathom survey)
   bool realtime = false;  // pace frames at the recorded rate instead of as fast as possible
+  // fathomd: pairs are played only while a survey is open, and capture waits for room in its
+  // queue instead of dropping the oldest, so a survey holds every pair of the dataset from the
+  // first, as `fathom replay` sees them (the live-versus-replay survey test).
+  bool survey_only = false;
 };
 
 struct CamerasConfig {
@@ -90,6 +94,14 @@ struct SurveyConfig {
   std::string targets_file;
   ExposureMode exposure_mode = ExposureMode::kAuto;
   double exposure_target = 0.45;  // wanted mean brightness of in-range patches, 0..1
+  // sparse.ply: the map points saved pairs observe well (firmware/survey/sparse_filter.h);
+  // sparse_map.ply keeps the whole map.
+  struct Sparse {
+    bool filter = true;
+    int min_pairs = 3;
+    double min_parallax_deg = 3.0;
+    double max_error_px = 0.5;
+  } sparse;
 };
 
 struct WebConfig {

@@ -189,7 +189,7 @@ INSTANTIATE_TEST_SUITE_P(
         BadConfig{"UnknownKey", "survey: {gsd_mim_mm: 1}\n",
                   "fathom.yaml: survey.gsd_mim_mm: unknown key, expected one of: gsd_min_mm, "
                   "gsd_max_mm, overlap, blur_tolerance_px, capture_mode, timed_rate_hz, "
-                  "targets_file, exposure_mode, exposure_target."},
+                  "targets_file, exposure_mode, exposure_target, sparse."},
         BadConfig{"UnknownNestedKey", "cameras: {left: {serial: X}}\n",
                   "fathom.yaml: cameras.left.serial: unknown key, expected one of: id."},
         BadConfig{"DuplicateKey", "web: {port: 1, port: 2}\n",

@@ -8,6 +8,7 @@
 #include <iostream>
 #include <memory>
 #include <string>
+#include <vector>
 
 namespace fathom {
 namespace {
@@ -72,23 +73,76 @@ void RegisterExportCommands(CLI::App& app) {
               << stats.mean_reprojection_error_px << " px\n";
   });
 
+  struct KittiArgs {
+    std::string survey, out;
+  };
+  auto kitti_args = std::make_shared<KittiArgs>();
+  CLI::App* kitti = export_cmd->add_subcommand(
+      "kitti", "The trajectory in KITTI odometry form: OUT/poses.txt and OUT/times.txt");
+  kitti->add_option("survey", kitti_args->survey, "Survey folder")->required();
+  kitti->add_option("--out", kitti_args->out, "Output folder (created)")->required();
+  kitti->callback([kitti_args] {
+    const Survey survey = ReadOrExit(kitti_args->survey);
+    int rows = 0;
+    std::string error;
+    if (!ExportKitti(survey, kitti_args->out, &rows, &error)) {
+      std::cerr << "error: " << error << "\n";
+      Exit(1);
+    }
+    std::cout << "KITTI trajectory " << kitti_args->out << "/poses.txt: " << rows << " poses\n";
+  });
+
+  struct PlyArgs {
+    std::string survey, out;
+    bool map = false;
+  };
+  auto ply_args = std::make_shared<PlyArgs>();
+  CLI::App* ply = export_cmd->add_subcommand(
+      "ply", "The tie points (sparse.ply) as binary PLY with GSD, multiplicity and image colour");
+  ply->add_option("survey", ply_args->survey, "Survey folder")->required();
+  ply->add_option("--out", ply_args->out, "Output PLY file")->required();
+  ply->add_flag("--map", ply_args->map, "The whole map (sparse_map.ply) instead of the tie points");
+  ply->callback([ply_args] {
+    const Survey survey = ReadOrExit(ply_args->survey);
+    std::vector<SparsePoint> points = survey.points;
+    std::string error, text;
+    if (ply_args->map) {
+      if (!ReadTextFile(ply_args->survey + "/" + kSparseMapPly, &text) ||
+          !ParseSparsePly(text, kSparseMapPly, &points, &error)) {
+        std::cerr << "error: " << ply_args->survey << "/" << kSparseMapPly << ": "
+                  << (error.empty() ? "cannot read" : error) << "\n";
+        Exit(1);
+      }
+    }
+    if (!ExportBinaryPly(survey, points, ply_args->out, &error)) {
+      std::cerr << "error: " << error << "\n";
+      Exit(1);
+    }
+    std::cout << "binary PLY " << ply_args->out << ": " << points.size() << " points\n";
+  });
+
   struct MetashapeArgs {
     std::string survey, out;
   };
   auto metashape_args = std::make_shared<MetashapeArgs>();
   CLI::App* metashape = export_cmd->add_subcommand(
-      "metashape", "A Metashape reference CSV (label,x,y,z,omega,phi,kappa) and its images");
+      "metashape",
+      "Metashape: OUT.csv a reference CSV (label,x,y,z,omega,phi,kappa), OUT.xml the cameras XML "
+      "with calibration and the right camera as a slave sensor; and the images");
   metashape->add_option("survey", metashape_args->survey, "Survey folder")->required();
-  metashape->add_option("--out", metashape_args->out, "Output CSV file")->required();
+  metashape->add_option("--out", metashape_args->out, "Output .csv or .xml file")->required();
   metashape->callback([metashape_args] {
     const Survey survey = ReadOrExit(metashape_args->survey);
     int lines = 0;
     std::string error;
-    if (!ExportMetashape(survey, metashape_args->out, &lines, &error)) {
+    const bool xml = metashape_args->out.ends_with(".xml");
+    if (!(xml ? ExportMetashapeXml(survey, metashape_args->out, &lines, &error)
+              : ExportMetashape(survey, metashape_args->out, &lines, &error))) {
       std::cerr << "error: " << error << "\n";
       Exit(1);
     }
-    std::cout << "Metashape reference " << metashape_args->out << ": " << lines << " cameras\n";
+    std::cout << (xml ? "Metashape cameras XML " : "Metashape reference ") << metashape_args->out
+              << ": " << lines << " cameras\n";
   });
 }
 

@@ -18,6 +18,7 @@ int main(int argc, char** argv) {
   fathom::RegisterReplayCommands(app);
   fathom::RegisterExportCommands(app);
   fathom::RegisterSurveyCommands(app);
+  fathom::RegisterReportCommands(app);
   fathom::RegisterCaptureCommands(app);
   fathom::RegisterTokenCommands(app);
   fathom::RegisterDoctorCommands(app);

@@ -19,8 +19,8 @@ namespace fs = std::filesystem;
 // What a replay writes into OUT; ClearPreviousReplay removes these and nothing else.
 const std::set<std::string>& ReplayOutputNames() {
   static const std::set<std::string> names = {
-      kSurveyJson,      kCalibrationYaml, kTrajectoryCsv, kTrajectoryTum, kImagesCsv,
-      kObservationsCsv, kSparsePly,       "stats.json",   "ate.json",     "images"};
+      kSurveyJson, kCalibrationYaml, kTrajectoryCsv, kTrajectoryTum, kImagesCsv, kObservationsCsv,
+      kSparsePly,  kSparseMapPly,    "stats.json",   "ate.json",     "images"};
   return names;
 }
 
@@ -93,14 +93,13 @@ bool SurveySink::Begin(const ReplayContext& context, std::string* error) {
   c.overlap = config.survey.overlap;
   c.new_points_min_gsd_m = config.survey.gsd_min_mm * 1e-3;
   c.timed_period_ns = static_cast<int64_t>(1e9 / std::max(0.01, config.survey.timed_rate_hz));
-  policy_.set_config(c);
+  recorder_.policy().set_config(c);
   if (!config.survey.targets_file.empty()) {
     std::vector<CaptureTarget> targets;
     if (!ReadCaptureTargets(config.survey.targets_file, &targets, error)) return false;
-    policy_.SetTargets(std::move(targets));
+    recorder_.policy().SetTargets(std::move(targets));
   }
-  policy_.Reset();
-  new_points_.Reset();
+  recorder_.Reset();
   cam0_from_cam1_ = context.rig.cam1_from_cam0.Inverse();
   exposure_us_ = config.cameras.exposure_us;
   gain_db_ = config.cameras.gain_db;
@@ -113,7 +112,9 @@ bool SurveySink::Begin(const ReplayContext& context, std::string* error) {
   info.config["replay"] = {{"exposure_us", exposure_us_},
                            {"gain_db", gain_db_},
                            {"note", "exposure and gain are the configured values, not measured"}};
-  writer_ = std::make_unique<SurveyWriter>(options_.writer);
+  SurveyWriterOptions writer_options = options_.writer;
+  writer_options.sparse_filter = SparseFilterFromConfig(config.survey);
+  writer_ = std::make_unique<SurveyWriter>(writer_options);
   return writer_->Open(context.out_dir, info, error);
 }
 
@@ -150,42 +151,14 @@ void SurveySink::OnFrame(const ReplayFrame& frame) {
     return;
   }
 
-  point_ids_.clear();
-  point_pixels_.clear();
-  point_depths_.clear();
-  if (report.points != nullptr) {
-    for (const TrackedPoint& tp : *report.points) {
-      if (tp.id == kNoId || tp.depth_m <= 0.0f) continue;
-      point_ids_.push_back(static_cast<uint64_t>(tp.id));
-      point_pixels_.emplace_back(tp.u, tp.v);
-      point_depths_.push_back(tp.depth_m);
-      PointStats& s = point_stats_[static_cast<uint64_t>(tp.id)];
-      s.depth_sum_m += tp.depth_m;
-      ++s.depth_count;
-    }
-  }
-
-  CaptureInput cin;
-  cin.t_ns = frame.t_ns;
-  cin.world_from_cam0 = frame.world_from_cam0;
-  cin.guidance = g;
-  cin.width = rect.width;
-  cin.height = rect.height;
-  cin.focal_px = rect.focal_px;
-  cin.new_points = new_points_.CountOnNewSurface(
-      point_ids_, point_pixels_, point_depths_,
-      policy_.config().new_points_min_gsd_m * rect.focal_px, rect.width, rect.height);
+  recorder_.Observe(report);
+  const CaptureDecision decision =
+      recorder_.Decide(frame.t_ns, frame.world_from_cam0, g, rect, /*requested=*/false);
   bool saved = false;
-  if (policy_.Decide(cin).save && frame.raw_left != nullptr && frame.raw_right != nullptr &&
+  if (decision.save && frame.raw_left != nullptr && frame.raw_right != nullptr &&
       !frame.raw_left->empty() && !frame.raw_right->empty()) {
-    ImageRow row;
-    row.t_ns = frame.t_ns;
-    row.world_from_cam0 = frame.world_from_cam0;
-    row.world_from_cam1 = frame.world_from_cam0 * cam0_from_cam1_;
-    row.median_distance_m = g.median_distance_m;
-    row.median_gsd_m = g.median_gsd_m;
-    row.exposure_us = exposure_us_;
-    row.gain_db = gain_db_;
+    const ImageRow row = recorder_.MakeImageRow(frame.t_ns, frame.world_from_cam0, cam0_from_cam1_,
+                                                g, exposure_us_, gain_db_, decision);
     observations_.clear();
     if (report.points != nullptr) {
       pipeline.AppendObservations(*report.points, row.t_ns, &observations_);
@@ -197,8 +170,7 @@ void SurveySink::OnFrame(const ReplayFrame& frame) {
     }
     if (saved) {
       ++pairs_saved_;
-      new_points_.MarkSaved(point_ids_);
-      for (const uint64_t id : point_ids_) ++point_stats_[id].multiplicity;
+      recorder_.OnSaved(g, decision);
     }
   }
 
@@ -219,23 +191,18 @@ bool SurveySink::End(std::string* error) {
       SparsePoint p;
       p.id = static_cast<uint64_t>(id);
       p.position = point->position_world;
-      const auto it = point_stats_.find(p.id);
-      if (it != point_stats_.end() && it->second.depth_count > 0) {
-        p.mean_gsd_m = static_cast<float>(it->second.depth_sum_m / it->second.depth_count / f);
-        p.multiplicity = it->second.multiplicity;
-        p.gsd_class = ClassifyGsd(p.mean_gsd_m, guidance_.config());
-      }
       sparse.push_back(p);
     }
   }
+  recorder_.FillSparse(f, guidance_.config(), &sparse);
   std::sort(sparse.begin(), sparse.end(),
             [](const SparsePoint& a, const SparsePoint& b) { return a.id < b.id; });
   writer_->SetMapPoints(std::move(sparse));
-  const CapturePolicyCounters& c = policy_.counters();
+  const CapturePolicyCounters& c = recorder_.policy().counters();
   nlohmann::json summary;
   summary["source"] = "fathom replay";
   summary["frames_replayed"] = frames_;
-  summary["capture_mode"] = CaptureModeName(policy_.config().mode);
+  summary["capture_mode"] = CaptureModeName(recorder_.policy().config().mode);
   summary["held_blurred"] = c.held_blurred;
   summary["held_low_confidence"] = c.held_low_confidence;
   writer_->Close(summary);

@@ -3,6 +3,7 @@
 #pragma once
 
 #include "firmware/app/replay.h"
+#include "firmware/daemon/survey_recorder.h"
 #include "firmware/guidance/capture_policy.h"
 #include "firmware/guidance/guidance.h"
 #include "firmware/survey/survey_format.h"
@@ -10,7 +11,6 @@
 
 #include <memory>
 #include <string>
-#include <unordered_map>
 #include <vector>
 
 namespace fathom {
@@ -38,32 +38,21 @@ class SurveySink : public ReplaySink {
   bool WritesTrajectoryTum() const override { return true; }
 
   int pairs_saved() const { return pairs_saved_; }
-  const CapturePolicyCounters& policy_counters() const { return policy_.counters(); }
+  const CapturePolicyCounters& policy_counters() const { return recorder_.policy().counters(); }
 
  private:
-  struct PointStats {
-    double depth_sum_m = 0.0;
-    uint32_t depth_count = 0;
-    uint32_t multiplicity = 0;  // saved pairs observing the point
-  };
-
   SurveySinkOptions options_;
   ReplayContext context_;
   std::unique_ptr<SurveyWriter> writer_;
   Guidance guidance_;
-  CapturePolicy policy_;
-  NewPointCounter new_points_;
+  SurveyRecorder recorder_;  // policy, new points, point statistics: as fathomd's SurveySaving
   Rigid3d cam0_from_cam1_;
   int pairs_saved_ = 0;
   int64_t frames_ = 0;
   double exposure_us_ = 0.0;
   double gain_db_ = 0.0;
   std::vector<StereoPoint> points_;
-  std::vector<uint64_t> point_ids_;
-  std::vector<Eigen::Vector2f> point_pixels_;  // the tracked points' left-image positions
-  std::vector<float> point_depths_;            // and their depths
   std::vector<Observation> observations_;
-  std::unordered_map<uint64_t, PointStats> point_stats_;
 };
 
 // Clears OUT of a previous `fathom replay`'s files (the survey's and stats.json) so it can be

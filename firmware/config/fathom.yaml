@@ -33,6 +33,8 @@ cameras:
     path: ""                    # dataset folder: EuRoC/ASL, KITTI odometry or a fathom survey;
                                 # required when backend is replay
     realtime: false             # true: pace frames at the recorded rate; false: as fast as possible
+    survey_only: false          # fathomd: play pairs only while a survey is open, never drop one
+                                # (a survey then holds the whole dataset, as fathom replay's)
 
 gpio:
   enabled: false                # use libgpiod buttons and the status LED
@@ -73,6 +75,11 @@ survey:
   exposure_mode: auto           # auto: metered on in-range features | manual: set from the
                                 # viewer or buttons | fixed: cameras.exposure_us, never changed
   exposure_target: 0.45         # wanted mean brightness of metered patches, [0.05, 0.95]
+  sparse:                       # sparse.ply, the tie points taken home (sparse_map.ply: the map)
+    filter: true                # false: sparse.ply is the whole map
+    min_pairs: 3                # saved pairs that must observe a point, [1, 1000]
+    min_parallax_deg: 3.0       # largest angle between its observing rays, [0, 90] degrees
+    max_error_px: 0.5           # reprojection error allowed per observation, [0.05, 100] px
 
 web:
   port: 8080                    # HTTP and WebSocket (/ws) port, [0, 65535]; 0 = any free port

@@ -1,5 +1,6 @@
 #include "firmware/daemon/control_path.h"
 
+#include "firmware/daemon/survey_recorder.h"
 #include "firmware/daemon/system_monitor.h"
 #include "firmware/daemon/tracking_pipeline.h"
 #include "slam/camera/rig_io.h"
@@ -258,7 +259,9 @@ web::CommandReply ControlPath::OpenSurvey(const SurveyTransition& t) {
   bool clock_from_phone = false;
   const std::string name = NewSurveyName(&clock_from_phone);
   const std::string dir = (fs::path(parts_.surveys_dir) / name).string();
-  auto writer = std::make_unique<SurveyWriter>();
+  SurveyWriterOptions options;
+  options.sparse_filter = SparseFilterFromConfig(parts_.config->survey);
+  auto writer = std::make_unique<SurveyWriter>(options);
   SurveyInfo info;
   info.rig = parts_.rig;
   info.name = name;

@@ -17,6 +17,7 @@
 #include "firmware/daemon/tracking_actions.h"
 #include "firmware/daemon/tracking_loop.h"
 #include "firmware/daemon/tracking_pipeline.h"
+#include "firmware/survey/survey_report.h"
 #include "firmware/web/control_token.h"
 #include "firmware/web/web_server.h"
 #include "slam/base/bounded_queue.h"
@@ -73,6 +74,27 @@ size_t MaxWebConnections() {
                  n);
   }
   return n;
+}
+
+// /api/surveys/<name>/report.html: the report of a closed survey (web I/O thread).
+bool ServeSurveyReport(const std::string& dir, const std::string& ui_dir, std::string* html,
+                       int* status, std::string* error) {
+  std::string text;
+  if (!ReadTextFile(dir + "/" + kSurveyJson, &text)) {
+    *status = 404;
+    *error = "no such survey";
+    return false;
+  }
+  const nlohmann::json j = nlohmann::json::parse(text, nullptr, /*allow_exceptions=*/false);
+  if (!j.is_object() || !j.value("closed", false)) {
+    *status = 409;
+    *error =
+        "the survey is still open (or was interrupted: run fathom survey check); its report "
+        "comes once it is closed";
+    return false;
+  }
+  *status = 500;
+  return MakeSurveyReport(dir, ui_dir, html, error);
 }
 
 }  // namespace
@@ -133,6 +155,10 @@ struct DaemonImpl : public SlamPublisher {
   void CaptureLoop() {
     StereoFrame frame;
     while (!stopping.load()) {
+      if (ReplayWaits()) {
+        std::this_thread::sleep_for(milliseconds(5));
+        continue;
+      }
       const CaptureStatus s = source->NextPair(milliseconds(200), &frame);
       if (s.ok()) {
         camera_fault = false;
@@ -153,6 +179,15 @@ struct DaemonImpl : public SlamPublisher {
       }
     }
     capture_queue.Close();
+  }
+
+  // cameras.replay.survey_only: no pair until the tracking thread holds the survey's writer
+  // (the name is set once it does), and none while the capture queue is full.
+  bool ReplayWaits() const {
+    const CamerasConfig& cameras = options.config.cameras;
+    if (!cameras.replay.survey_only || cameras.backend != "replay") return false;
+    return !control || control->Survey().name.empty() ||
+           capture_queue.stats().depth >= capture_queue.capacity();
   }
 
   bool OpenCameras(std::string* error);
@@ -215,6 +250,11 @@ bool DaemonImpl::OpenWeb(std::string* error) {
   w.max_clients = static_cast<size_t>(config.web.max_clients);
   w.allowed_hosts = DeviceHostNames(config.device.name);
   w.max_connections = MaxWebConnections();
+  w.survey_report = [dir = surveys_dir, ui = options.ui_dir](const std::string& name,
+                                                             std::string* html, int* status,
+                                                             std::string* error) {
+    return ServeSurveyReport(dir + "/" + name, ui, html, status, error);
+  };
   web = std::make_unique<web::WebServer>(w);
   web->SetAsyncCommandHandler([this](const web::Command& c, web::CommandDone done) {
     control->Submit(c, std::move(done));

@@ -24,6 +24,7 @@ void MapMirror::Apply(const MapUpdate& update, double focal_px, const GuidanceCo
     u.xyz = {position.x(), position.y(), position.z()};
     u.gsd_class = ToWire(m.gsd_class);
     u.gsd_m = m.gsd_m;
+    u.speed_class = ToWire(m.speed_class);
     u.multiplicity = static_cast<uint16_t>(std::min<uint32_t>(m.multiplicity, 65535));
     diff->points.push_back(u);
   }
@@ -59,14 +60,19 @@ void MapMirror::Clear() {
 
 void MapMirror::ResetMultiplicity() {
   std::lock_guard<std::mutex> lock(mutex_);
-  for (auto& [id, m] : points_) m.multiplicity = 0;
+  for (auto& [id, m] : points_) {
+    m.multiplicity = 0;
+    m.speed_class = SpeedClass::kUnknown;
+  }
 }
 
-void MapMirror::CountSavedObservations(std::span<const uint64_t> ids) {
+void MapMirror::CountSavedObservations(std::span<const uint64_t> ids, SpeedClass speed_class) {
   std::lock_guard<std::mutex> lock(mutex_);
   for (const uint64_t id : ids) {
     auto it = points_.find(static_cast<PointId>(id));
-    if (it != points_.end()) ++it->second.multiplicity;
+    if (it == points_.end()) continue;
+    ++it->second.multiplicity;
+    it->second.speed_class = speed_class;
   }
 }
 

@@ -30,6 +30,7 @@ class MapMirror {
     float gsd_m = 0.0f;
     uint32_t multiplicity = 0;  // saved pairs observing it
     GsdClass gsd_class = GsdClass::kUnknown;
+    SpeedClass speed_class = SpeedClass::kUnknown;  // at the last saved pair observing it
   };
 
   // Mapping thread (or the tracking thread after a map load): merges `update`, classing each
@@ -42,7 +43,8 @@ class MapMirror {
   Rigid3d LatestPose() const;
   void Clear();
   void ResetMultiplicity();
-  void CountSavedObservations(std::span<const uint64_t> ids);
+  // A saved pair observes `ids`, taken at `speed_class`: their multiplicity and speed class.
+  void CountSavedObservations(std::span<const uint64_t> ids, SpeedClass speed_class);
   std::vector<SparsePoint> SparsePoints() const;
 
  private:

@@ -5,6 +5,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <mutex>
 
 namespace fathom {
@@ -17,15 +18,14 @@ double Seconds(std::chrono::steady_clock::duration d) {
 }  // namespace
 
 SurveySaving::SurveySaving(Parts parts) : parts_(std::move(parts)) {
-  policy_.SetTargets(parts_.targets);
+  recorder_.policy().SetTargets(parts_.targets);
 }
 
 void SurveySaving::Attach(std::unique_ptr<SurveyWriter> writer) {
   writer_ = std::move(writer);
   opened_at_ = last_sparse_ = Clock::now();
   warned_stopped_ = false;
-  policy_.Reset();
-  new_points_.Reset();
+  recorder_.Reset();
   {
     std::lock_guard<std::mutex> lock(parts_.stats->mutex);
     parts_.stats->pairs_saved = 0;
@@ -39,22 +39,33 @@ void SurveySaving::Attach(std::unique_ptr<SurveyWriter> writer) {
 ActionResult SurveySaving::Detach() {
   ActionResult r;
   if (!writer_) return r;
-  writer_->SetMapPoints(parts_.mirror->SparsePoints());
+  writer_->SetMapPoints(SparsePoints());
   {
     std::lock_guard<std::mutex> lock(parts_.stats->mutex);
     r.summary["pairs_saved"] = parts_.stats->pairs_saved;
     r.summary["frames_tracked"] = parts_.stats->frames_tracked;
     r.summary["times_lost"] = parts_.stats->times_lost;
   }
-  r.summary["targets_left"] = policy_.RemainingTargets();
+  r.summary["targets_left"] = recorder_.policy().RemainingTargets();
+  r.summary["held_blurred"] = recorder_.policy().counters().held_blurred;
+  r.summary["held_low_confidence"] = recorder_.policy().counters().held_low_confidence;
   r.writer = std::move(writer_);
   mark_pending_ = false;
   return r;
 }
 
+std::vector<SparsePoint> SurveySaving::SparsePoints() const {
+  std::vector<SparsePoint> points = parts_.mirror->SparsePoints();
+  recorder_.FillSparse(parts_.pipeline->PhotoFocalPx(), guidance_, &points);
+  std::sort(points.begin(), points.end(),
+            [](const SparsePoint& a, const SparsePoint& b) { return a.id < b.id; });
+  return points;
+}
+
 bool SurveySaving::OnFrame(const StereoFrame& frame, const FrameReport& report,
                            const GuidanceOutput& g, const Rigid3d& world_from_cam0, bool saving) {
   if (!writer_) return false;
+  if (report.Trusted()) recorder_.Observe(report);
   const bool saved = saving && report.Trusted() && SaveIfDue(frame, report, g, world_from_cam0);
   if (report.Trusted()) {
     writer_->AddFrame(MakeTrajectoryRow(frame.trigger_time_ns, world_from_cam0, report, g,
@@ -62,64 +73,35 @@ bool SurveySaving::OnFrame(const StereoFrame& frame, const FrameReport& report,
   }
   if (Seconds(Clock::now() - last_sparse_) > kSparseCheckpointS) {
     last_sparse_ = Clock::now();
-    writer_->SetMapPoints(parts_.mirror->SparsePoints());
+    writer_->SetMapPoints(SparsePoints());
   }
   return saved;
 }
 
-void SurveySaving::CollectTrackedPoints(const FrameReport& report) {
-  point_ids_.clear();
-  point_pixels_.clear();
-  point_depths_.clear();
-  if (report.points == nullptr) return;
-  for (const TrackedPoint& tp : *report.points) {
-    if (tp.id == kNoId || tp.depth_m <= 0.0f) continue;
-    point_ids_.push_back(tp.id);
-    point_pixels_.emplace_back(tp.u, tp.v);
-    point_depths_.push_back(tp.depth_m);
-  }
-}
-
 bool SurveySaving::SaveIfDue(const StereoFrame& frame, const FrameReport& report,
                              const GuidanceOutput& g, const Rigid3d& world_from_cam0) {
-  const RectifiedStereo& rect = parts_.pipeline->tracking_camera();
-  CaptureInput cin;
-  cin.t_ns = frame.trigger_time_ns;
-  cin.world_from_cam0 = world_from_cam0;
-  cin.guidance = g;
-  // The overlap rule works in the tracking images (its N·GSD is the same in either).
-  cin.width = rect.width;
-  cin.height = rect.height;
-  cin.focal_px = rect.focal_px;
-  CollectTrackedPoints(report);
-  cin.new_points = new_points_.CountOnNewSurface(
-      point_ids_, point_pixels_, point_depths_,
-      policy_.config().new_points_min_gsd_m * rect.focal_px, rect.width, rect.height);
-  cin.requested = mark_pending_;
-  if (!policy_.Decide(cin).save) return false;
-  ImageRow row;
-  row.t_ns = frame.trigger_time_ns;
-  row.world_from_cam0 = world_from_cam0;
-  row.world_from_cam1 = world_from_cam0 * parts_.rig.cam1_from_cam0.Inverse();
-  row.median_distance_m = g.median_distance_m;
-  row.median_gsd_m = g.median_gsd_m;
-  row.exposure_us = frame.exposure_us;
-  row.gain_db = frame.gain_db;
+  const CaptureDecision decision = recorder_.Decide(
+      frame.trigger_time_ns, world_from_cam0, g, parts_.pipeline->tracking_camera(), mark_pending_);
+  if (!decision.save) return false;
+  const ImageRow row = recorder_.MakeImageRow(frame.trigger_time_ns, world_from_cam0,
+                                              parts_.rig.cam1_from_cam0.Inverse(), g,
+                                              frame.exposure_us, frame.gain_db, decision);
   observations_.clear();
   if (report.points != nullptr) {
     parts_.pipeline->AppendObservations(*report.points, row.t_ns, &observations_);
   }
   if (!writer_->SavePair(frame.left, frame.right, row, observations_)) return false;
-  OnSaved(frame, g, world_from_cam0);
+  OnSaved(frame, g, world_from_cam0, decision);
   return true;
 }
 
 void SurveySaving::OnSaved(const StereoFrame& frame, const GuidanceOutput& g,
-                           const Rigid3d& world_from_cam0) {
-  new_points_.MarkSaved(point_ids_);
-  // Multiplicity: the saved pairs observing a point (sparse.ply), as fathom replay.
-  parts_.mirror->CountSavedObservations(point_ids_);
-  mark_pending_ = false;
+                           const Rigid3d& world_from_cam0, const CaptureDecision& decision) {
+  recorder_.OnSaved(g, decision);
+  // Multiplicity and speed class at capture for the viewers' dots (sparse.ply's come from
+  // the recorder).
+  parts_.mirror->CountSavedObservations(recorder_.point_ids(), g.speed_class);
+  if (decision.reason == CaptureReason::kRequested) mark_pending_ = false;
   int pairs_saved;
   {
     std::lock_guard<std::mutex> lock(parts_.stats->mutex);

@@ -6,6 +6,7 @@
 
 #include "firmware/daemon/daemon_stats.h"
 #include "firmware/daemon/map_mirror.h"
+#include "firmware/daemon/survey_recorder.h"
 #include "firmware/daemon/tracking_actions.h"
 #include "firmware/guidance/capture_policy.h"
 #include "firmware/guidance/guidance.h"
@@ -41,9 +42,11 @@ class SurveySaving {
   };
   explicit SurveySaving(Parts parts);
 
-  void set_config(const CaptureConfig& config) { policy_.set_config(config); }
-  const CaptureConfig& config() const { return policy_.config(); }
-  int RemainingTargets() const { return policy_.RemainingTargets(); }
+  void set_config(const CaptureConfig& config) { recorder_.policy().set_config(config); }
+  // The GSD range sparse.ply's classes are taken in (the live settings').
+  void set_guidance(const GuidanceConfig& config) { guidance_ = config; }
+  const CaptureConfig& config() const { return recorder_.policy().config(); }
+  int RemainingTargets() const { return recorder_.policy().RemainingTargets(); }
   bool open() const { return writer_ != nullptr; }
 
   // An opened writer to save into: the policy, the new-point counter, the pair count and the
@@ -67,21 +70,20 @@ class SurveySaving {
  private:
   bool SaveIfDue(const StereoFrame& frame, const FrameReport& report, const GuidanceOutput& g,
                  const Rigid3d& world_from_cam0);
-  void CollectTrackedPoints(const FrameReport& report);
-  void OnSaved(const StereoFrame& frame, const GuidanceOutput& g, const Rigid3d& world_from_cam0);
+  void OnSaved(const StereoFrame& frame, const GuidanceOutput& g, const Rigid3d& world_from_cam0,
+               const CaptureDecision& decision);
+  // The mirror's positions with the survey's statistics (mean GSD, multiplicity, class).
+  std::vector<SparsePoint> SparsePoints() const;
 
   using Clock = std::chrono::steady_clock;
   Parts parts_;
-  CapturePolicy policy_;
-  NewPointCounter new_points_;  // the new-points rule's input
+  SurveyRecorder recorder_;  // policy, new points, point statistics: as `fathom replay`
+  GuidanceConfig guidance_;
   std::unique_ptr<SurveyWriter> writer_;
   Clock::time_point opened_at_;  // for the survey's average saving rate
   Clock::time_point last_sparse_;
   bool mark_pending_ = false;
   bool warned_stopped_ = false;
-  std::vector<uint64_t> point_ids_;            // this frame's tracked map points
-  std::vector<Eigen::Vector2f> point_pixels_;  // and their left-image positions
-  std::vector<float> point_depths_;            // and their depths
   std::vector<Observation> observations_;
 };
 

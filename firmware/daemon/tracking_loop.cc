@@ -99,6 +99,7 @@ void TrackingLoop::TakeSettings() {
   if (!parts_.control->TakeSettings(&seen_settings_version_, &s)) return;
   guidance_.set_config(s.guidance);
   saving_.set_config(s.capture);
+  saving_.set_guidance(s.guidance);
   exposure_.set_config(s.exposure);
 }
 
@@ -215,6 +216,8 @@ web::Status TrackingLoop::BuildStatus(const StereoFrame& frame, const FrameRepor
   st.speed_mps = g.speed_mps;
   st.v_max_mps = g.v_max_mps;
   st.speed_class = ToWire(g.speed_class);
+  st.blur_px = g.blur_px;
+  st.angular_rate_radps = g.angular_rate_radps;
   st.exposure_us = frame.exposure_us;
   st.gain_db = frame.gain_db;
   SetStatusSettings(guidance_.config(), saving_.config(), exposure_.config(), &st);

@@ -190,6 +190,8 @@ TrajectoryRow MakeTrajectoryRow(int64_t t_ns, const Rigid3d& world_from_cam0,
   row.exposure_us = exposure_us;
   row.gain_db = gain_db;
   row.saved = saved;
+  row.blur_px = g.blur_px;
+  row.angular_rate_radps = g.angular_rate_radps;
   return row;
 }
 

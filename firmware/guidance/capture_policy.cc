@@ -251,6 +251,10 @@ CaptureDecision CapturePolicy::Decide(const CaptureInput& input) {
       const Rigid3d d = target.world_from_cam0.Inverse() * input.world_from_cam0;
       if (d.translation().norm() <= config_.target_distance_m &&
           d.AngleRad() <= config_.target_angle_rad) {
+        if (!target.taken) {
+          if (!decision.targets_taken.empty()) decision.targets_taken += '+';
+          decision.targets_taken += target.label;
+        }
         target.taken = true;
       }
     }

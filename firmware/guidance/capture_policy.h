@@ -86,6 +86,8 @@ struct CaptureDecision {
   // The rule wanted a pair but a gate held it back; the next good frame is saved instead.
   bool held_blurred = false;
   bool held_low_confidence = false;
+  // A saved pair that took targets of the network: their labels, '+'-joined ("" otherwise).
+  std::string targets_taken;
 };
 
 struct CapturePolicyCounters {

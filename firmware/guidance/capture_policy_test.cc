@@ -264,10 +264,14 @@ TEST(CapturePolicyTest, TargetNetworkFromCsv) {
   CapturePolicy policy(config);
   policy.SetTargets(targets);
   EXPECT_EQ(policy.RemainingTargets(), 3);
-  EXPECT_TRUE(policy.Decide(Input(0, At(0.05))).save);
+  const CaptureDecision first = policy.Decide(Input(0, At(0.05)));
+  EXPECT_TRUE(first.save);
+  EXPECT_EQ(first.targets_taken, "a");                   // images.csv's label
   EXPECT_FALSE(policy.Decide(Input(1, At(0.06))).save);  // a already taken
   EXPECT_FALSE(policy.Decide(Input(2, At(0.5))).save);
-  EXPECT_TRUE(policy.Decide(Input(3, At(1.1))).save);
+  const CaptureDecision second = policy.Decide(Input(3, At(1.1)));
+  EXPECT_TRUE(second.save);
+  EXPECT_EQ(second.targets_taken, "b");
   EXPECT_FALSE(policy.Decide(Input(4, At(2.0))).save);  // c needs a 90° yaw about z
   EXPECT_EQ(policy.RemainingTargets(), 1);
   EXPECT_EQ(policy.targets()[2].label, "c");

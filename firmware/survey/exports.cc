@@ -2,8 +2,12 @@
 // database) and a Metashape reference CSV (docs/formats.md, "Exports").
 #include "firmware/survey/exports.h"
 
+#include <opencv2/imgcodecs.hpp>
 #include <sqlite3.h>
 
+#include <algorithm>
+#include <array>
+#include <bit>
 #include <cinttypes>
 #include <cmath>
 #include <cstdio>
@@ -120,6 +124,30 @@ bool Reintersect(const std::array<CameraModel, 2>& cameras, const std::vector<Ex
   }
   return true;
 }
+
+}  // namespace
+
+bool WriteColmapRigConfig(const RigCalibration& rig, const std::string& path, std::string* error) {
+  // COLMAP's rel_qvec/rel_tvec are camera_from_ref (its CameraRig::ComputeRelativePose), qvec
+  // in w x y z order; images are told apart by these prefixes of their names in images.txt.
+  const Eigen::Quaterniond& q = rig.cam1_from_cam0.rotation();
+  const Eigen::Vector3d& t = rig.cam1_from_cam0.translation();
+  std::ofstream out(path);
+  char buffer[512];
+  std::snprintf(buffer, sizeof(buffer),
+                "[\n  {\n    \"ref_camera_id\": 1,\n    \"cameras\": [\n"
+                "      {\"camera_id\": 1, \"image_prefix\": \"left/\", \"rel_tvec\": [0, 0, 0], "
+                "\"rel_qvec\": [1, 0, 0, 0]},\n"
+                "      {\"camera_id\": 2, \"image_prefix\": \"right/\", "
+                "\"rel_tvec\": [%.17g, %.17g, %.17g], \"rel_qvec\": [%.17g, %.17g, %.17g, %.17g]}\n"
+                "    ]\n  }\n]\n",
+                t.x(), t.y(), t.z(), q.w(), q.x(), q.y(), q.z());
+  out << buffer;
+  if (!out) return Fail(error, path + ": cannot write the COLMAP rig configuration");
+  return true;
+}
+
+namespace {
 
 bool Exec(sqlite3* db, const char* sql, std::string* error) {
   char* message = nullptr;
@@ -431,6 +459,7 @@ bool ExportColmap(const Survey& survey, const std::string& out_dir,
     if (!out) return Fail(error, out_dir + "/sparse/0/images.txt: cannot write");
   }
   stats->images = static_cast<int>(images.size());
+  if (!WriteColmapRigConfig(survey.rig, (root / "rig_config.json").string(), error)) return false;
 
   if (options.link_images) {
     for (const ExportImage& im : images) {
@@ -445,6 +474,194 @@ bool ExportColmap(const Survey& survey, const std::string& out_dir,
                      options.min_shared_points, &stats->image_pairs, error)) {
     return false;
   }
+  return true;
+}
+
+bool ExportKitti(const Survey& survey, const std::string& out_dir, int* rows, std::string* error) {
+  if (survey.trajectory.empty()) return Fail(error, survey.dir + ": trajectory.csv has no rows");
+  std::error_code ec;
+  fs::create_directories(out_dir, ec);
+  if (ec) return Fail(error, out_dir + ": cannot create: " + ec.message());
+  std::ofstream poses(fs::path(out_dir) / "poses.txt"), times(fs::path(out_dir) / "times.txt");
+  const Rigid3d first_from_world = survey.trajectory.front().world_from_cam0.Inverse();
+  const int64_t t0 = survey.trajectory.front().t_ns;
+  char buffer[512];
+  for (const TrajectoryRow& row : survey.trajectory) {
+    const Rigid3d first_from_cam = first_from_world * row.world_from_cam0;
+    const Eigen::Matrix3d r = first_from_cam.RotationMatrix();
+    const Eigen::Vector3d& t = first_from_cam.translation();
+    std::snprintf(buffer, sizeof(buffer),
+                  "%.9e %.9e %.9e %.9e %.9e %.9e %.9e %.9e %.9e %.9e %.9e %.9e\n", r(0, 0), r(0, 1),
+                  r(0, 2), t.x(), r(1, 0), r(1, 1), r(1, 2), t.y(), r(2, 0), r(2, 1), r(2, 2),
+                  t.z());
+    poses << buffer;
+    std::snprintf(buffer, sizeof(buffer), "%.6e\n", (row.t_ns - t0) * 1e-9);
+    times << buffer;
+  }
+  if (!poses || !times) return Fail(error, out_dir + ": cannot write poses.txt or times.txt");
+  if (rows) *rows = static_cast<int>(survey.trajectory.size());
+  return true;
+}
+
+bool ExportBinaryPly(const Survey& survey, const std::vector<SparsePoint>& points,
+                     const std::string& out_ply, std::string* error) {
+  // The first left observation of each point, by image.
+  std::unordered_map<uint64_t, std::pair<int64_t, Eigen::Vector2f>> first;
+  for (const Observation& o : survey.observations) {
+    if (o.camera == 0) first.try_emplace(o.point_id, o.t_ns, Eigen::Vector2f(o.u, o.v));
+  }
+  std::map<int64_t, std::string> image_of;
+  for (const ImageRow& row : survey.images) image_of[row.t_ns] = survey.dir + "/" + row.left_image;
+  std::map<int64_t, std::vector<size_t>> by_image;
+  for (size_t i = 0; i < points.size(); ++i) {
+    const auto it = first.find(points[i].id);
+    if (it != first.end() && image_of.count(it->second.first))
+      by_image[it->second.first].push_back(i);
+  }
+  std::vector<std::array<uint8_t, 3>> colour(points.size(), {128, 128, 128});
+  for (const auto& [t_ns, indices] : by_image) {
+    const cv::Mat image = cv::imread(image_of[t_ns], cv::IMREAD_COLOR);  // BGR
+    if (image.empty()) continue;
+    for (size_t i : indices) {
+      const Eigen::Vector2f& uv = first[points[i].id].second;
+      const int x = std::clamp(static_cast<int>(std::lround(uv.x())), 0, image.cols - 1);
+      const int y = std::clamp(static_cast<int>(std::lround(uv.y())), 0, image.rows - 1);
+      const cv::Vec3b bgr = image.at<cv::Vec3b>(y, x);
+      colour[i] = {bgr[2], bgr[1], bgr[0]};
+    }
+  }
+  std::ofstream out(out_ply, std::ios::binary | std::ios::trunc);
+  out << "ply\nformat binary_little_endian 1.0\n"
+         "comment fathom tie points: mean_gsd in metres, multiplicity = saved stereo pairs "
+         "observing the point, colour from the first saved left image observing it\n"
+      << "element vertex " << points.size() << "\n"
+      << "property double x\nproperty double y\nproperty double z\nproperty float mean_gsd\n"
+         "property uint multiplicity\nproperty uchar red\nproperty uchar green\n"
+         "property uchar blue\nend_header\n";
+  static_assert(std::endian::native == std::endian::little, "PLY written little-endian as is");
+  for (size_t i = 0; i < points.size(); ++i) {
+    const SparsePoint& p = points[i];
+    const double xyz[3] = {p.position.x(), p.position.y(), p.position.z()};
+    const float gsd = p.mean_gsd_m;
+    const uint32_t m = p.multiplicity;
+    out.write(reinterpret_cast<const char*>(xyz), sizeof(xyz));
+    out.write(reinterpret_cast<const char*>(&gsd), sizeof(gsd));
+    out.write(reinterpret_cast<const char*>(&m), sizeof(m));
+    out.write(reinterpret_cast<const char*>(colour[i].data()), 3);
+  }
+  if (!out) return Fail(error, out_ply + ": cannot write");
+  return true;
+}
+
+namespace {
+
+void AppendMetashapeSensor(const CameraModel& c, int id, const Rigid3d* cam0_from_cam1,
+                           std::ostream& out) {
+  char b[512];
+  const bool fisheye = c.type == CameraModelType::kFisheyeKb4;
+  std::snprintf(b, sizeof(b), "      <sensor id=\"%d\" label=\"%s\" type=\"%s\"%s>\n", id,
+                id == 0 ? "left" : "right", fisheye ? "fisheye" : "frame",
+                cam0_from_cam1 ? " master_id=\"0\"" : "");
+  out << b;
+  std::snprintf(b, sizeof(b), "        <resolution width=\"%d\" height=\"%d\"/>\n", c.width,
+                c.height);
+  out << b;
+  if (c.pixel_pitch_um > 0.0) {
+    std::snprintf(b, sizeof(b),
+                  "        <property name=\"pixel_width\" value=\"%.6g\"/>\n"
+                  "        <property name=\"pixel_height\" value=\"%.6g\"/>\n"
+                  "        <property name=\"focal_length\" value=\"%.6g\"/>\n",
+                  c.pixel_pitch_um * 1e-3, c.pixel_pitch_um * 1e-3, c.fy * c.pixel_pitch_um * 1e-3);
+    out << b;
+  }
+  out << "        <property name=\"fixed\" value=\"true\"/>\n";
+  std::snprintf(b, sizeof(b),
+                "        <calibration type=\"%s\" class=\"adjusted\">\n"
+                "          <resolution width=\"%d\" height=\"%d\"/>\n"
+                "          <f>%.10g</f>\n          <cx>%.10g</cx>\n          <cy>%.10g</cy>\n"
+                "          <b1>%.10g</b1>\n",
+                fisheye ? "fisheye" : "frame", c.width, c.height, c.fy, c.cx + 0.5 - c.width / 2.0,
+                c.cy + 0.5 - c.height / 2.0, c.fx - c.fy);
+  out << b;
+  const auto& d = c.distortion;
+  if (fisheye) {
+    std::snprintf(b, sizeof(b),
+                  "          <k1>%.10g</k1>\n          <k2>%.10g</k2>\n          <k3>%.10g</k3>\n"
+                  "          <k4>%.10g</k4>\n",
+                  d[0], d[1], d[2], d[3]);
+  } else {
+    std::snprintf(b, sizeof(b),
+                  "          <k1>%.10g</k1>\n          <k2>%.10g</k2>\n          <k3>%.10g</k3>\n"
+                  "          <p1>%.10g</p1>\n          <p2>%.10g</p2>\n",
+                  d[0], d[1], d[4], d[3], d[2]);
+  }
+  out << b << "        </calibration>\n";
+  if (cam0_from_cam1) {
+    const Eigen::Vector3d& t = cam0_from_cam1->translation();
+    const Eigen::Matrix3d r = cam0_from_cam1->RotationMatrix();
+    std::snprintf(b, sizeof(b),
+                  "        <location x=\"%.10g\" y=\"%.10g\" z=\"%.10g\" fixed=\"true\"/>\n"
+                  "        <rotation fixed=\"true\">%.10g %.10g %.10g %.10g %.10g %.10g %.10g "
+                  "%.10g %.10g</rotation>\n",
+                  t.x(), t.y(), t.z(), r(0, 0), r(0, 1), r(0, 2), r(1, 0), r(1, 1), r(1, 2),
+                  r(2, 0), r(2, 1), r(2, 2));
+    out << b;
+  }
+  out << "      </sensor>\n";
+}
+
+void AppendMetashapeCamera(int id, int sensor, const std::string& label, int master,
+                           const Rigid3d& world_from_cam, std::ostream& out) {
+  char b[640];
+  const Eigen::Matrix3d r = world_from_cam.RotationMatrix();
+  const Eigen::Vector3d& t = world_from_cam.translation();
+  std::snprintf(b, sizeof(b),
+                "      <camera id=\"%d\" sensor_id=\"%d\" label=\"%s\"%s>\n        <transform>"
+                "%.12g %.12g %.12g %.12g %.12g %.12g %.12g %.12g %.12g %.12g %.12g %.12g 0 0 0 1"
+                "</transform>\n      </camera>\n",
+                id, sensor, label.c_str(),
+                master >= 0 ? (" master_id=\"" + std::to_string(master) + "\"").c_str() : "",
+                r(0, 0), r(0, 1), r(0, 2), t.x(), r(1, 0), r(1, 1), r(1, 2), t.y(), r(2, 0),
+                r(2, 1), r(2, 2), t.z());
+  out << b;
+}
+
+}  // namespace
+
+bool ExportMetashapeXml(const Survey& survey, const std::string& out_xml, int* cameras,
+                        std::string* error) {
+  const fs::path xml_path(out_xml);
+  const fs::path image_dir = xml_path.parent_path() / (xml_path.stem().string() + "_images");
+  std::error_code ec;
+  fs::create_directories(image_dir, ec);
+  if (ec) return Fail(error, image_dir.string() + ": cannot create: " + ec.message());
+  std::ofstream out(out_xml);
+  if (!out) return Fail(error, out_xml + ": cannot create the file");
+  const Rigid3d cam0_from_cam1 = survey.rig.cam1_from_cam0.Inverse();
+  out << "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<document version=\"1.5.0\">\n"
+         "  <chunk label=\"fathom survey\" enabled=\"true\">\n    <sensors next_id=\"2\">\n";
+  AppendMetashapeSensor(survey.rig.cameras[0], 0, nullptr, out);
+  AppendMetashapeSensor(survey.rig.cameras[1], 1, &cam0_from_cam1, out);
+  out << "    </sensors>\n    <cameras next_id=\"" << 2 * survey.images.size()
+      << "\" next_group_id=\"0\">\n";
+  int id = 0;
+  for (const ImageRow& row : survey.images) {
+    for (int c = 0; c < 2; ++c) {
+      const std::string label = std::to_string(row.t_ns) + (c == 0 ? "_L" : "_R");
+      const std::string source = survey.dir + "/" + (c == 0 ? row.left_image : row.right_image);
+      if (!LinkOrCopy(source, image_dir / (label + ".png"))) {
+        return Fail(error, source +
+                               ": cannot link or copy the image (is it missing? run fathom "
+                               "survey check)");
+      }
+      AppendMetashapeCamera(id, c, label, c == 0 ? -1 : id - 1,
+                            c == 0 ? row.world_from_cam0 : row.world_from_cam1, out);
+      ++id;
+    }
+  }
+  out << "    </cameras>\n  </chunk>\n</document>\n";
+  if (!out) return Fail(error, out_xml + ": cannot write");
+  if (cameras) *cameras = id;
   return true;
 }
 

@@ -6,6 +6,7 @@
 
 #include <array>
 #include <string>
+#include <vector>
 
 namespace fathom {
 
@@ -37,6 +38,9 @@ struct ColmapExportStats {
 //                          re-intersected in the exported poses (ColmapExportOptions)
 //   images/left/<t_ns>.png, images/right/<t_ns>.png  (names in images.txt: left/<t_ns>.png)
 //   database.db            the same cameras, images, keypoints (the POINTS2D) and matches
+//   rig_config.json        the stereo rig for `colmap rig_bundle_adjuster --rig_config_path`:
+//                          camera 1 the reference, camera 2 at cam1_from_cam0
+//                          (WriteColmapRigConfig)
 // Pixel coordinates follow COLMAP (the top-left pixel's centre is 0.5, 0.5). False with one
 // sentence in `error` on failure.
 bool ExportColmap(const Survey& survey, const std::string& out_dir,
@@ -51,6 +55,35 @@ bool ExportColmap(const Survey& survey, const std::string& out_dir,
 // under those names into "<csv stem>_images/" beside the CSV: add that folder's photos.
 bool ExportMetashape(const Survey& survey, const std::string& out_csv, int* lines,
                      std::string* error);
+
+// COLMAP's rig configuration (COLMAP 3.8, src/exe/sfm.cc ReadCameraRigConfig): one rig, camera 1
+// (images "left/...") the reference, camera 2 ("right/...") with rel_qvec (w x y z) / rel_tvec
+// its pose from the reference, cam1_from_cam0. Snapshots pair left/<t>.png with right/<t>.png.
+bool WriteColmapRigConfig(const RigCalibration& rig, const std::string& path, std::string* error);
+
+// The trajectory in KITTI odometry's form: DIR/poses.txt, one line per trajectory.csv row, the
+// 3×4 matrix (12 numbers, row-major) taking points of cam0 at that frame into the first row's
+// cam0 frame (the devkit's "poses/XX.txt"), and DIR/times.txt, the row's time in seconds from
+// the first. False with one sentence on error.
+bool ExportKitti(const Survey& survey, const std::string& out_dir, int* rows, std::string* error);
+
+// `points` as binary little-endian PLY: double x y z (world, metres), float mean_gsd (m), uint
+// multiplicity, uchar red green blue: the colour of the point in the first saved left image
+// observing it (observations.csv), grey when none does.
+bool ExportBinaryPly(const Survey& survey, const std::vector<SparsePoint>& points,
+                     const std::string& out_ply, std::string* error);
+
+// Metashape cameras XML (the "Agisoft XML" of File > Import/Export Cameras): sensor 0 the left
+// camera and sensor 1 the right with master_id 0 and its fixed offset (location: the right
+// camera's centre in the left camera's frame, metres; rotation: right-to-left, row-major), each
+// with its calibration (f = fy and b1 = fx − fy in pixels, cx cy from the image centre, k1 k2 k3
+// and Metashape's p1 = OpenCV's p2, p2 = p1; fisheye cameras as type "fisheye" with k1..k4);
+// one camera per image, labelled <t_ns>_L / <t_ns>_R, the right one naming its pair's left as
+// master_id, each with its camera-to-world 4×4 transform (row-major; Metashape's camera axes are
+// fathom's: x right, y down, z forward). Images are linked under those labels into
+// "<xml stem>_images/" as for the reference CSV.
+bool ExportMetashapeXml(const Survey& survey, const std::string& out_xml, int* cameras,
+                        std::string* error);
 
 // ω, φ, κ (radians) of a camera-to-world rotation for the classical axes; and back.
 std::array<double, 3> OmegaPhiKappaFromRotation(const Eigen::Matrix3d& world_from_photo);

@@ -1,6 +1,7 @@
 // Checks a survey folder and repairs what it can (torn lines, missing images, lost rows).
 #include "firmware/survey/survey_check.h"
 
+#include "firmware/survey/survey_checksums.h"
 #include "firmware/survey/survey_format.h"
 #include "firmware/survey/survey_lock.h"
 #include "firmware/survey/survey_writer.h"
@@ -74,6 +75,32 @@ CsvText ReadCsvText(const fs::path& path, bool has_header) {
 bool FileNonEmpty(const fs::path& path) {
   std::error_code ec;
   return fs::is_regular_file(path, ec) && fs::file_size(path, ec) > 0;
+}
+
+}  // namespace
+
+namespace {
+
+// SHA256SUMS: the closed survey's files as the writer left them; written anew after a repair
+// (or when missing or stale, with `repair`). A live survey has none yet.
+void CheckChecksums(const std::string& dir, bool repair, SurveyCheckReport* report) {
+  if (report->live) return;
+  std::vector<std::string> problems;
+  std::string error;
+  const bool repaired = repair && !report->repairs.empty();
+  if (!repaired) {
+    if (!VerifySurveyChecksums(dir, &problems, &error)) problems.push_back(error);
+    if (problems.empty()) return;
+    if (!repair) {
+      report->problems.insert(report->problems.end(), problems.begin(), problems.end());
+      return;
+    }
+  }
+  if (WriteSurveyChecksums(dir, &error)) {
+    report->repairs.push_back(std::string(kSha256Sums) + ": written anew");
+  } else {
+    report->problems.push_back(error);
+  }
 }
 
 }  // namespace
@@ -375,6 +402,7 @@ bool CheckSurvey(const std::string& dir, bool repair, SurveyCheckReport* report,
       rewrite(true, root / kSurveyJson, survey_json.dump(2) + "\n");
     }
   }
+  CheckChecksums(dir, repair, report);
   report->pairs = static_cast<int>(pairs.size());
   report->frames = static_cast<int>(frames.size());
   return true;

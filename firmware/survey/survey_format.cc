@@ -31,14 +31,25 @@ void GsdClassColour(GsdClass gsd_class, uint8_t rgb[3]) {
   rgb[0] = rgb[1] = rgb[2] = 128;
 }
 
-std::string_view TrajectoryCsvHeader() {
-  return "t_ns,tx,ty,tz,qx,qy,qz,qw,state,confidence,median_distance_m,median_gsd_m,speed_mps,"
-         "v_max_mps,exposure_us,gain_db,saved";
+namespace {
+constexpr std::string_view kTrajectoryHeader =
+    "t_ns,tx,ty,tz,qx,qy,qz,qw,state,confidence,median_distance_m,median_gsd_m,speed_mps,"
+    "v_max_mps,exposure_us,gain_db,saved,blur_px,angular_rate_radps";
+constexpr std::string_view kImagesHeader =
+    "t_ns,left_image,right_image,left_tx,left_ty,left_tz,left_qx,left_qy,left_qz,left_qw,"
+    "right_tx,right_ty,right_tz,right_qx,right_qy,right_qz,right_qw,median_distance_m,"
+    "median_gsd_m,exposure_us,gain_db,reason,label";
+constexpr size_t kTrajectoryFields = 19, kLegacyTrajectoryFields = 17;
+constexpr size_t kImageFields = 23, kLegacyImageFields = 21;
+}  // namespace
+
+std::string_view TrajectoryCsvHeader() { return kTrajectoryHeader; }
+std::string_view ImagesCsvHeader() { return kImagesHeader; }
+std::string_view LegacyTrajectoryCsvHeader() {
+  return kTrajectoryHeader.substr(0, kTrajectoryHeader.find(",blur_px"));
 }
-std::string_view ImagesCsvHeader() {
-  return "t_ns,left_image,right_image,left_tx,left_ty,left_tz,left_qx,left_qy,left_qz,left_qw,"
-         "right_tx,right_ty,right_tz,right_qx,right_qy,right_qz,right_qw,median_distance_m,"
-         "median_gsd_m,exposure_us,gain_db";
+std::string_view LegacyImagesCsvHeader() {
+  return kImagesHeader.substr(0, kImagesHeader.find(",reason"));
 }
 std::string_view ObservationsCsvHeader() { return "t_ns,point_id,camera,u,v"; }
 
@@ -116,6 +127,21 @@ bool CheckCount(const std::vector<std::string_view>& fields, size_t expected, st
   return Fail(error, "expected " + std::to_string(expected) + " fields, got " +
                          std::to_string(fields.size()));
 }
+// The current field count, or the legacy one (a survey written before the last columns).
+bool CheckCount(const std::vector<std::string_view>& fields, size_t expected, size_t legacy,
+                std::string* error) {
+  if (fields.size() == legacy) return true;
+  return CheckCount(fields, expected, error);
+}
+
+// A free-text CSV field: commas, quotes and line breaks become '_' (the files are not quoted).
+std::string CsvToken(std::string_view text) {
+  std::string out(text);
+  for (char& c : out) {
+    if (c == ',' || c == '"' || c == '\n' || c == '\r') c = '_';
+  }
+  return out;
+}
 
 bool ParseState(std::string_view name, TrackingState* state) {
   for (TrackingState s : {TrackingState::kNotInitialized, TrackingState::kTracking,
@@ -133,9 +159,10 @@ bool ParseState(std::string_view name, TrackingState* state) {
 void FormatTrajectoryRow(const TrajectoryRow& row, std::string* out) {
   AppendF(out, "%" PRId64 ",", row.t_ns);
   AppendPose(row.world_from_cam0, out);
-  AppendF(out, ",%s,%.4f,%.6g,%.6g,%.6g,%.6g,%.6g,%.4f,%d\n", TrackingStateName(row.state),
-          row.confidence, row.median_distance_m, row.median_gsd_m, row.speed_mps, row.v_max_mps,
-          row.exposure_us, row.gain_db, row.saved ? 1 : 0);
+  AppendF(out, ",%s,%.4f,%.6g,%.6g,%.6g,%.6g,%.6g,%.4f,%d,%.4g,%.6g\n",
+          TrackingStateName(row.state), row.confidence, row.median_distance_m, row.median_gsd_m,
+          row.speed_mps, row.v_max_mps, row.exposure_us, row.gain_db, row.saved ? 1 : 0,
+          row.blur_px, row.angular_rate_radps);
 }
 
 void FormatTumRow(int64_t t_ns, const Rigid3d& world_from_cam0, std::string* out) {
@@ -150,8 +177,12 @@ void FormatImageRow(const ImageRow& row, std::string* out) {
   AppendPose(row.world_from_cam0, out);
   out->push_back(',');
   AppendPose(row.world_from_cam1, out);
-  AppendF(out, ",%.6g,%.6g,%.6g,%.4f\n", row.median_distance_m, row.median_gsd_m, row.exposure_us,
+  AppendF(out, ",%.6g,%.6g,%.6g,%.4f,", row.median_distance_m, row.median_gsd_m, row.exposure_us,
           row.gain_db);
+  out->append(CsvToken(row.reason));
+  out->push_back(',');
+  out->append(CsvToken(row.label));
+  out->push_back('\n');
 }
 
 void FormatObservation(const Observation& obs, std::string* out) {
@@ -161,7 +192,7 @@ void FormatObservation(const Observation& obs, std::string* out) {
 
 bool ParseTrajectoryRow(std::string_view line, TrajectoryRow* row, std::string* error) {
   const auto f = Split(line);
-  if (!CheckCount(f, 17, error)) return false;
+  if (!CheckCount(f, kTrajectoryFields, kLegacyTrajectoryFields, error)) return false;
   if (!ParseInt(f[0], &row->t_ns)) return Fail(error, "t_ns: expected an integer");
   if (!ParsePose(f, 1, "", &row->world_from_cam0, error)) return false;
   if (!ParseState(f[8], &row->state)) {
@@ -179,12 +210,19 @@ bool ParseTrajectoryRow(std::string_view line, TrajectoryRow* row, std::string* 
   }
   if (f[16] != "0" && f[16] != "1") return Fail(error, "saved: expected 0 or 1");
   row->saved = f[16] == "1";
+  row->blur_px = row->angular_rate_radps = 0.0;
+  if (f.size() == kTrajectoryFields) {
+    if (!ParseDouble(f[17], &row->blur_px)) return Fail(error, "blur_px: expected a number");
+    if (!ParseDouble(f[18], &row->angular_rate_radps)) {
+      return Fail(error, "angular_rate_radps: expected a number");
+    }
+  }
   return true;
 }
 
 bool ParseImageRow(std::string_view line, ImageRow* row, std::string* error) {
   const auto f = Split(line);
-  if (!CheckCount(f, 21, error)) return false;
+  if (!CheckCount(f, kImageFields, kLegacyImageFields, error)) return false;
   if (!ParseInt(f[0], &row->t_ns)) return Fail(error, "t_ns: expected an integer");
   if (f[1].empty() || f[2].empty()) return Fail(error, "left_image/right_image: expected a path");
   row->left_image = std::string(f[1]);
@@ -198,6 +236,12 @@ bool ParseImageRow(std::string_view line, ImageRow* row, std::string* error) {
     if (!ParseDouble(f[17 + i], numbers[i])) {
       return Fail(error, std::string(kNames[i]) + ": expected a number");
     }
+  }
+  row->reason.clear();
+  row->label.clear();
+  if (f.size() == kImageFields) {
+    row->reason = std::string(f[21]);
+    row->label = std::string(f[22]);
   }
   return true;
 }
@@ -311,8 +355,8 @@ namespace {
 // skips bad lines with a warning.
 template <typename Row, typename ParseFn>
 bool ReadCsv(const std::string& path, const std::string& name, std::string_view header,
-             bool required, ParseFn parse, std::vector<Row>* rows, SurveyReadReport* report,
-             std::string* error) {
+             std::string_view legacy_header, bool required, ParseFn parse, std::vector<Row>* rows,
+             SurveyReadReport* report, std::string* error) {
   std::string text;
   rows->clear();
   if (!ReadTextFile(path, &text)) {
@@ -322,7 +366,9 @@ bool ReadCsv(const std::string& path, const std::string& name, std::string_view 
   }
   std::string_view rest = text;
   size_t nl = rest.find('\n');
-  if (nl == std::string_view::npos || rest.substr(0, nl) != header) {
+  std::string_view first = rest.substr(0, nl);
+  if (!first.empty() && first.back() == '\r') first.remove_suffix(1);
+  if (nl == std::string_view::npos || (first != header && first != legacy_header)) {
     return Fail(error, name + ": line 1: expected the header '" + std::string(header) + "'");
   }
   rest.remove_prefix(nl + 1);
@@ -361,12 +407,14 @@ bool ReadSurvey(const std::string& dir, Survey* survey, SurveyReadReport* report
   if (!ReadTextFile(dir + "/" + kSurveyJson, &survey->survey_json)) {
     report->warnings.push_back(std::string(kSurveyJson) + ": missing");
   }
-  if (!ReadCsv(dir + "/" + kImagesCsv, kImagesCsv, ImagesCsvHeader(), true, ParseImageRow,
-               &survey->images, report, error) ||
-      !ReadCsv(dir + "/" + kTrajectoryCsv, kTrajectoryCsv, TrajectoryCsvHeader(), false,
-               ParseTrajectoryRow, &survey->trajectory, report, error) ||
-      !ReadCsv(dir + "/" + kObservationsCsv, kObservationsCsv, ObservationsCsvHeader(), false,
-               ParseObservation, &survey->observations, report, error)) {
+  if (!ReadCsv(dir + "/" + kImagesCsv, kImagesCsv, ImagesCsvHeader(), LegacyImagesCsvHeader(), true,
+               ParseImageRow, &survey->images, report, error) ||
+      !ReadCsv(dir + "/" + kTrajectoryCsv, kTrajectoryCsv, TrajectoryCsvHeader(),
+               LegacyTrajectoryCsvHeader(), false, ParseTrajectoryRow, &survey->trajectory, report,
+               error) ||
+      !ReadCsv(dir + "/" + kObservationsCsv, kObservationsCsv, ObservationsCsvHeader(),
+               ObservationsCsvHeader(), false, ParseObservation, &survey->observations, report,
+               error)) {
     return false;
   }
   std::string ply;

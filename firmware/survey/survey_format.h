@@ -20,7 +20,8 @@ inline constexpr const char* kTrajectoryCsv = "trajectory.csv";
 inline constexpr const char* kTrajectoryTum = "trajectory.tum";
 inline constexpr const char* kImagesCsv = "images.csv";
 inline constexpr const char* kObservationsCsv = "observations.csv";
-inline constexpr const char* kSparsePly = "sparse.ply";
+inline constexpr const char* kSparsePly = "sparse.ply";         // the filtered cloud
+inline constexpr const char* kSparseMapPly = "sparse_map.ply";  // the whole map
 inline constexpr const char* kLeftDir = "images/left";
 inline constexpr const char* kRightDir = "images/right";
 
@@ -37,6 +38,8 @@ struct TrajectoryRow {
   double exposure_us = 0.0;
   double gain_db = 0.0;
   bool saved = false;
+  double blur_px = 0.0;             // predicted motion blur (translation + rotation), pixels
+  double angular_rate_radps = 0.0;  // rotation rate from the last two poses
 };
 
 // One saved pair (images.csv): both cameras' poses in the world.
@@ -50,6 +53,8 @@ struct ImageRow {
   double median_gsd_m = 0.0;
   double exposure_us = 0.0;
   double gain_db = 0.0;
+  std::string reason;  // why the policy saved it: CaptureReasonName ("overlap", "requested"...)
+  std::string label;   // the mark's ("mark-3") or the targets' labels ('+'-joined); may be empty
 };
 
 // One observation of a map point in a saved image (observations.csv), for the exports' tracks.
@@ -76,6 +81,9 @@ void GsdClassColour(GsdClass gsd_class, uint8_t rgb[3]);
 std::string_view TrajectoryCsvHeader();
 std::string_view ImagesCsvHeader();
 std::string_view ObservationsCsvHeader();
+// The headers before blur_px/angular_rate_radps and reason/label were added: still read.
+std::string_view LegacyTrajectoryCsvHeader();
+std::string_view LegacyImagesCsvHeader();
 
 // Appends one line (with '\n') to `out`. Poses use 9 significant decimals, times integers.
 void FormatTrajectoryRow(const TrajectoryRow& row, std::string* out);

@@ -2,6 +2,7 @@
 #include "firmware/survey/survey_writer.h"
 
 #include "drivers/camera/stereo_source.h"
+#include "firmware/survey/survey_checksums.h"
 #include "slam/camera/rig_io.h"
 
 #include <fcntl.h>
@@ -177,12 +178,14 @@ bool SurveyWriter::Open(const std::string& dir, const SurveyInfo& info, std::str
   stop_ = false;
   path_length_m_ = 0.0;
   has_last_position_ = false;
+  tracks_.Clear();
   free_slots_.clear();
   full_slots_.clear();
   for (int i = 0; i < static_cast<int>(slots_.size()); ++i) free_slots_.push_back(i);
 
   if (!WriteFileAtomically(kCalibrationYaml, RigYamlString(info_.rig)) ||
       !WriteFileAtomically(kSparsePly, SparsePlyString({})) ||
+      !WriteFileAtomically(kSparseMapPly, SparsePlyString({})) ||
       !WriteSurveyJson(false, nlohmann::json::object())) {
     return fail(dir + ": cannot write the survey's first files: " + status_.warning);
   }
@@ -377,12 +380,17 @@ bool SurveyWriter::WritePair(PairSlot& slot) {
     StopSaving(kImagesCsv, errno);
     return false;
   }
+  tracks_.AddPair(slot.row, slot.observations);
   return true;
 }
 
+// The whole map to sparse_map.ply, the points the saved pairs hold well to sparse.ply.
 bool SurveyWriter::WriteSparse(const std::vector<SparsePoint>& points) {
   map_points_ = points.size();
-  return WriteFileAtomically(kSparsePly, SparsePlyString(points));
+  const std::vector<SparsePoint> kept =
+      tracks_.Filter(info_.rig, points, options_.sparse_filter, &sparse_stats_);
+  return WriteFileAtomically(kSparseMapPly, SparsePlyString(points)) &&
+         WriteFileAtomically(kSparsePly, SparsePlyString(kept));
 }
 
 bool SurveyWriter::WriteSurveyJson(bool closed, const nlohmann::json& summary) {
@@ -409,6 +417,11 @@ bool SurveyWriter::WriteSurveyJson(bool closed, const nlohmann::json& summary) {
   }
   s["path_length_m"] = path_length_m_;
   s["map_points"] = map_points_;
+  s["sparse_points"] = sparse_stats_.kept;
+  s["sparse_filter"] = {{"unobserved", sparse_stats_.unobserved},
+                        {"few_pairs", sparse_stats_.few_pairs},
+                        {"low_parallax", sparse_stats_.low_parallax},
+                        {"failed", sparse_stats_.failed}};
   if (summary.is_object()) s.update(summary);
   j["summary"] = s;
   return WriteFileAtomically(kSurveyJson, j.dump(2) + "\n");
@@ -506,6 +519,12 @@ void SurveyWriter::Close(const nlohmann::json& summary) {
   // at all), so the folder says why saving stopped.
   ReleaseReserve();
   WriteSurveyJson(true, summary);
+  // Last: the checksums of everything above (docs/formats.md, "SHA256SUMS").
+  std::string error;
+  if (!WriteSurveyChecksums(dir_, &error)) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (status_.warning.empty()) status_.warning = error;
+  }
   lock_.Unlock();
 }
 

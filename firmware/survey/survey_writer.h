@@ -1,6 +1,7 @@
 // SurveyWriter: writes a survey folder on its own thread behind bounded queues, crash-safely.
 #pragma once
 
+#include "firmware/survey/sparse_filter.h"
 #include "firmware/survey/survey_format.h"
 #include "firmware/survey/survey_lock.h"
 #include "slam/base/image.h"
@@ -34,6 +35,8 @@ struct SurveyWriterOptions {
   // Disk space set aside at Open (the file .reserve in the folder) and given back when saving
   // stops or the survey closes, so survey.json can still say why on a full disk.
   uint64_t reserve_bytes = 512 * 1024;
+  // Which map points sparse.ply holds (the whole map goes to sparse_map.ply).
+  SparseFilterOptions sparse_filter;
   // Tests: the writer fails with ENOSPC once this many bytes have been written (0 = never).
   uint64_t fail_after_bytes = 0;
 };
@@ -151,6 +154,8 @@ class SurveyWriter {
   bool has_last_position_ = false;
   Eigen::Vector3d last_position_ = Eigen::Vector3d::Zero();
   uint64_t map_points_ = 0;
+  SparseTracks tracks_;  // the written pairs' poses and observations, for sparse.ply
+  SparseFilterStats sparse_stats_;
 };
 
 }  // namespace fathom

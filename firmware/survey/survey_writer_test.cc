@@ -13,6 +13,7 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <filesystem>
 #include <fstream>
 
@@ -49,7 +50,22 @@ TEST(SurveyWriterTest, SyntheticSurveyRoundTrips) {
   EXPECT_EQ(report.bad_lines, 0);
   ASSERT_EQ(survey.images.size(), truth.world_from_cam0.size());
   EXPECT_EQ(survey.trajectory.size(), truth.world_from_cam0.size() * options.frames_per_pair);
-  EXPECT_EQ(survey.points.size(), truth.points.size());
+  // sparse_map.ply is the whole map; sparse.ply the points two or more saved pairs hold well,
+  // re-intersected from the observations in the saved poses.
+  std::string map_text;
+  std::vector<SparsePoint> map;
+  ASSERT_TRUE(ReadTextFile(dir + "/" + kSparseMapPly, &map_text));
+  ASSERT_TRUE(ParseSparsePly(map_text, kSparseMapPly, &map, &error)) << error;
+  EXPECT_EQ(map.size(), truth.points.size());
+  EXPECT_GT(survey.points.size(), truth.points.size() * 3 / 4);
+  EXPECT_LT(survey.points.size(), truth.points.size());
+  for (const SparsePoint& p : survey.points) {
+    const auto it = std::find_if(truth.points.begin(), truth.points.end(),
+                                 [&](const SparsePoint& t) { return t.id == p.id; });
+    ASSERT_NE(it, truth.points.end());
+    EXPECT_LT((it->position - p.position).norm(), 0.01) << p.id;
+    EXPECT_GE(p.multiplicity, 2u) << p.id;
+  }
   EXPECT_FALSE(survey.observations.empty());
   for (size_t i = 0; i < survey.images.size(); ++i) {
     const ImageRow& row = survey.images[i];

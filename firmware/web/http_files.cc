@@ -326,6 +326,8 @@ bool TarStream::Open(const fs::path& dir, const std::string& prefix, std::string
     Entry e;
     e.path = it->path();
     e.rel = it->path().lexically_relative(dir).generic_string();  // not through symlinks
+    // A closed survey's own SHA256SUMS: the stream's last entry replaces it (same files).
+    if (e.rel == kChecksumsName) continue;
     e.name = prefix + "/" + e.rel;
     std::string p, n;
     if (it->is_symlink(ec2) || !it->is_regular_file(ec2)) {

@@ -95,6 +95,8 @@ TEST_F(HttpFilesTest, SurveyListAndTarThatTarReads) {
   std::string error;
   Write(surveys / "s1" / "images" / "000002_left.png.tmp", "being written");
   Write(surveys / "s1" / ".reserve", std::string(1000, '\0'));
+  // A closed survey's own SHA256SUMS is replaced by the stream's (one entry of that name).
+  Write(surveys / "s1" / "SHA256SUMS", "stale\n");
   ASSERT_TRUE(tar.Open(surveys / "s1", "s1", &error)) << error;
   EXPECT_EQ(tar.files(), 4u) << "three files and SHA256SUMS; the writer's temporary ones left out";
   EXPECT_EQ(tar.TotalBytes() % 512, 0u);

@@ -430,6 +430,8 @@ nlohmann::json StatusJson(const Status& s) {
       {"speed_mps", s.speed_mps},
       {"v_max_mps", s.v_max_mps},
       {"speed_class", SpeedClassName(s.speed_class)},
+      {"blur_px", s.blur_px},
+      {"angular_rate_radps", s.angular_rate_radps},
       {"exposure_us", s.exposure_us},
       {"gain_db", s.gain_db},
       {"exposure_mode", s.exposure_mode},

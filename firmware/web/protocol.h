@@ -170,6 +170,8 @@ struct Status {
   double speed_mps = 0;
   double v_max_mps = 0;
   SpeedClass speed_class = SpeedClass::kUnknown;
+  double blur_px = 0;             // predicted motion blur (translation + rotation), pixels
+  double angular_rate_radps = 0;  // rotation rate from the last two poses
   double exposure_us = 0;
   double gain_db = 0;
   std::string exposure_mode = "auto";

@@ -14,6 +14,8 @@
 #include <boost/beast/http.hpp>
 #include <boost/beast/version.hpp>
 #include <boost/beast/websocket.hpp>
+#include <nettle/base64.h>
+#include <nettle/sha2.h>
 #include <spdlog/spdlog.h>
 
 #include <algorithm>
@@ -99,6 +101,26 @@ void SetSecurityHeaders(Response& res) {
           "default-src 'self'; script-src 'self'; connect-src 'self'; img-src 'self' blob: data:; "
           "style-src 'self' 'unsafe-inline'; object-src 'none'; base-uri 'none'; "
           "form-action 'none'; frame-ancestors 'none'");
+}
+
+// The report page's CSP: only its own inline script (by its SHA-256) runs, nothing is fetched.
+std::string ReportCsp(const std::string& html) {
+  const size_t open = html.rfind("<script>");
+  const size_t close = html.rfind("</script>");
+  std::string hash;
+  if (open != std::string::npos && close != std::string::npos && close > open) {
+    sha256_ctx ctx;
+    sha256_init(&ctx);
+    sha256_update(&ctx, close - open - 8, reinterpret_cast<const uint8_t*>(html.data() + open + 8));
+    uint8_t digest[SHA256_DIGEST_SIZE];
+    sha256_digest(&ctx, sizeof(digest), digest);
+    char b64[BASE64_ENCODE_RAW_LENGTH(SHA256_DIGEST_SIZE) + 1] = {};
+    base64_encode_raw(b64, sizeof(digest), digest);
+    hash = std::string(" 'sha256-") + b64 + "'";
+  }
+  return "default-src 'none'; script-src" + (hash.empty() ? std::string(" 'none'") : hash) +
+         "; style-src 'unsafe-inline'; img-src data: blob:; base-uri 'none'; form-action 'none'; "
+         "frame-ancestors 'none'";
 }
 
 struct WebServerImpl {
@@ -568,6 +590,14 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
     }
     if (path.rfind("/api/surveys/", 0) == 0) {
       std::string name = path.substr(std::strlen("/api/surveys/"));
+      constexpr std::string_view kReport = "/report.html";
+      if (name.size() > kReport.size() && name.ends_with(kReport)) {
+        name.resize(name.size() - kReport.size());
+        if (!ValidSurveyName(name) || !server_->options.survey_report) {
+          return Reject(req, http::status::not_found, "no such survey report");
+        }
+        return SendReport(req, name);
+      }
       if (name.size() < 5 || name.substr(name.size() - 4) != ".tar") {
         return Reject(req, http::status::not_found, "downloads are /api/surveys/<name>.tar");
       }
@@ -604,6 +634,23 @@ class HttpSession : public std::enable_shared_from_this<HttpSession> {
       head.keep_alive(req.keep_alive());
       return Send(std::move(head));
     }
+    Send(std::move(res));
+  }
+
+  void SendReport(const http::request<http::string_body>& req, const std::string& name) {
+    std::string html, error;
+    int status = 500;
+    if (!server_->options.survey_report(name, &html, &status, &error)) {
+      return Reject(req, static_cast<http::status>(status), error);
+    }
+    http::response<http::string_body> res{http::status::ok, req.version()};
+    SetSecurityHeaders(res);
+    res.set(http::field::content_type, "text/html; charset=utf-8");
+    res.set("Content-Security-Policy", ReportCsp(html));
+    res.set(http::field::cache_control, "no-store");
+    res.body() = std::move(html);
+    res.prepare_payload();
+    res.keep_alive(req.keep_alive());
     Send(std::move(res));
   }
 

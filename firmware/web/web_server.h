@@ -49,6 +49,11 @@ struct WebServerOptions {
   // A client whose current write has waited this long (it stopped reading) is disconnected.
   double write_stall_timeout_s = 15;
   FeedLimits feed;
+  // GET /api/surveys/<name>/report.html (token as the other survey API): the report of a closed
+  // survey, made on the I/O thread. False with the HTTP status to send and a sentence. Unset:
+  // 404.
+  std::function<bool(const std::string& name, std::string* html, int* status, std::string* error)>
+      survey_report;
 };
 
 // Called on an I/O thread for each command from a client with the control role. Must return

@@ -32,3 +32,13 @@ if(FATHOM_NODE AND TARGET fathomd AND TARGET fathom-virtual-rig)
     DEPENDS fathomd fathom fathom-virtual-rig fathom_ui_web
     USES_TERMINAL VERBATIM)
 endif()
+# The survey report (fathom report) rendered offline and served by fathomd, in Chromium, on the
+# tunnel fixture tests/slam renders (its own port, 18084).
+if(FATHOM_BUILD_TESTS AND FATHOM_NODE AND TARGET fathomd AND TARGET fathom)
+  add_test(NAME tests/browser/report_test
+           COMMAND ${FATHOM_NODE} ${CMAKE_CURRENT_SOURCE_DIR}/report.test.mjs
+           WORKING_DIRECTORY ${CMAKE_CURRENT_BINARY_DIR})
+  set_tests_properties(tests/browser/report_test PROPERTIES
+    SKIP_RETURN_CODE 77 TIMEOUT 400 RESOURCE_LOCK browser_port_18084 FIXTURES_REQUIRED slam_tunnel
+    ENVIRONMENT "FATHOM_BIN=$<TARGET_FILE_DIR:fathomd>;FATHOM_UI_DIR=${FATHOM_UI_DIR};FATHOM_ARTIFACTS=${PROJECT_BINARY_DIR}/tests/artifacts;FATHOM_CHROMIUM=${FATHOM_CHROMIUM};FATHOM_REPORT_DATASET=${PROJECT_BINARY_DIR}/fixtures/slam_tunnel_752x480;FATHOM_REPORT_PORT=18084")
+endif()

@@ -2,7 +2,7 @@
 fathom_test(NAME crash_safety_test SOURCES crash_safety_test.cc
   DEPS fathom_firmware_survey opencv_imgcodecs nlohmann_json::nlohmann_json TIMEOUT 120)
 fathom_test(NAME colmap_export_test SOURCES colmap_export_test.cc
-  DEPS fathom_firmware_survey TIMEOUT 120)
+  DEPS fathom_firmware_survey fathom_drivers_replay TIMEOUT 240)
 # Needs the virtual rig's scenes (drivers/virtual).
 if(TARGET fathom_drivers_virtual_render)
   fathom_test(NAME smart_capture_test SOURCES smart_capture_test.cc
@@ -21,4 +21,24 @@ if(TARGET fathom AND FATHOM_BUILD_TESTS)
     FATHOM_FIXTURE_DIR="${CMAKE_BINARY_DIR}/fixtures/slam_tunnel_752x480")
   add_dependencies(tests_survey_replay_survey_test fathom)
   set_tests_properties(tests/survey/replay_survey_test PROPERTIES FIXTURES_REQUIRED slam_tunnel)
+endif()
+# fathomd on the replay backend and `fathom replay` survey the same dataset: the same files
+# (firmware/daemon/survey_recorder.h), on the slam_tunnel fixture.
+if(TARGET fathom AND TARGET fathomd AND FATHOM_BUILD_TESTS)
+  fathom_test(NAME live_replay_survey_test SOURCES live_replay_survey_test.cc
+    DEPS fathom_firmware_survey nlohmann_json::nlohmann_json Boost::headers Threads::Threads
+    TIMEOUT 400)
+  target_compile_definitions(tests_survey_live_replay_survey_test PRIVATE
+    FATHOM_FIXTURE_DIR="${CMAKE_BINARY_DIR}/fixtures/slam_tunnel_752x480")
+  add_dependencies(tests_survey_live_replay_survey_test fathom fathomd)
+  set_tests_properties(tests/survey/live_replay_survey_test PROPERTIES FIXTURES_REQUIRED slam_tunnel)
+endif()
+# The sparse cloud against the rendered scenes' true surfaces, before and after the export
+# filter (firmware/survey/sparse_filter.h): renders facade, seabed and tunnel (fixtures
+# sparse_<scene>, reused when unchanged) and replays them.
+if(TARGET fathom AND TARGET fathom_drivers_virtual_render AND FATHOM_BUILD_TESTS)
+  fathom_test(NAME sparse_accuracy_test SOURCES sparse_accuracy_test.cc
+    DEPS fathom_firmware_survey fathom_drivers_virtual_render fathom_tests_eval TIMEOUT 1500)
+  target_compile_definitions(tests_survey_sparse_accuracy_test PRIVATE FATHOM_BIN="$<TARGET_FILE:fathom>")
+  add_dependencies(tests_survey_sparse_accuracy_test fathom)
 endif()

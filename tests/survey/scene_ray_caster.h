@@ -3,6 +3,7 @@
 
 #include "drivers/virtual/scene.h"
 
+#include <Eigen/Cholesky>
 #include <Eigen/Core>
 
 #include <algorithm>
@@ -43,6 +44,12 @@ class RayCaster {
     }
     return best;
   }
+  // Distance from `x` to the nearest point of any piece (metres).
+  double Distance(const Eigen::Vector3d& x) const {
+    double best = std::numeric_limits<double>::infinity();
+    for (const ScenePiece& p : pieces_) best = std::min(best, PieceDistance(p, x));
+    return best;
+  }
   // Random surface points, area-weighted.
   std::vector<Eigen::Vector3d> Sample(int n, uint32_t seed) const {
     std::vector<double> cumulative;
@@ -69,6 +76,31 @@ class RayCaster {
   }
 
  private:
+  static double SegmentDistance(const Eigen::Vector3d& a, const Eigen::Vector3d& b,
+                                const Eigen::Vector3d& x) {
+    const Eigen::Vector3d d = b - a;
+    const double t = std::clamp((x - a).dot(d) / std::max(d.squaredNorm(), 1e-18), 0.0, 1.0);
+    return (a + t * d - x).norm();
+  }
+  static double PieceDistance(const ScenePiece& p, const Eigen::Vector3d& x) {
+    // x − origin = a·u + b·v + h·n: inside the piece the distance is |h|, else an edge's.
+    const Eigen::Vector3d n = p.edge_u.cross(p.edge_v).normalized();
+    Eigen::Matrix<double, 3, 2> uv;
+    uv << p.edge_u, p.edge_v;
+    const Eigen::Vector3d rel = x - p.origin;
+    const Eigen::Vector2d ab = (uv.transpose() * uv).ldlt().solve(uv.transpose() * rel);
+    const bool triangle = p.shape == ScenePiece::Shape::kTriangle;
+    if (ab.x() >= 0.0 && ab.y() >= 0.0 &&
+        (triangle ? ab.x() + ab.y() <= 1.0 : ab.x() <= 1.0 && ab.y() <= 1.0)) {
+      return std::abs(rel.dot(n));
+    }
+    const Eigen::Vector3d o = p.origin, u = o + p.edge_u, v = o + p.edge_v;
+    double d = std::min(SegmentDistance(o, u, x), SegmentDistance(o, v, x));
+    if (triangle) return std::min(d, SegmentDistance(u, v, x));
+    const Eigen::Vector3d w = o + p.edge_u + p.edge_v;
+    return std::min({d, SegmentDistance(u, w, x), SegmentDistance(v, w, x)});
+  }
+
   std::vector<ScenePiece> pieces_;
 };
 
