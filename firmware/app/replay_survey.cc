@@ -3,6 +3,7 @@
 
 #include "firmware/app/config.h"
 #include "firmware/daemon/tracking_pipeline.h"
+#include "firmware/survey/survey_checksums.h"
 #include "slam/base/image.h"
 
 #include <nlohmann/json.hpp>
@@ -19,8 +20,9 @@ namespace fs = std::filesystem;
 // What a replay writes into OUT; ClearPreviousReplay removes these and nothing else.
 const std::set<std::string>& ReplayOutputNames() {
   static const std::set<std::string> names = {
-      kSurveyJson, kCalibrationYaml, kTrajectoryCsv, kTrajectoryTum, kImagesCsv, kObservationsCsv,
-      kSparsePly,  kSparseMapPly,    "stats.json",   "ate.json",     "images"};
+      kSurveyJson,      kCalibrationYaml, kTrajectoryCsv, kTrajectoryTum, kImagesCsv,
+      kObservationsCsv, kSparsePly,       kSparseMapPly,  kSha256Sums,    "stats.json",
+      "ate.json",       "report.html",    "images"};
   return names;
 }
 

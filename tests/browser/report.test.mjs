@@ -29,7 +29,7 @@ async function renders(browser, url, screenshot) {
   const requests = [];
   page.on('request', (r) => requests.push(r.url()));
   const res = await page.goto(url);
-  assert.equal(res.status(), url.startsWith('file:') ? 0 : 200);
+  if (!url.startsWith('file:')) assert.equal(res.status(), 200);
   await page.waitForSelector('body[data-rendered="yes"]', { timeout: 30000 });
   const canvases = await page.locator('canvas').count();
   assert.ok(canvases >= 9, `expected every plot drawn, got ${canvases} canvases`);

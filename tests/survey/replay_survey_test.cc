@@ -109,10 +109,18 @@ TEST_F(ReplaySurveyTest, WritesTheSurveyFolderFathomdWrites) {
     EXPECT_EQ(right.cols, survey.rig.cameras[1].width);
   }
   EXPECT_GT(survey.observations.size(), static_cast<size_t>(pairs) * 100);
-  EXPECT_GT(survey.points.size(), 500u);
+  // sparse_map.ply: the whole map; sparse.ply: the tie points, each in >= 3 saved pairs.
+  std::string map_text;
+  std::vector<SparsePoint> map;
+  ASSERT_TRUE(ReadTextFile((dir / kSparseMapPly).string(), &map_text));
+  ASSERT_TRUE(ParseSparsePly(map_text, kSparseMapPly, &map, &error)) << error;
+  EXPECT_GT(map.size(), 500u);
   int observed = 0;
-  for (const SparsePoint& p : survey.points) observed += p.multiplicity > 0;
+  for (const SparsePoint& p : map) observed += p.multiplicity > 0;
   EXPECT_GT(observed, 100);
+  EXPECT_GT(survey.points.size(), 50u);
+  EXPECT_LT(survey.points.size(), map.size());
+  for (const SparsePoint& p : survey.points) EXPECT_GE(p.multiplicity, 3u) << p.id;
 
   const nlohmann::json j = ReadJson(dir / kSurveyJson);
   EXPECT_EQ(j["closed"], true);
