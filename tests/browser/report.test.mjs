@@ -63,7 +63,8 @@ test('fathom report renders offline; fathomd serves it for a closed survey only'
     writeFileSync(join(open, 'survey.json'), JSON.stringify(meta));
     const config = join(dir, 'fathom.yaml');
     writeFileSync(config, ['device:', '  name: report-test', `  data_dir: ${join(dir, 'data')}`,
-      'cameras:', '  backend: replay', '  replay:', `    path: ${fixture}`, '    survey_only: true',
+      'cameras:', '  backend: replay', `  calibration: ${join(fixture, 'rig.yaml')}`, '  replay:',
+      `    path: ${fixture}`, '    survey_only: true',
       'web:', `  port: ${port}`, '  bind: 127.0.0.1', ''].join('\n'));
     const daemon = await startFathomd({ dir, config, port });
     try {
