@@ -50,14 +50,14 @@ TEST(SurveyWriterTest, SyntheticSurveyRoundTrips) {
   EXPECT_EQ(report.bad_lines, 0);
   ASSERT_EQ(survey.images.size(), truth.world_from_cam0.size());
   EXPECT_EQ(survey.trajectory.size(), truth.world_from_cam0.size() * options.frames_per_pair);
-  // sparse_map.ply is the whole map; sparse.ply the points two or more saved pairs hold well,
+  // sparse_map.ply is the whole map; sparse.ply the points three or more saved pairs hold well,
   // re-intersected from the observations in the saved poses.
   std::string map_text;
   std::vector<SparsePoint> map;
   ASSERT_TRUE(ReadTextFile(dir + "/" + kSparseMapPly, &map_text));
   ASSERT_TRUE(ParseSparsePly(map_text, kSparseMapPly, &map, &error)) << error;
   EXPECT_EQ(map.size(), truth.points.size());
-  EXPECT_GT(survey.points.size(), truth.points.size() * 3 / 4);
+  EXPECT_GT(survey.points.size(), truth.points.size() / 2);
   EXPECT_LT(survey.points.size(), truth.points.size());
   for (const SparsePoint& p : survey.points) {
     const auto it = std::find_if(truth.points.begin(), truth.points.end(),
