@@ -12,6 +12,7 @@
 #include "firmware/app/replay_ate.h"
 #include "firmware/daemon/tracking_pipeline.h"
 #include "slam/camera/rig_io.h"
+#include "slam/track/anchored_poses.h"
 
 #include <opencv2/imgproc.hpp>
 #include <sys/resource.h>
@@ -56,6 +57,18 @@ StageTiming Timing(std::vector<float> values) {
   t.median_ms = values[(values.size() - 1) / 2];
   t.p90_ms = values[std::min(values.size() - 1, values.size() * 9 / 10)];
   return t;
+}
+
+void CopyLoopStats(const LoopCloserStats& l, ReplayStats* out) {
+  out->loop_closing = true;
+  out->loops_detected = l.detected;
+  out->loops_verified = l.verified;
+  out->loops_rejected = l.rejected_consistency;
+  out->loops_applied = l.applied;
+  out->loop_corrections = l.corrections;
+  out->loop_join_before_m = l.last_join_error_before_m;
+  out->loop_join_after_m = l.last_join_error_after_m;
+  out->loop_keyframe = Timing(l.keyframe_ms);
 }
 
 double PeakRssMb() {
@@ -197,11 +210,14 @@ double ProcessCpuS() {
          (usage.ru_utime.tv_usec + usage.ru_stime.tv_usec) * 1e-6;
 }
 
-// OUT/trajectory.tum: cam0 in world for every trusted frame, dataset time in seconds.
+// OUT/trajectory.tum: cam0 in world for every trusted frame, dataset time in seconds, written
+// at the end with the map's final estimate: each pose follows its reference keyframe through
+// local BA and loop corrections (AnchoredPoses), as the survey writer's poses do at close.
 class TrajectorySink : public ReplaySink {
  public:
   bool Begin(const ReplayContext& context, std::string* error) override {
     path_ = (std::filesystem::path(context.out_dir) / "trajectory.tum").string();
+    slam_ = &context.pipeline->slam();
     out_.open(path_);
     if (!out_) {
       *error = path_ + ": cannot be written.";
@@ -212,13 +228,22 @@ class TrajectorySink : public ReplaySink {
   }
   void OnFrame(const ReplayFrame& frame) override {
     if (!frame.report->Trusted()) return;
-    const auto tum = frame.world_from_cam0.ToTum();
-    char line[256];
-    std::snprintf(line, sizeof(line), "%.9f %.9f %.9f %.9f %.9f %.9f %.9f %.9f\n",
-                  frame.t_ns * 1e-9, tum[0], tum[1], tum[2], tum[3], tum[4], tum[5], tum[6]);
-    out_ << line;
+    anchors_.Add(*frame.report);
+    rows_.push_back({frame.t_ns, frame.world_from_cam0});
   }
   bool End(std::string* error) override {
+    std::vector<Rigid3d> corrections;
+    {
+      std::lock_guard lock(slam_->map().mutex());
+      corrections = anchors_.Corrections(slam_->map());
+    }
+    for (size_t i = 0; i < rows_.size(); ++i) {
+      const auto tum = (corrections[i] * rows_[i].second).ToTum();
+      char line[256];
+      std::snprintf(line, sizeof(line), "%.9f %.9f %.9f %.9f %.9f %.9f %.9f %.9f\n",
+                    rows_[i].first * 1e-9, tum[0], tum[1], tum[2], tum[3], tum[4], tum[5], tum[6]);
+      out_ << line;
+    }
     out_.close();
     if (!out_) {
       *error = path_ + ": write failed.";
@@ -230,6 +255,9 @@ class TrajectorySink : public ReplaySink {
  private:
   std::string path_;
   std::ofstream out_;
+  StereoSlam* slam_ = nullptr;
+  AnchoredPoses anchors_;
+  std::vector<std::pair<int64_t, Rigid3d>> rows_;
 };
 
 }  // namespace
@@ -483,6 +511,7 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
   const LocalMapperStats ms = slam.mapper().Stats();
   stats->mapping_keyframe = Timing(ms.process_ms);
   stats->local_ba = Timing(ms.ba_ms);
+  if (const LoopCloser* closer = slam.loop_closer()) CopyLoopStats(closer->Stats(), stats);
 
   for (ReplaySink* sink : sinks) {
     if (!sink->End(error)) return false;
@@ -496,6 +525,18 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
   }
   // OUT/ate.json when the dataset carries ground truth (replay_ate.h).
   return WriteReplayAte(reader, options.out_dir, lap_frames, &stats->ate_summary, error);
+}
+
+// stats.json's "loops" line.
+void WriteLoopStats(const ReplayStats& s, std::ostream& o) {
+  o << "  \"loops\": {\"enabled\": " << (s.loop_closing ? "true" : "false")
+    << ", \"detected\": " << s.loops_detected << ", \"verified\": " << s.loops_verified
+    << ", \"rejected_consistency\": " << s.loops_rejected << ", \"applied\": " << s.loops_applied
+    << ", \"corrections\": " << s.loop_corrections
+    << ", \"last_join_error_before_m\": " << s.loop_join_before_m
+    << ", \"last_join_error_after_m\": " << s.loop_join_after_m
+    << ", \"per_keyframe_ms\": {\"median\": " << s.loop_keyframe.median_ms
+    << ", \"p90\": " << s.loop_keyframe.p90_ms << "}},\n";
 }
 
 std::string ReplayStatsJson(const ReplayStats& s, const ReplayOptions& options) {
@@ -544,6 +585,7 @@ std::string ReplayStatsJson(const ReplayStats& s, const ReplayOptions& options) 
       << s.cpu.other_threads[i].second << "]";
   }
   o << "]},\n  \"loop_to_frames\": " << options.loop_to_frames << ",\n";
+  WriteLoopStats(s, o);
   // [pairs so far, resident MB, keyframes, map points, keyframes created so far, keyframes
   // culled so far], every memory_sample_interval pairs.
   o << "  \"memory\": [";

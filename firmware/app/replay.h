@@ -117,6 +117,13 @@ struct ReplayStats {
   // from the start of the pair's slower load to the end of tracking) and per-keyframe ones.
   StageTiming decode, rectify, features, track, frame_total, mapping_keyframe, local_ba;
   CpuPerPair cpu;
+  // The global map (tracking.loop_closing): loops through the loop closer's stages, and the
+  // last correction's error at the join before and after, in metres. All 0 when it is off.
+  bool loop_closing = false;
+  int64_t loops_detected = 0, loops_verified = 0, loops_rejected = 0, loops_applied = 0;
+  int64_t loop_corrections = 0;
+  double loop_join_before_m = 0.0, loop_join_after_m = 0.0;
+  StageTiming loop_keyframe;  // loop-closing time per keyframe
   // One line scoring the trajectory against the dataset's ground truth (OUT/ate.json), empty
   // when the dataset carries none.
   std::string ate_summary;

@@ -178,6 +178,7 @@ void SurveySink::OnFrame(const ReplayFrame& frame) {
 
   writer_->AddFrame(MakeTrajectoryRow(frame.t_ns, frame.world_from_cam0, report, g, exposure_us_,
                                       gain_db_, saved));
+  anchors_.Add(report, frame.t_ns);
 }
 
 bool SurveySink::End(std::string* error) {
@@ -186,8 +187,10 @@ bool SurveySink::End(std::string* error) {
   std::vector<SparsePoint> sparse;
   const double f = context_.pipeline->PhotoFocalPx();
   StereoSlam& slam = context_.pipeline->slam();
+  PoseCorrections corrections;
   {
     std::lock_guard lock(slam.map().mutex());
+    corrections = anchors_.CorrectionsByKey(slam.map());
     sparse.reserve(slam.map().NumPoints());
     for (const auto& [id, point] : slam.map().points()) {
       SparsePoint p;
@@ -207,7 +210,7 @@ bool SurveySink::End(std::string* error) {
   summary["capture_mode"] = CaptureModeName(recorder_.policy().config().mode);
   summary["held_blurred"] = c.held_blurred;
   summary["held_low_confidence"] = c.held_low_confidence;
-  writer_->Close(summary);
+  writer_->Close(summary, &corrections);
   const SurveyWriterStatus status = writer_->status();
   if (status.saving_stopped) {
     *error = status.warning + ".";

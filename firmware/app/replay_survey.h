@@ -8,6 +8,7 @@
 #include "firmware/guidance/guidance.h"
 #include "firmware/survey/survey_format.h"
 #include "firmware/survey/survey_writer.h"
+#include "slam/track/anchored_poses.h"
 
 #include <memory>
 #include <string>
@@ -53,6 +54,7 @@ class SurveySink : public ReplaySink {
   double gain_db_ = 0.0;
   std::vector<StereoPoint> points_;
   std::vector<Observation> observations_;
+  AnchoredPoses anchors_;  // every trajectory row's frame, for the poses corrected at close
 };
 
 // Clears OUT of a previous `fathom replay`'s files (the survey's and stats.json) so it can be

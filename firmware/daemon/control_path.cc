@@ -316,7 +316,7 @@ web::CommandReply ControlPath::CloseSurvey() {
   if (!Hand(std::move(a), &r)) return reply;  // the tracking thread closes it as it stops
   if (r.writer != nullptr) {
     const std::string dir = r.writer->dir();
-    r.writer->Close(r.summary);
+    r.writer->Close(r.summary, &r.corrections);
     const SurveyWriterStatus ws = r.writer->status();
     reply.data["pairs_saved"] = ws.pairs_written;
     reply.data["saving_stopped"] = ws.saving_stopped;

@@ -42,6 +42,13 @@ nlohmann::json DaemonStats::CountersJson(int tracking_decimation) const {
   j["relocalizations"] = relocalizations;
   j["map"] = {{"loaded", loaded_map}, {"loads", maps_loaded}, {"new_maps", new_maps}};
   j["pairs_saved"] = pairs_saved;
+  j["loops"] = {{"enabled", loops.enabled},
+                {"detected", loops.detected},
+                {"verified", loops.verified},
+                {"rejected_consistency", loops.rejected_consistency},
+                {"applied", loops.applied},
+                {"corrections", loops.corrections},
+                {"last_join_error_after_m", loops.last_join_error_after_m}};
   j["saving"] = {{"stopped", saving_stopped}, {"warning", saving_warning}};
   j["fps"] = fps;
   j["stages"] = {{"grey", t_grey.SummaryJson()},         {"rectify", t_rectify.SummaryJson()},

@@ -31,6 +31,13 @@ class TimingWindow {
   size_t next_ = 0;
 };
 
+// The loop closer's counters (LoopCloserStats), as the status and stats.json show them.
+struct LoopCounts {
+  bool enabled = false;  // tracking.loop_closing
+  int64_t detected = 0, verified = 0, rejected_consistency = 0, applied = 0, corrections = 0;
+  double last_join_error_after_m = 0.0;
+};
+
 // Everything below `mutex` is guarded by it. Held only to copy or bump figures, never across
 // I/O or a call into another part.
 struct DaemonStats {
@@ -43,6 +50,7 @@ struct DaemonStats {
   int64_t new_maps = 0;    // maps dropped after a loss while idle (StartNewMap)
   std::string loaded_map;  // name of the last map loaded, "" when none
   int pairs_saved = 0;
+  LoopCounts loops;  // refreshed once a second by the tracking thread
   double fps = 0.0;
   TimingWindow t_grey, t_rectify, t_features, t_track, t_guidance, t_frame;
   SystemStatus system;

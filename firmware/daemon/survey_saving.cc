@@ -26,6 +26,7 @@ void SurveySaving::Attach(std::unique_ptr<SurveyWriter> writer) {
   opened_at_ = last_sparse_ = Clock::now();
   warned_stopped_ = false;
   recorder_.Reset();
+  anchors_.Clear();
   {
     std::lock_guard<std::mutex> lock(parts_.stats->mutex);
     parts_.stats->pairs_saved = 0;
@@ -40,6 +41,12 @@ ActionResult SurveySaving::Detach() {
   ActionResult r;
   if (!writer_) return r;
   writer_->SetMapPoints(SparsePoints());
+  {
+    StereoSlam& slam = parts_.pipeline->slam();
+    std::lock_guard lock(slam.map().mutex());
+    r.corrections = anchors_.CorrectionsByKey(slam.map());
+  }
+  anchors_.Clear();
   {
     std::lock_guard<std::mutex> lock(parts_.stats->mutex);
     r.summary["pairs_saved"] = parts_.stats->pairs_saved;
@@ -70,6 +77,7 @@ bool SurveySaving::OnFrame(const StereoFrame& frame, const FrameReport& report,
   if (report.Trusted()) {
     writer_->AddFrame(MakeTrajectoryRow(frame.trigger_time_ns, world_from_cam0, report, g,
                                         frame.exposure_us, frame.gain_db, saved));
+    anchors_.Add(report, frame.trigger_time_ns);
   }
   if (Seconds(Clock::now() - last_sparse_) > kSparseCheckpointS) {
     last_sparse_ = Clock::now();

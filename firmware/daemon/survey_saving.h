@@ -14,6 +14,7 @@
 #include "firmware/web/protocol.h"
 #include "slam/base/stereo_frame.h"
 #include "slam/camera/rig.h"
+#include "slam/track/anchored_poses.h"
 #include "slam/track/publisher.h"
 
 #include <Eigen/Core>
@@ -55,6 +56,9 @@ class SurveySaving {
   // The writer back, with sparse.ply's points set and the summary for survey.json; the
   // caller closes it. Empty when none is attached.
   ActionResult Detach();
+  // The map was replaced (a map loaded): keyframe ids start afresh, so the rows saved so far
+  // keep their poses as tracked at close; later rows follow the new map.
+  void MapReplaced() { anchors_.Clear(); }
   // The surveyor asked for this place: the next trusted pair is saved.
   void Mark() { mark_pending_ = true; }
 
@@ -83,6 +87,7 @@ class SurveySaving {
   Clock::time_point opened_at_;  // for the survey's average saving rate
   Clock::time_point last_sparse_;
   bool mark_pending_ = false;
+  AnchoredPoses anchors_;  // the trajectory's frames, for the poses corrected at close
   bool warned_stopped_ = false;
   std::vector<Observation> observations_;
 };

@@ -22,6 +22,7 @@ namespace fathom {
 struct ActionResult {
   std::unique_ptr<SurveyWriter> writer;
   nlohmann::json summary = nlohmann::json::object();
+  PoseCorrections corrections;  // kDetachSurvey: the map's final estimate of each saved frame
 };
 
 struct TrackingAction {

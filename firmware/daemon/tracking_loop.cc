@@ -57,7 +57,7 @@ void TrackingLoop::Run() {
   ActionResult r = saving_.Detach();
   if (r.writer) {
     const std::string dir = r.writer->dir();
-    r.writer->Close(r.summary);
+    r.writer->Close(r.summary, &r.corrections);
     spdlog::info("fathomd: survey closed: {}", dir);
   }
 }
@@ -180,18 +180,37 @@ void TrackingLoop::Expose(const StereoFrame& frame, const GuidanceOutput& g) {
   }
 }
 
+// The loop closer's counters now (taken under its own lock, not DaemonStats').
+static LoopCounts ReadLoopCounts(StereoSlam& slam) {
+  LoopCounts c;
+  const LoopCloser* closer = slam.loop_closer();
+  if (closer == nullptr) return c;
+  const LoopCloserStats l = closer->Stats();
+  c.enabled = true;
+  c.detected = l.detected;
+  c.verified = l.verified;
+  c.rejected_consistency = l.rejected_consistency;
+  c.applied = l.applied;
+  c.corrections = l.corrections;
+  c.last_join_error_after_m = l.last_join_error_after_m;
+  return c;
+}
+
 void TrackingLoop::Count(const FrameReport& report, const Times& t) {
   ++fps_frames_;
   const double window_s = Seconds(t.saved - fps_window_start_);
   const TrackingTimings& timings = parts_.pipeline->timings();
+  const bool once_a_second = window_s >= 1.0;
+  const LoopCounts loops = once_a_second ? ReadLoopCounts(parts_.pipeline->slam()) : LoopCounts();
   DaemonStats& s = *parts_.stats;
   std::lock_guard<std::mutex> lock(s.mutex);
+  if (once_a_second) s.loops = loops;
   ++s.frames_in;
   if (report.Trusted()) ++s.frames_tracked;
   if (report.state == TrackingState::kLost && s.tracking_ok) ++s.times_lost;
   if (report.state == TrackingState::kRelocalized) ++s.relocalizations;
   s.tracking_ok = report.Trusted();
-  if (window_s >= 1.0) {
+  if (once_a_second) {
     s.fps = fps_frames_ / window_s;
     fps_frames_ = 0;
     fps_window_start_ = t.saved;
@@ -229,6 +248,7 @@ web::Status TrackingLoop::BuildStatus(const StereoFrame& frame, const FrameRepor
     const DaemonStats& s = *parts_.stats;
     std::lock_guard<std::mutex> lock(s.mutex);
     st.pairs_saved = s.pairs_saved;
+    st.loops_closed = static_cast<int>(s.loops.applied);
     st.storage_free_bytes = static_cast<double>(s.system.storage_free_bytes);
     st.temperature_c = s.system.has_temperature ? s.system.cpu_temp_c : 0.0;
     st.throttled = s.system.has_throttle_flags && s.system.throttled_now();
@@ -312,6 +332,7 @@ void TrackingLoop::ApplyLoadedMap(const TrackingAction& a) {
   const Rigid3d hint = parts_.mirror->LatestPose();
   // Local mapping is idle once LoadMap returns: no update of the old map can follow.
   parts_.pipeline->slam().LoadMap(*a.map, hint);
+  saving_.MapReplaced();
   parts_.mirror->Clear();
   if (parts_.web) parts_.web->ClearMap();
   MapUpdate update;

@@ -2,7 +2,7 @@
 fathom_module(NAME fathom_firmware_survey
   SOURCES survey_format.cc survey_lock.cc sparse_filter.cc survey_writer.cc synthetic_survey.cc
           exports.cc survey_checksums.cc survey_report.cc
-          survey_check.cc
+          survey_check.cc survey_poses.cc
   DEPS fathom_firmware_guidance fathom_slam_base fathom_slam_camera nlohmann_json::nlohmann_json
        opencv_core Threads::Threads
   PRIVATE_DEPS fathom_drivers_camera opencv_imgcodecs opencv_imgproc spdlog::spdlog PkgConfig::SQLITE3

@@ -17,6 +17,8 @@
 #include <cstring>
 #include <ctime>
 #include <filesystem>
+#include <fstream>
+#include <iterator>
 #include <thread>
 
 #ifndef FATHOM_VERSION_STRING
@@ -498,7 +500,24 @@ void SurveyWriter::Run() {
   }
 }
 
-void SurveyWriter::Close(const nlohmann::json& summary) {
+bool SurveyWriter::RewritePoses(const PoseCorrections& corrections, PoseCorrectionCount* count) {
+  using Transform = std::string (*)(std::string_view, const PoseCorrections&, PoseCorrectionCount*);
+  const std::pair<const char*, Transform> files[] = {{kTrajectoryCsv, &CorrectTrajectoryCsv},
+                                                     {kTrajectoryTum, &CorrectTrajectoryTum},
+                                                     {kImagesCsv, &CorrectImagesCsv}};
+  for (const auto& [name, transform] : files) {
+    std::ifstream in(dir_ + "/" + name, std::ios::binary);
+    const std::string text((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+    if (!in && !in.eof()) {
+      StopSaving(name, EIO);
+      return false;
+    }
+    if (!WriteFileAtomically(name, transform(text, corrections, count))) return false;
+  }
+  return true;
+}
+
+void SurveyWriter::Close(const nlohmann::json& summary, const PoseCorrections* corrections) {
   if (!open_) return;
   {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -515,10 +534,17 @@ void SurveyWriter::Close(const nlohmann::json& summary) {
   CloseFd(&tum_fd_);
   CloseFd(&images_fd_);
   CloseFd(&observations_fd_);
+  nlohmann::json final_summary = summary;
+  if (corrections != nullptr && !corrections->empty() && !status().saving_stopped) {
+    PoseCorrectionCount count;
+    const bool ok = RewritePoses(*corrections, &count);
+    final_summary["poses_corrected"] = {
+        {"rows", count.rows}, {"max_shift_m", count.max_shift_m}, {"complete", ok}};
+  }
   // survey.json is written even after a failure (it replaces the old one atomically or not
   // at all), so the folder says why saving stopped.
   ReleaseReserve();
-  WriteSurveyJson(true, summary);
+  WriteSurveyJson(true, final_summary);
   // Last: the checksums of everything above (docs/formats.md, "SHA256SUMS").
   std::string error;
   if (!WriteSurveyChecksums(dir_, &error)) {

@@ -4,6 +4,7 @@
 #include "firmware/survey/sparse_filter.h"
 #include "firmware/survey/survey_format.h"
 #include "firmware/survey/survey_lock.h"
+#include "firmware/survey/survey_poses.h"
 #include "slam/base/image.h"
 #include "slam/camera/rig.h"
 
@@ -85,8 +86,12 @@ class SurveyWriter {
   // writer thread.
   bool Open(const std::string& dir, const SurveyInfo& info, std::string* error);
   // Drains the queues, writes sparse.ply and the final survey.json, joins the thread.
-  // `summary` is merged into survey.json's "summary".
-  void Close(const nlohmann::json& summary = nlohmann::json::object());
+  // `summary` is merged into survey.json's "summary". With `corrections` (the map's final
+  // estimate of each frame, survey_poses.h), trajectory.csv, trajectory.tum and images.csv are
+  // then rewritten (write-then-rename) with the corrected poses, and survey.json's summary says
+  // how many rows moved and by how much at most (`poses_corrected`).
+  void Close(const nlohmann::json& summary = nlohmann::json::object(),
+             const PoseCorrections* corrections = nullptr);
   bool is_open() const { return open_; }
 
   // One tracked frame for trajectory.csv/.tum. False when dropped.
@@ -117,6 +122,9 @@ class SurveyWriter {
   bool WriteRows(const std::vector<TrajectoryRow>& rows);
   bool WriteSparse(const std::vector<SparsePoint>& points);
   bool WriteSurveyJson(bool closed, const nlohmann::json& summary);
+  // Close's rewrite of the three pose files; false (saving stopped, the files as they were)
+  // when one cannot be read or replaced.
+  bool RewritePoses(const PoseCorrections& corrections, PoseCorrectionCount* count);
   bool WriteFileAtomically(const std::string& rel_path, std::string_view data);
   bool WriteAll(int fd, const char* data, size_t size, const std::string& what);
   void StopSaving(const std::string& what, int err);

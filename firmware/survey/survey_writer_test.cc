@@ -91,6 +91,83 @@ TEST(SurveyWriterTest, SyntheticSurveyRoundTrips) {
   }
 }
 
+// Close with the map's final estimate rewrites trajectory.csv, trajectory.tum and images.csv:
+// the corrected frames move (both cameras, rigidly), the others stay, the folder still checks
+// out, and survey.json says how many rows moved.
+TEST(SurveyWriterTest, CloseWritesThePosesTheMapEndedWith) {
+  const std::string dir = FreshDir("corrected");
+  SurveyWriter writer;
+  SurveyInfo info;
+  info.rig = TestRig();
+  std::string error;
+  ASSERT_TRUE(writer.Open(dir, info, &error)) << error;
+  cv::Mat grey(48, 64, CV_8UC1, cv::Scalar(90));
+  const Image image = Image::FromMat(grey, PixelFormat::kMono8);
+  constexpr int kFrames = 6;
+  auto tracked = [](int i) {
+    return Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.1 * i, 0.0, 0.0));
+  };
+  for (int i = 0; i < kFrames; ++i) {
+    TrajectoryRow t;
+    t.t_ns = 1'000'000'000LL + 100'000'000LL * i;
+    t.world_from_cam0 = tracked(i);
+    t.saved = i % 2 == 0;
+    ASSERT_TRUE(writer.AddFrame(t));
+    if (!t.saved) continue;
+    ImageRow row;
+    row.t_ns = t.t_ns;
+    row.world_from_cam0 = tracked(i);
+    row.world_from_cam1 = tracked(i) * info.rig.cam1_from_cam0.Inverse();
+    ASSERT_TRUE(writer.WaitForPairSlot());
+    ASSERT_TRUE(writer.SavePair(image, image, row));
+  }
+  // A loop correction moved frames 2.. by 5 cm up and turned them by 0.1 rad.
+  const Rigid3d d(Eigen::Quaterniond(Eigen::AngleAxisd(0.1, Eigen::Vector3d::UnitY())),
+                  Eigen::Vector3d(0.0, -0.05, 0.0));
+  PoseCorrections corrections;
+  for (int i = 2; i < kFrames; ++i) corrections[1'000'000'000LL + 100'000'000LL * i] = d;
+  writer.Close(nlohmann::json::object(), &corrections);
+
+  Survey survey;
+  SurveyReadReport report;
+  ASSERT_TRUE(ReadSurvey(dir, &survey, &report, &error)) << error;
+  EXPECT_EQ(report.bad_lines, 0);
+  ASSERT_EQ(survey.trajectory.size(), static_cast<size_t>(kFrames));
+  ASSERT_EQ(survey.images.size(), 3u);
+  for (int i = 0; i < kFrames; ++i) {
+    const Rigid3d expected = i >= 2 ? d * tracked(i) : tracked(i);
+    const Rigid3d& got = survey.trajectory[i].world_from_cam0;
+    EXPECT_LT((got.translation() - expected.translation()).norm(), 1e-8) << i;
+    EXPECT_LT((got.Inverse() * expected).AngleRad(), 1e-8) << i;
+  }
+  for (const ImageRow& row : survey.images) {
+    const int i = static_cast<int>((row.t_ns - 1'000'000'000LL) / 100'000'000LL);
+    const Rigid3d expected = i >= 2 ? d * tracked(i) : tracked(i);
+    EXPECT_LT((row.world_from_cam0.translation() - expected.translation()).norm(), 1e-8) << i;
+    // The rig stays rigid: cam1 from cam0 is still the calibration's.
+    const Rigid3d cam1_from_cam0 = row.world_from_cam1.Inverse() * row.world_from_cam0;
+    EXPECT_LT((cam1_from_cam0.translation() - info.rig.cam1_from_cam0.translation()).norm(), 1e-8);
+  }
+  std::ifstream tum(dir + "/trajectory.tum");
+  std::string line;
+  int tum_rows = 0, tum_moved = 0;
+  while (std::getline(tum, line)) {
+    double t, x, y, z;
+    if (std::sscanf(line.c_str(), "%lf %lf %lf %lf", &t, &x, &y, &z) != 4) continue;
+    ++tum_rows;
+    tum_moved += std::abs(y + 0.05) < 1e-6;
+  }
+  EXPECT_EQ(tum_rows, kFrames);
+  EXPECT_EQ(tum_moved, kFrames - 2);
+  std::ifstream json_file(dir + "/survey.json");
+  const nlohmann::json json = nlohmann::json::parse(json_file);
+  EXPECT_EQ(json["summary"]["poses_corrected"]["rows"], (kFrames - 2) + 2);  // 4 frames, 2 pairs
+  EXPECT_EQ(json["summary"]["poses_corrected"]["complete"], true);
+  SurveyCheckReport check;
+  ASSERT_TRUE(CheckSurvey(dir, false, &check, &error)) << error;
+  EXPECT_TRUE(check.ok()) << (check.problems.empty() ? "" : check.problems.front());
+}
+
 TEST(SurveyWriterTest, FullQueueDropsInsteadOfBlocking) {
   const std::string dir = FreshDir("queue");
   SurveyWriterOptions options;

@@ -440,6 +440,7 @@ nlohmann::json StatusJson(const Status& s) {
       {"confidence", s.confidence},
       {"tracked_points", s.tracked_points},
       {"pairs_saved", s.pairs_saved},
+      {"loops_closed", s.loops_closed},
       {"targets_left", s.targets_left},
       {"storage_free_bytes", s.storage_free_bytes},
       {"storage_left_s", s.storage_left_s},

@@ -83,6 +83,12 @@ void LoopCloser::WaitIdle() {
   idle_cv_.wait(lock, [this] { return queue_.empty() && !busy_; });
 }
 
+void LoopCloser::WaitQueueAtMost(size_t n) {
+  if (!thread_.joinable()) return;
+  std::unique_lock lock(queue_mutex_);
+  idle_cv_.wait(lock, [this, n] { return stop_ || queue_.size() <= n; });
+}
+
 void LoopCloser::Run() {
   pthread_setname_np(pthread_self(), "fathom-loop");
   for (;;) {

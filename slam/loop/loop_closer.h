@@ -78,6 +78,10 @@ class LoopCloser {
   void Enqueue(KeyframeId id);
   int ProcessPending();
   void WaitIdle();
+  // Blocks until at most `n` keyframes wait (a replay's bound, from the tracking thread, so that
+  // no keyframe is only indexed because the thread fell behind on a loaded machine). Returns at
+  // once when the thread is not started.
+  void WaitQueueAtMost(size_t n);
   // After the map was replaced (a map loaded): the index is rebuilt from every keyframe, and
   // the hypotheses and consistency groups are forgotten. Caller: the thread that replaced the
   // map, with the loop closer idle.

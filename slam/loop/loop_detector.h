@@ -14,7 +14,7 @@ struct LoopDetectorOptions {
   int index_candidates = 12;  // asked of the place index per keyframe
   // Keyframes made within this time of the query are its neighbours in time, never loops; nor
   // are keyframes that already share points with the query.
-  double min_interval_s = 15.0;
+  double min_interval_s = 3.0;
   // The query's covisible neighbours (made within min_interval_s) whose lowest place score is
   // the bar a candidate must reach (ORB-SLAM's rule: a loop looks at least as alike as the
   // keyframes the query shares points with).

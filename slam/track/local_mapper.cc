@@ -450,6 +450,50 @@ void LocalMapper::Fuse(Keyframe* kf) {
   stats_.points_fused += fused;
 }
 
+// The keyframe and its `n` best covisible ones, the keyframe first.
+static std::vector<Keyframe*> Neighbourhood(Map* map, Keyframe* kf, int n) {
+  std::vector<Keyframe*> out;
+  map->BestCovisible(*kf, n, &out);
+  out.insert(out.begin(), kf);
+  return out;
+}
+
+int LocalMapper::FuseLoop(KeyframeId query, KeyframeId candidate) {
+  std::lock_guard lock(map_->mutex());
+  Keyframe* q = map_->keyframe(query);
+  Keyframe* c = map_->keyframe(candidate);
+  if (q == nullptr || c == nullptr) return 0;
+  const std::vector<Keyframe*> targets = Neighbourhood(map_, q, options_.fusion_neighbours);
+  std::unordered_set<KeyframeId> query_side;
+  for (Keyframe* t : targets) query_side.insert(t->id);
+  std::vector<PointId> old_points;
+  std::unordered_set<PointId> seen;
+  for (Keyframe* k : Neighbourhood(map_, c, options_.fusion_neighbours)) {
+    if (query_side.count(k->id) != 0) continue;  // already one map there
+    for (PointId id : k->point_ids) {
+      if (id != kNoId && seen.insert(id).second) old_points.push_back(id);
+    }
+  }
+  std::vector<int> candidates;
+  int fused = 0;
+  for (Keyframe* target : targets) {
+    fused += FuseInto(camera_, map_, target, old_points, options_, &candidates);
+  }
+  std::unordered_set<KeyframeId> touched(query_side);
+  for (PointId id : old_points) {
+    MapPoint* p = map_->point(id);
+    if (p == nullptr) continue;  // merged into a query-side point
+    for (const auto& o : p->observations) touched.insert(o.first);
+    map_->UpdatePointAppearance(p);
+  }
+  for (KeyframeId id : touched) {
+    if (Keyframe* kf = map_->keyframe(id)) map_->UpdateCovisibility(kf);
+  }
+  std::lock_guard stats_lock(stats_mutex_);
+  stats_.points_fused_loop += fused;
+  return fused;
+}
+
 void LocalMapper::LocalBundleAdjustment(KeyframeId id) {
   const auto start = std::chrono::steady_clock::now();
   std::vector<KeyframeId> kf_ids;

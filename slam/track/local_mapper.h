@@ -39,6 +39,7 @@ struct LocalMapperStats {
   int64_t keyframes_processed = 0;
   int64_t points_triangulated = 0;
   int64_t points_fused = 0;
+  int64_t points_fused_loop = 0;  // by FuseLoop
   int64_t points_culled = 0;
   int64_t keyframes_culled = 0;
   int64_t ba_runs = 0;
@@ -101,6 +102,12 @@ class LocalMapper {
   // Local BA around `id` now, on the calling thread: the loop closer's refinement of a loop's
   // ends, with mapping paused (or not started).
   void RefineAround(KeyframeId id) { LocalBundleAdjustment(id); }
+  // After a loop correction, with mapping paused (or not started), on the calling thread: the
+  // points of the candidate's local map (the candidate and its best covisible keyframes) are
+  // projected into the query and its best covisible keyframes and fused with what they land on
+  // (ORB-SLAM's SearchAndFuse), so tracking goes on in the old map instead of duplicating it.
+  // Takes the map's lock. Returns the count of observations added or duplicates merged.
+  int FuseLoop(KeyframeId query, KeyframeId candidate);
 
  private:
   void Run();

@@ -32,6 +32,11 @@ struct FrameReport {
   double sigma_translation_m = -1.0;
   double sigma_rotation_rad = -1.0;
   Rigid3d cam_from_world;  // left rectified camera; meaningful when state is trusted
+  // The pose relative to the tracker's reference keyframe at this frame (trusted frames; else
+  // kNoId): a survey stores it so its poses follow the map when local BA or a loop correction
+  // moves that keyframe later (AnchoredPoses).
+  KeyframeId reference_keyframe = kNoId;
+  Rigid3d cam_from_reference;
   int num_features = 0;
   int num_stereo = 0;
   int num_inliers = 0;

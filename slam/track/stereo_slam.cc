@@ -46,6 +46,7 @@ LoopCloserHooks StereoSlam::MakeLoopHooks() {
   hooks.pause_mapping = [this] { mapper_.Pause(); };
   hooks.resume_mapping = [this] { mapper_.Resume(); };
   hooks.refine = [this](KeyframeId query, KeyframeId candidate) {
+    mapper_.FuseLoop(query, candidate);
     mapper_.RefineAround(query);
     mapper_.RefineAround(candidate);
   };
@@ -62,6 +63,7 @@ FrameReport StereoSlam::Process(const StereoFeatures& features, int64_t t_ns) {
     if (loop_closer_) loop_closer_->ProcessPending();
   } else if (options_.max_mapping_lag_keyframes >= 0) {
     mapper_.WaitQueueAtMost(static_cast<size_t>(options_.max_mapping_lag_keyframes));
+    if (loop_closer_) loop_closer_->WaitQueueAtMost(options_.loop.queue_capacity / 2);
   }
   return report;
 }

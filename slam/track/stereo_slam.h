@@ -23,7 +23,8 @@ struct StereoSlamOptions {
   // Threaded only. ≥ 0: after each frame the tracker waits while local mapping holds more than
   // this many keyframes (queued + in progress), and local BA is never skipped for a busy queue
   // (a replay, which never drops frames: its accuracy then barely depends on the machine's
-  // load). −1: never wait, and BA gives way to a waiting keyframe (the device, live).
+  // load; the loop closer's queue is held to half its capacity the same way, so no keyframe is
+  // only indexed). −1: never wait, and BA gives way to a waiting keyframe (the device, live).
   int max_mapping_lag_keyframes = -1;
   // The global map: a place index of every keyframe, and a loop-closing thread (or, when
   // mapping is not threaded, loop closing right after local mapping on the caller's thread).

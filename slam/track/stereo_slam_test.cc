@@ -598,7 +598,10 @@ TEST(StereoSlamTest, RigLostFarFromWhereItReappearsIsFoundBySweepingTheMap) {
 // once the first lap has mapped the room, later laps re-use the map, so the map stops growing
 // and the error stops growing with it (issue 6: nothing grows without bound; a revisit adds no
 // new layer of keyframes and points).
-TEST(StereoSlamTest, RevisitingLapsDoNotGrowTheMap) {
+// Three laps of a room: the map of lap 1 must serve laps 2 and 3. `loops`: re-attached by the
+// global map (loop closing and its fusion of the old map into the new keyframes) instead of the
+// tracker's nearby-keyframe search, which is turned off.
+void RunRevisitingLaps(bool loops) {
   const StereoIntrinsics camera = Camera();
   const World world = MakeWorld(6000, 31);
   constexpr int kLapFrames = 126, kLaps = 3;  // 2π · 1.2 m / 6 cm
@@ -609,6 +612,10 @@ TEST(StereoSlamTest, RevisitingLapsDoNotGrowTheMap) {
   };
   StereoSlamOptions options;
   options.threaded_mapping = false;
+  if (loops) {
+    options.loop_closing = true;
+    options.tracker.nearby_radius_m = 0.0;
+  }
   StereoSlam slam(camera, 0.0, options);
   slam.SetInitialPose(truth(0).Inverse());
   std::mt19937 rng(32);
@@ -632,10 +639,21 @@ TEST(StereoSlamTest, RevisitingLapsDoNotGrowTheMap) {
                   static_cast<long>(slam.tracker().stats().keyframes_created), worst_m[lap]);
     }
   }
+  if (const LoopCloser* closer = slam.loop_closer()) {
+    const LoopCloserStats s = closer->Stats();
+    std::printf("loops: %ld searched, %ld detected, %ld verified, %ld rejected, %ld applied\n",
+                static_cast<long>(s.keyframes), static_cast<long>(s.detected),
+                static_cast<long>(s.verified), static_cast<long>(s.rejected_consistency),
+                static_cast<long>(s.applied));
+  }
   EXPECT_LE(keyframes[kLaps - 1], keyframes[0] + 3);
   EXPECT_LT(static_cast<double>(points[kLaps - 1]), 1.2 * static_cast<double>(points[0]));
   EXPECT_LT(worst_m[kLaps - 1], worst_m[0] + 0.03);
 }
+
+TEST(StereoSlamTest, RevisitingLapsDoNotGrowTheMap) { RunRevisitingLaps(false); }
+
+TEST(StereoSlamTest, RevisitingLapsDoNotGrowTheMapWithLoopClosing) { RunRevisitingLaps(true); }
 
 TEST(StereoSlamTest, TooFewStereoMatchesDoesNotInitialise) {
   const StereoIntrinsics camera = Camera();

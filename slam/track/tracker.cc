@@ -248,6 +248,13 @@ FrameReport Tracker::MakeReport(bool ok, bool keyframe, int64_t t_ns) {
   report.num_inliers = inliers_;
   report.is_keyframe = keyframe;
   tracked_points_.clear();
+  if (ok && reference_kf_ != kNoId) {
+    std::lock_guard lock(map_->mutex());
+    if (const Keyframe* ref = map_->keyframe(reference_kf_)) {
+      report.reference_keyframe = ref->id;
+      report.cam_from_reference = frame_.cam_from_world * ref->cam_from_world.Inverse();
+    }
+  }
   if (ok) {
     report.sigma_translation_m = sigma_translation_m_;
     report.sigma_rotation_rad = sigma_rotation_rad_;

@@ -370,6 +370,9 @@ TEST_F(FathomdDaemonTest, SavedMapLoadsBackAndTheRigRelocalisesInIt) {
   ASSERT_TRUE(relocalised) << "no relocalisation in the loaded map: " << stats->dump() << "\n"
                            << DaemonLog();
   EXPECT_EQ((*stats)["map"].value("loaded", ""), "e2e-map");
+  // The global map's counters are in stats.json (the loop closer runs with tracking.loop_closing).
+  ASSERT_TRUE(stats->contains("loops")) << stats->dump();
+  EXPECT_TRUE((*stats)["loops"].contains("applied")) << stats->dump();
   for (int i = 0; i < 100 && !after; ++i) {
     auto s = phone.NextOfType("status", std::chrono::seconds(5));
     ASSERT_TRUE(s);

@@ -276,6 +276,13 @@ TEST_F(ReplayCommandTest, StatsJsonHasEveryFigureTheIssueNames) {
     EXPECT_GT(median, 0.0) << stage;
     EXPECT_GE(p90, median) << stage;
   }
+  // The global map's counters are there whether it is on or not (off by default here).
+  ASSERT_TRUE(s.contains("loops"));
+  for (const char* key : {"enabled", "detected", "verified", "rejected_consistency", "applied",
+                          "corrections", "last_join_error_before_m", "last_join_error_after_m",
+                          "per_keyframe_ms"}) {
+    EXPECT_TRUE(s["loops"].contains(key)) << key;
+  }
   // The run's summary on stdout carries the same counts.
   EXPECT_NE(output_->find(std::to_string(kFrames) + "/" + std::to_string(kFrames) +
                           " pairs tracked, lost 0 times"),
