@@ -64,6 +64,7 @@ void CopyLoopStats(const LoopCloserStats& l, ReplayStats* out) {
   out->loops_detected = l.detected;
   out->loops_verified = l.verified;
   out->loops_rejected = l.rejected_consistency;
+  out->loops_rejected_drift = l.rejected_drift;
   out->loops_applied = l.applied;
   out->loop_corrections = l.corrections;
   out->loop_join_before_m = l.last_join_error_before_m;
@@ -531,6 +532,7 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
 void WriteLoopStats(const ReplayStats& s, std::ostream& o) {
   o << "  \"loops\": {\"enabled\": " << (s.loop_closing ? "true" : "false")
     << ", \"detected\": " << s.loops_detected << ", \"verified\": " << s.loops_verified
+    << ", \"rejected_drift\": " << s.loops_rejected_drift
     << ", \"rejected_consistency\": " << s.loops_rejected << ", \"applied\": " << s.loops_applied
     << ", \"corrections\": " << s.loop_corrections
     << ", \"last_join_error_before_m\": " << s.loop_join_before_m

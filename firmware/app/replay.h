@@ -121,6 +121,7 @@ struct ReplayStats {
   // last correction's error at the join before and after, in metres. All 0 when it is off.
   bool loop_closing = false;
   int64_t loops_detected = 0, loops_verified = 0, loops_rejected = 0, loops_applied = 0;
+  int64_t loops_rejected_drift = 0;
   int64_t loop_corrections = 0;
   double loop_join_before_m = 0.0, loop_join_after_m = 0.0;
   StageTiming loop_keyframe;  // loop-closing time per keyframe

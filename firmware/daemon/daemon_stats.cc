@@ -45,6 +45,7 @@ nlohmann::json DaemonStats::CountersJson(int tracking_decimation) const {
   j["loops"] = {{"enabled", loops.enabled},
                 {"detected", loops.detected},
                 {"verified", loops.verified},
+                {"rejected_drift", loops.rejected_drift},
                 {"rejected_consistency", loops.rejected_consistency},
                 {"applied", loops.applied},
                 {"corrections", loops.corrections},

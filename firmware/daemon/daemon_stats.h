@@ -34,7 +34,8 @@ class TimingWindow {
 // The loop closer's counters (LoopCloserStats), as the status and stats.json show them.
 struct LoopCounts {
   bool enabled = false;  // tracking.loop_closing
-  int64_t detected = 0, verified = 0, rejected_consistency = 0, applied = 0, corrections = 0;
+  int64_t detected = 0, verified = 0, rejected_drift = 0, rejected_consistency = 0, applied = 0;
+  int64_t corrections = 0;
   double last_join_error_after_m = 0.0;
 };
 

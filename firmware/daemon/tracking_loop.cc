@@ -189,6 +189,7 @@ static LoopCounts ReadLoopCounts(StereoSlam& slam) {
   c.enabled = true;
   c.detected = l.detected;
   c.verified = l.verified;
+  c.rejected_drift = l.rejected_drift;
   c.rejected_consistency = l.rejected_consistency;
   c.applied = l.applied;
   c.corrections = l.corrections;

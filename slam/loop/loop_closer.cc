@@ -140,6 +140,29 @@ void LoopCloser::AddToIndex(KeyframeId id) {
   index_->Add(id, descriptors_);
 }
 
+bool LoopCloser::WithinDrift(const LoopHypothesis& h) {
+  std::lock_guard lock(map_->mutex());
+  double t = 0.0, r = 0.0;
+  if (!LoopDiscrepancy(*map_, h, &t, &r)) return false;
+  const Keyframe* q = map_->keyframe(h.query);
+  const Keyframe* c = map_->keyframe(h.candidate);
+  const int64_t t0 = std::min(q->t_ns, c->t_ns), t1 = std::max(q->t_ns, c->t_ns);
+  // The path between them: keyframe centres in time order (culled keyframes shorten it a
+  // little, which only tightens the bound).
+  std::vector<std::pair<int64_t, Eigen::Vector3d>> between;
+  for (const auto& [kid, kf] : map_->keyframes()) {
+    if (kf->t_ns >= t0 && kf->t_ns <= t1) between.emplace_back(kf->t_ns, kf->Centre());
+  }
+  std::sort(between.begin(), between.end(),
+            [](const auto& a, const auto& b) { return a.first < b.first; });
+  double path_m = 0.0;
+  for (size_t i = 1; i < between.size(); ++i) {
+    path_m += (between[i].second - between[i - 1].second).norm();
+  }
+  return t <= options_.max_drift_floor_m + options_.max_drift_per_m * path_m &&
+         r <= options_.max_drift_floor_rad + options_.max_drift_per_m_rad * path_m;
+}
+
 void LoopCloser::SearchLoops(KeyframeId id) {
   std::vector<KeyframeId> candidates;
   {
@@ -149,11 +172,15 @@ void LoopCloser::SearchLoops(KeyframeId id) {
     IndexedDescriptors(*map_, *kf, &descriptors_);
     candidates = detector_.Detect(*map_, *kf, descriptors_, *index_);
   }
-  int verified = 0;
+  int verified = 0, too_far = 0;
   for (KeyframeId candidate : candidates) {
     Pending p;
     std::string reason;
     if (!verifier_.Verify(map_, id, candidate, &p.loop, &reason)) continue;
+    if (!WithinDrift(p.loop.hypothesis)) {
+      ++too_far;
+      continue;
+    }
     p.born = stats_.keyframes;
     hypotheses_.push_back(std::move(p));
     ++verified;
@@ -162,7 +189,8 @@ void LoopCloser::SearchLoops(KeyframeId id) {
   {
     std::lock_guard lock(stats_mutex_);
     stats_.detected += static_cast<int64_t>(candidates.size());
-    stats_.verified += verified;
+    stats_.verified += verified + too_far;
+    stats_.rejected_drift += too_far;
   }
   ConsiderHypotheses();
 }

@@ -35,6 +35,16 @@ struct LoopCloserOptions {
   // (a confirmation): its edge is added and its duplicates fused, but no pose graph is solved.
   double min_correction_m = 0.003;
   double min_correction_rad = 0.002;
+  // A verified loop must be one the odometry could have drifted into: its measurement may
+  // differ from the map by at most floor + per_m · (path between its two keyframes), in
+  // translation and in rotation. Generous against real drift (≤ 0.1 % of path measured,
+  // tests/slam/README.md) and far below what look-alike places a corridor's width or a room's
+  // side apart differ by: on the rendered tunnel two mutually consistent loops between its
+  // opposite walls (8.9 m apart after 17 m of path) passed verification and consistency.
+  double max_drift_floor_m = 0.3;
+  double max_drift_per_m = 0.03;
+  double max_drift_floor_rad = 0.05;
+  double max_drift_per_m_rad = 0.002;
 };
 
 struct LoopCloserStats {
@@ -42,6 +52,7 @@ struct LoopCloserStats {
   int64_t keyframes_index_only = 0;  // indexed without a search (the thread was behind)
   int64_t detected = 0;              // candidates past the detector's filters
   int64_t verified = 0;              // hypotheses past geometric verification
+  int64_t rejected_drift = 0;        // verified, but further from the map than drift allows
   int64_t rejected_consistency = 0;  // verified, never part of an accepted set
   int64_t applied = 0;               // loops accepted and added to the map
   int64_t corrections = 0;           // pose-graph corrections (applied loops that moved it)
@@ -96,6 +107,8 @@ class LoopCloser {
   void ProcessKeyframe(KeyframeId id, bool search);
   void AddToIndex(KeyframeId id);
   void SearchLoops(KeyframeId id);
+  // MaxDrift's test of a verified loop against the map as it is (takes the map's lock).
+  bool WithinDrift(const LoopHypothesis& h);
   void ConsiderHypotheses();
   void Accept(const std::vector<int>& set);
 

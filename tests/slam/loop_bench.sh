@@ -62,7 +62,7 @@ print(f"loops {mode}: {s['frames_tracked']}/{s['frames_in']} tracked, lost {s['t
       f"{s['keyframes']} keyframes | ATE {a['ate_percent_of_path']:.4f} % of {a['path_length_m']:.1f} m, "
       f"max {a['ate_max_m'] * 1e3:.1f} mm, scale {a['scale_error_percent']:.4f} % | "
       f"join error {join * 1e3:.1f} mm | detected {l['detected']} verified {l['verified']} "
-      f"rejected {l['rejected_consistency']} applied {l['applied']} corrections {l['corrections']} "
+      f"rejected drift {l['rejected_drift']} consistency {l['rejected_consistency']} applied {l['applied']} corrections {l['corrections']} "
       f"| loop ms/keyframe median {l['per_keyframe_ms']['median']:.2f} "
       f"p90 {l['per_keyframe_ms']['p90']:.2f} | {s['pairs_per_second']:.1f} pairs/s, "
       f"process CPU {s['cpu_ms_per_pair']['process']:.1f} ms/pair, peak {s['peak_rss_mb']:.0f} MB")
