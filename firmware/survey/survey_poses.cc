@@ -34,7 +34,8 @@ std::string EachLine(std::string_view text,
   while (begin < text.size()) {
     const size_t end = text.find('\n', begin);
     const bool complete = end != std::string_view::npos;
-    const std::string_view line = text.substr(begin, complete ? end - begin : std::string_view::npos);
+    const std::string_view line =
+        text.substr(begin, complete ? end - begin : std::string_view::npos);
     line_fn(line, complete, &out);
     begin = complete ? end + 1 : text.size();
   }
@@ -56,7 +57,8 @@ std::string CorrectTrajectoryCsv(std::string_view text, const PoseCorrections& c
     std::string error;
     const bool first = header;
     header = false;
-    if (first || !complete || !ParseTrajectoryRow(line, &row, &error)) return Keep(line, complete, out);
+    if (first || !complete || !ParseTrajectoryRow(line, &row, &error))
+      return Keep(line, complete, out);
     const Rigid3d* d = Find(corrections, row.t_ns);
     if (d == nullptr) return Keep(line, complete, out);
     row.world_from_cam0 = Moved(*d, row.world_from_cam0, count);
@@ -90,10 +92,11 @@ std::string CorrectTrajectoryTum(std::string_view text, const PoseCorrections& c
     std::array<double, 7> tum{};
     const std::string copy(line);
     int used = 0;
-    const int n = std::sscanf(copy.c_str(), "%lld.%9lld %lf %lf %lf %lf %lf %lf %lf%n", &seconds,
-                              &nanos, &tum[0], &tum[1], &tum[2], &tum[3], &tum[4], &tum[5],
-                              &tum[6], &used);
-    if (!complete || n != 9 || used != static_cast<int>(copy.size())) return Keep(line, complete, out);
+    const int n =
+        std::sscanf(copy.c_str(), "%lld.%9lld %lf %lf %lf %lf %lf %lf %lf%n", &seconds, &nanos,
+                    &tum[0], &tum[1], &tum[2], &tum[3], &tum[4], &tum[5], &tum[6], &used);
+    if (!complete || n != 9 || used != static_cast<int>(copy.size()))
+      return Keep(line, complete, out);
     const int64_t t_ns = seconds * 1'000'000'000LL + nanos;
     const Rigid3d* d = Find(corrections, t_ns);
     if (d == nullptr) return Keep(line, complete, out);

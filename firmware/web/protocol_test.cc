@@ -197,23 +197,27 @@ TEST(ProtocolTest, StatusJsonHasTheDocumentedFields) {
   s.stage_ms = {{"track", 12.5}};
   s.drops = {{"capture", 3}};
   const nlohmann::json j = StatusJson(s);
-<<<<<<< HEAD
-  for (const char* key : {"state",         "pose",
-                          "gsd_mm",        "gsd_class",
-                          "distance_m",    "speed_mps",
-                          "v_max_mps",     "speed_class",
-                          "blur_px",       "angular_rate_radps",
-                          "exposure_us",   "gain_db",
-                          "confidence",    "pairs_saved",
-                          "targets_left",  "storage_free_bytes",
-                          "temperature_c", "fps",
-                          "stage_ms",      "drops"}) {
-=======
-  for (const char* key :
-       {"state", "pose", "gsd_mm", "gsd_class", "distance_m", "speed_mps", "v_max_mps",
-        "speed_class", "exposure_us", "gain_db", "confidence", "pairs_saved", "loops_closed", "targets_left",
-        "storage_free_bytes", "temperature_c", "fps", "stage_ms", "drops"}) {
->>>>>>> ba3043e (global map: fusion of the loop's old map into the new keyframes (FuseLoop), a 3 s time window for loop candidates, loop closer lag bounded in replays; loop counters in stats.json, DaemonStats and the phone status; survey poses corrected at close from their reference keyframes (AnchoredPoses, SurveyWriter::Close); tests/slam/loop_bench.sh)
+  for (const char* key : {"state",
+                          "pose",
+                          "gsd_mm",
+                          "gsd_class",
+                          "distance_m",
+                          "speed_mps",
+                          "v_max_mps",
+                          "speed_class",
+                          "blur_px",
+                          "angular_rate_radps",
+                          "exposure_us",
+                          "gain_db",
+                          "confidence",
+                          "pairs_saved",
+                          "loops_closed",
+                          "targets_left",
+                          "storage_free_bytes",
+                          "temperature_c",
+                          "fps",
+                          "stage_ms",
+                          "drops"}) {
     EXPECT_TRUE(j.contains(key)) << key;
   }
   EXPECT_EQ(j["gsd_class"], "in_range");

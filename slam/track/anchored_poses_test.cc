@@ -69,8 +69,8 @@ TEST(AnchoredPosesTest, CulledKeyframesAndLostFramesTakeTheNearestCorrection) {
   lost.state = TrackingState::kLost;
   poses.Add(lost);                           // 2: no pose
   poses.Add(Tracked(map, c, At(2.1, 0.0)));  // 3: c
-  const Rigid3d shift_c = At(0.0, 0.0) * Rigid3d(Eigen::Quaterniond::Identity(),
-                                                 Eigen::Vector3d(0.0, 0.0, 0.5));
+  const Rigid3d shift_c =
+      At(0.0, 0.0) * Rigid3d(Eigen::Quaterniond::Identity(), Eigen::Vector3d(0.0, 0.0, 0.5));
   map.keyframe(c)->cam_from_world = (shift_c * At(2.0, 0.0)).Inverse();
   ASSERT_TRUE(map.EraseKeyframe(b));
   const std::vector<Rigid3d> d = poses.Corrections(map);

@@ -278,9 +278,9 @@ TEST_F(ReplayCommandTest, StatsJsonHasEveryFigureTheIssueNames) {
   }
   // The global map's counters are there whether it is on or not (off by default here).
   ASSERT_TRUE(s.contains("loops"));
-  for (const char* key : {"enabled", "detected", "verified", "rejected_drift", "rejected_consistency", "applied",
-                          "corrections", "last_join_error_before_m", "last_join_error_after_m",
-                          "per_keyframe_ms"}) {
+  for (const char* key :
+       {"enabled", "detected", "verified", "rejected_drift", "rejected_consistency", "applied",
+        "corrections", "last_join_error_before_m", "last_join_error_after_m", "per_keyframe_ms"}) {
     EXPECT_TRUE(s["loops"].contains(key)) << key;
   }
   // The run's summary on stdout carries the same counts.
