@@ -58,6 +58,10 @@ LoopRun RunRing(const RingWorldOptions& world_options, const FeatureNoise& noise
   // Revisits joined by verified loops only (the tracker's nearby search would re-attach a drift
   // under 1.5 m by itself, before any loop is found).
   if (loop_closing) options.tracker.nearby_radius_m = 0.0;
+  // Not yet together with loop corrections: with the tracker erasing map points its pose
+  // rejects (issue 22's moving-point rejection), threaded runs lost 1-27 frames around
+  // corrections (docs/slam-issue15.md). The static ring has nothing that moves.
+  options.tracker.reject_moving_points = false;
   if (threaded) options.max_mapping_lag_keyframes = 2;  // a replay's bound: no frame dropped
   StereoSlam slam(camera, 0.0, options);
   slam.SetInitialPose(RingPose(0.0, world_options).Inverse());
