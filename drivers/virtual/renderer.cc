@@ -354,7 +354,8 @@ void CameraRenderer::PreparePieces(const Rigid3d& world_from_cam, double time_s)
   for (size_t i = 0; i < scene_->pieces.size(); ++i) {
     const ScenePiece& piece = scene_->pieces[i];
     FramePiece& fp = frame_pieces_[i];
-    const Rigid3d& cam_from_piece = piece.mover >= 0 ? mover_from_body_[piece.mover] : cam_from_world;
+    const Rigid3d& cam_from_piece =
+        piece.mover >= 0 ? mover_from_body_[piece.mover] : cam_from_world;
     const Eigen::Matrix3d r = piece.mover >= 0 ? cam_from_piece.RotationMatrix() : r_world;
     const Eigen::Vector3d o = cam_from_piece * piece.origin;
     const Eigen::Vector3d u = r * piece.edge_u, v = r * piece.edge_v;
@@ -1006,9 +1007,8 @@ void CameraRenderer::DrawSnow(const Rigid3d& world_from_cam, double time_s, floa
   const int channels = radiance == Radiance::kRgb ? 3 : 1;
   snow_.assign(static_cast<size_t>(w) * h, 0);
   MarineSnow(water, scene_->light.ambient, world_from_cam, time_s, &snow_particles_);
-  const Eigen::Vector3f beta =
-      water.attenuation * water.attenuation_per_m +
-      Eigen::Vector3f::Constant(scene_->light.haze_beta_per_m);
+  const Eigen::Vector3f beta = water.attenuation * water.attenuation_per_m +
+                               Eigen::Vector3f::Constant(scene_->light.haze_beta_per_m);
   const float luma_w[3] = {0.299f, 0.587f, 0.114f};
   for (const SnowParticle& particle : snow_particles_) {
     Eigen::Vector2d pixel;
@@ -1020,7 +1020,8 @@ void CameraRenderer::DrawSnow(const Rigid3d& world_from_cam, double time_s, floa
     const float sigma = std::max(radius, 0.7f);
     const float peak = std::min(1.0f, (radius * radius) / (sigma * sigma));
     const int reach = static_cast<int>(std::ceil(2.5f * sigma));
-    const int px = static_cast<int>(std::lround(pixel.x())), py = static_cast<int>(std::lround(pixel.y()));
+    const int px = static_cast<int>(std::lround(pixel.x())),
+              py = static_cast<int>(std::lround(pixel.y()));
     if (px + reach < 0 || py + reach < 0 || px - reach >= w || py - reach >= h) continue;
     float colour[3];
     for (int j = 0; j < 3; ++j) colour[j] = particle.radiance * ExpNegative(-beta[j] * z);

@@ -140,16 +140,16 @@ class CameraRenderer {
 
   std::shared_ptr<const Scene> scene_;
   CameraModel camera_;
-  std::vector<float> bearings_;   // per tile: x[256], y[256], z[256]; NaN where none
-  std::vector<float> cos4_;       // row-major
-  std::vector<float> distances_;  // row-major, from the last RenderRadiance
-  std::vector<int32_t> piece_ids_;  // row-major, from the last RenderRadiance
-  std::vector<uint8_t> snow_;       // row-major: 1 where ApplyWater drew marine snow
+  std::vector<float> bearings_;           // per tile: x[256], y[256], z[256]; NaN where none
+  std::vector<float> cos4_;               // row-major
+  std::vector<float> distances_;          // row-major, from the last RenderRadiance
+  std::vector<int32_t> piece_ids_;        // row-major, from the last RenderRadiance
+  std::vector<uint8_t> snow_;             // row-major: 1 where ApplyWater drew marine snow
   std::vector<Rigid3d> mover_from_body_;  // per mover: cam_from_body of the current frame
   std::vector<SnowParticle> snow_particles_;
   std::unique_ptr<CausticsField> caustics_;
-  std::vector<Tile> tiles_;       // fine tiles, row-major
-  std::vector<Tile> coarse_;      // blocks of kCoarse×kCoarse fine tiles (x0.. in tile units)
+  std::vector<Tile> tiles_;   // fine tiles, row-major
+  std::vector<Tile> coarse_;  // blocks of kCoarse×kCoarse fine tiles (x0.. in tile units)
   Frustum image_frustum_;
   int tiles_x_ = 0, tiles_y_ = 0, coarse_x_ = 0, coarse_y_ = 0;
   float pixel_angle_rad_ = 0.0f;  // angular size of a pixel near the centre

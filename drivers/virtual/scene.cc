@@ -513,9 +513,11 @@ bool SetSceneWater(const SceneWater& water, Scene* scene, std::string* error) {
     if (error != nullptr) *error = "scene " + scene->name + ": water." + message;
     return false;
   };
-  for (auto [key, value] : std::initializer_list<std::pair<const char*, float>>{
-           {"caustics", water.caustics}, {"snow", water.snow}, {"snow_light", water.snow_light},
-           {"attenuation", water.attenuation}}) {
+  for (auto [key, value] :
+       std::initializer_list<std::pair<const char*, float>>{{"caustics", water.caustics},
+                                                            {"snow", water.snow},
+                                                            {"snow_light", water.snow_light},
+                                                            {"attenuation", water.attenuation}}) {
     if (!(value >= 0.0f)) return fail(std::string(key) + ": expected a strength of 0 or more");
   }
   if (water.snow > 1.0f) return fail("snow: expected a share of cells between 0 and 1");
@@ -632,9 +634,10 @@ bool LoadSceneYaml(const std::string& path, Scene* scene, std::string* error) {
     return ctx.Fail("line " + std::to_string(e.mark.line + 1), "not valid YAML (" + e.msg + ")");
   }
   try {
-    if (!CheckKeys(root, "",
-                   {"name", "textures", "pieces", "light", "path", "rig", "randomize_textures", "water"},
-                   &ctx)) {
+    if (!CheckKeys(
+            root, "",
+            {"name", "textures", "pieces", "light", "path", "rig", "randomize_textures", "water"},
+            &ctx)) {
       return false;
     }
     scene->name = root["name"] ? root["name"].as<std::string>() : path;

@@ -18,7 +18,8 @@ constexpr float kSnowFarM = 2.5f;
 
 inline uint32_t Hash3(int32_t x, int32_t y, int32_t z, uint32_t seed) {
   uint32_t h = seed * 0x9e3779b9u;
-  for (uint32_t v : {static_cast<uint32_t>(x), static_cast<uint32_t>(y), static_cast<uint32_t>(z)}) {
+  for (uint32_t v :
+       {static_cast<uint32_t>(x), static_cast<uint32_t>(y), static_cast<uint32_t>(z)}) {
     h ^= v + 0x7feb352du + (h << 6) + (h >> 2);
     h ^= h >> 16;
     h *= 0x846ca68bu;

@@ -1,10 +1,10 @@
 // The water effects of the renderer: each does what it says, and the ground truth stays.
-#include "drivers/virtual/renderer.h"
 #include "drivers/virtual/water.h"
 
-#include <gtest/gtest.h>
+#include "drivers/virtual/renderer.h"
 
 #include <Eigen/Geometry>
+#include <gtest/gtest.h>
 
 #include <cmath>
 #include <cstdio>
@@ -33,7 +33,8 @@ CameraModel SmallCamera(const Scene& scene) {
 
 // Radiance (Radiance::kRgb unless said) of camera 0 at `world_from_cam`, water applied.
 std::vector<float> RenderAt(const std::shared_ptr<Scene>& scene, const Rigid3d& world_from_cam,
-                            double t_s, CameraRenderer::Radiance kind = CameraRenderer::Radiance::kRgb,
+                            double t_s,
+                            CameraRenderer::Radiance kind = CameraRenderer::Radiance::kRgb,
                             std::vector<uint8_t>* labels = nullptr,
                             std::vector<float>* distances = nullptr) {
   CameraRenderer renderer(scene, SmallCamera(*scene));
@@ -139,8 +140,8 @@ TEST(WaterTest, AttenuationTakesRedFirstAndContrastFallsWithRange) {
                      Eigen::Vector3d(6, 1, 2.0));
   SceneWater water;
   std::vector<float> distances;
-  const auto clear = RenderAt(Seabed(water), pose, 0.0, CameraRenderer::Radiance::kRgb, nullptr,
-                              &distances);
+  const auto clear =
+      RenderAt(Seabed(water), pose, 0.0, CameraRenderer::Radiance::kRgb, nullptr, &distances);
   water.attenuation = 1.0f;
   const auto murky = RenderAt(Seabed(water), pose, 0.0);
   // Per range band: each channel's mean ratio murky/clear, and the contrast (std) ratio.
@@ -170,7 +171,8 @@ TEST(WaterTest, AttenuationTakesRedFirstAndContrastFallsWithRange) {
     ASSERT_GT(b.n, 1000) << "band " << b.lo << "-" << b.hi << " m";
     for (int c = 0; c < 3; ++c) {
       const double m = b.sum[c] / b.n, k = b.csum[c] / b.n;
-      const double sm = std::sqrt(b.sum2[c] / b.n - m * m), sk = std::sqrt(b.csum2[c] / b.n - k * k);
+      const double sm = std::sqrt(b.sum2[c] / b.n - m * m),
+                   sk = std::sqrt(b.csum2[c] / b.n - k * k);
       b.ratio[c] = m / k;
       contrast[j][c] = sm / sk;
     }
@@ -190,8 +192,8 @@ TEST(WaterTest, MarineSnowIsBrightNearTheCameraAndBrighterWithALight) {
   const auto clear = RenderAt(clear_scene, pose, 4.0, CameraRenderer::Radiance::kLuminance);
   water.snow = 0.3f;
   std::vector<uint8_t> labels;
-  const auto snowy = RenderAt(Seabed(water), pose, 4.0, CameraRenderer::Radiance::kLuminance,
-                              &labels);
+  const auto snowy =
+      RenderAt(Seabed(water), pose, 4.0, CameraRenderer::Radiance::kLuminance, &labels);
   water.snow_light = 2.0f;
   const auto lit = RenderAt(Seabed(water), pose, 4.0, CameraRenderer::Radiance::kLuminance);
   int particles = 0;
@@ -254,8 +256,9 @@ TEST(WaterTest, SceneFileWaterSectionAndItsErrors) {
                            "-90, 0]}\n"
                         << water;
   };
-  write("water: {caustics: 0.4, fish: 2, snow: 0.2, snow_light: 1, attenuation: 0.5, "
-        "attenuation_per_m: [0.5, 0.1, 0.05]}\n");
+  write(
+      "water: {caustics: 0.4, fish: 2, snow: 0.2, snow_light: 1, attenuation: 0.5, "
+      "attenuation_per_m: [0.5, 0.1, 0.05]}\n");
   Scene scene;
   std::string error;
   ASSERT_TRUE(LoadSceneYaml(path, &scene, &error)) << error;

@@ -113,8 +113,9 @@ void RegisterRenderCommands(CLI::App& app) {
   render->add_option("--caustics", args->options.caustics,
                      "Sunlight caustics: strength of the moving light net (0 off; default: the "
                      "scene's)");
-  render->add_option("--fish", args->options.fish,
-                     "Fish crossing under the path (0 off; every third fills a quarter of the view)");
+  render->add_option(
+      "--fish", args->options.fish,
+      "Fish crossing under the path (0 off; every third fills a quarter of the view)");
   render->add_option("--snow", args->options.snow,
                      "Marine snow: share of 0.15 m cells holding a particle, 0-1 (0 off)");
   render->add_option("--snow-light", args->options.snow_light,

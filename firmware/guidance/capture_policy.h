@@ -45,9 +45,9 @@ struct CaptureConfig {
   // kNewPoints: points nearer than this GSD's depth (gsd·f: too close, e.g. a fish between the
   // rig and the surface) are not new surface (NewPointCounter::CountOnNewSurface); 0 counts all.
   double new_points_min_gsd_m = 0.0;
-  double target_distance_m = 0.15;          // kTargets: within this distance...
-  double target_angle_rad = 0.26;           // ...and this angle (15°) of a target
-  bool save_first = true;                   // the first good frame starts the survey's network
+  double target_distance_m = 0.15;  // kTargets: within this distance...
+  double target_angle_rad = 0.26;   // ...and this angle (15°) of a target
+  bool save_first = true;           // the first good frame starts the survey's network
   // Strip ends (kOverlap): the surface beyond a strip's end is seen only from its last metres,
   // so a pair is also saved where the path turns (travel direction more than turn_angle_rad
   // away from the direction from the last saved pose) or stops (speed under stop_speed_mps),

@@ -96,8 +96,8 @@ double SeabedLevelAfterLoop(FishView* view, MeteringMode mode, double* fish_shar
   for (int i = 0; i < 25; ++i) {
     const Image image = view->Render(exposure, gain, &points, &labels);
     ExposureInput in;
-    in.meter = MeterImage(image, points, g.gsd_min_m * view->focal_px,
-                          g.gsd_max_m * view->focal_px, mode);
+    in.meter =
+        MeterImage(image, points, g.gsd_min_m * view->focal_px, g.gsd_max_m * view->focal_px, mode);
     in.exposure_us = exposure;
     in.gain_db = gain;
     const ExposureCommand cmd = controller.Update(in);
@@ -180,8 +180,7 @@ TEST(WaterGuidanceTest, AFishsNewPointsDoNotTriggerASave) {
   EXPECT_GE(counter.CountOnNewSurface(ids, pixels, kW, kH), capture.new_points_min);
   // Points closer than the target range (a fish between rig and seabed) are not new surface.
   const GuidanceConfig g = SeabedRange();
-  EXPECT_EQ(counter.CountOnNewSurface(ids, pixels, depths, g.gsd_min_m * view.focal_px, kW, kH),
-            0);
+  EXPECT_EQ(counter.CountOnNewSurface(ids, pixels, depths, g.gsd_min_m * view.focal_px, kW, kH), 0);
 }
 
 }  // namespace

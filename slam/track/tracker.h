@@ -287,7 +287,7 @@ class Tracker {
   float confidence_ = 0.0f;
   bool last_confident_ = true;  // the last trusted frame's confidence ≥ min_confidence
   TrackedFrame verify_saved_;
-  size_t global_cursor_ = 0;  // next keyframe of the sweep
+  size_t global_cursor_ = 0;       // next keyframe of the sweep
   uint64_t correction_epoch_ = 0;  // the map's correction epoch last followed
 
   std::vector<LocalPoint> local_points_;
@@ -300,7 +300,7 @@ class Tracker {
   // the last pose optimisation, and each point's count of trusted frames it was rejected in.
   std::vector<PointId> rejected_points_;
   std::unordered_map<PointId, int> rejections_;
-  void EraseMovingPoints();  // the caller holds the map's lock
+  void EraseMovingPoints();   // the caller holds the map's lock
   void DropFloatingStereo();  // on frame_'s features
   std::vector<std::vector<float>> cell_depths_;
   std::vector<float> scratch_depths_;

@@ -175,8 +175,11 @@ class RigAndDaemonTest : public ::testing::Test {
   // suites' 127.0.0.1/.2 (for suites that run outside ctest's gige lock, e.g. make test-faults).
   RigAndDaemonTest(std::string folder, int port, std::string address0, std::string address1,
                    std::string serial)
-      : address0_(std::move(address0)), address1_(std::move(address1)),
-        serial_(std::move(serial)), folder_(std::move(folder)), port_(port) {}
+      : address0_(std::move(address0)),
+        address1_(std::move(address1)),
+        serial_(std::move(serial)),
+        folder_(std::move(folder)),
+        port_(port) {}
 
   void SetUp() override {
     dir_ = fs::path(FATHOM_BINARY_DIR) / "tests" / folder_;
@@ -212,10 +215,27 @@ class RigAndDaemonTest : public ::testing::Test {
   bool StartRig(const std::string& scene) {
     const fs::path calib = dir_ / "rig.yaml";
     fs::remove(calib);
-    rig_ = Spawn({kBin + "fathom-virtual-rig", "--scene", scene, "--time", "realtime", "--rate",
-                  "8", "--width", "320", "--height", "256", "--address0", address0_, "--address1",
-                  address1_, "--serial0", serial_ + "0", "--serial1", serial_ + "1",
-                  "--calibration-out", calib.string()},
+    rig_ = Spawn({kBin + "fathom-virtual-rig",
+                  "--scene",
+                  scene,
+                  "--time",
+                  "realtime",
+                  "--rate",
+                  "8",
+                  "--width",
+                  "320",
+                  "--height",
+                  "256",
+                  "--address0",
+                  address0_,
+                  "--address1",
+                  address1_,
+                  "--serial0",
+                  serial_ + "0",
+                  "--serial1",
+                  serial_ + "1",
+                  "--calibration-out",
+                  calib.string()},
                  (dir_ / "virtual-rig.log").string());
     for (int i = 0; i < 100 && !fs::exists(calib); ++i) {
       std::this_thread::sleep_for(std::chrono::milliseconds(100));
