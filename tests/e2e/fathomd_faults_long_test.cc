@@ -9,7 +9,6 @@
 //   never-synced files removed), then `fathom survey check` must pass and at most the pairs in
 //   flight may be missing.
 #include "e2e_support.h"
-
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 #include <stdlib.h>
@@ -42,7 +41,8 @@ double SecondsSince(Clock::time_point t) {
 double Percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
   std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5))];
+  return v[std::min(v.size() - 1,
+                    static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5))];
 }
 
 class FathomdFaultsLongTest : public RigAndDaemonTest {
@@ -52,8 +52,8 @@ class FathomdFaultsLongTest : public RigAndDaemonTest {
                          "FATHOM-FAULT") {}
   void TearDown() override {
     RigAndDaemonTest::TearDown();
-    for (const char* v : {"LD_PRELOAD", "FATHOM_SHIM_DIR", "FATHOM_SHIM_WRITE_DELAY_MS",
-                          "FATHOM_SHIM_JOURNAL"}) {
+    for (const char* v :
+         {"LD_PRELOAD", "FATHOM_SHIM_DIR", "FATHOM_SHIM_WRITE_DELAY_MS", "FATHOM_SHIM_JOURNAL"}) {
       unsetenv(v);
     }
   }
@@ -369,7 +369,8 @@ TEST_F(FathomdFaultsLongTest, PowerLossMidSurveyLosesAtMostThePairsInFlight) {
     std::string check;
     const int code = SurveyCheck(folder, &check);
     EXPECT_EQ(code, 0) << "round " << round << ": " << check;
-    const int listed = fs::exists(folder / "images.csv") ? CountLines(folder / "images.csv") - 1 : 0;
+    const int listed =
+        fs::exists(folder / "images.csv") ? CountLines(folder / "images.csv") - 1 : 0;
     // In flight: the phone counts a pair once it is queued for the writer, which holds up to
     // SurveyWriterOptions::pair_slots (4) pairs, each fsynced with its images.csv row once
     // written; so a cut may lose the queued pairs and the one being written, nothing else.
@@ -378,10 +379,10 @@ TEST_F(FathomdFaultsLongTest, PowerLossMidSurveyLosesAtMostThePairsInFlight) {
         << "round " << round << ": more than the pairs in flight lost";
     max_lost = std::max(max_lost, pairs - listed);
     // Every listed pair's images are there and whole (the check reads them).
-    figures += " round " + std::to_string(round) + ": " + std::to_string(pairs) +
-               " pairs shown, " + std::to_string(listed) + " listed after the cut (" +
-               std::to_string(cut) + " files cut, " + std::to_string(removed) +
-               " never-synced removed), check exit " + std::to_string(code) + ";";
+    figures += " round " + std::to_string(round) + ": " + std::to_string(pairs) + " pairs shown, " +
+               std::to_string(listed) + " listed after the cut (" + std::to_string(cut) +
+               " files cut, " + std::to_string(removed) + " never-synced removed), check exit " +
+               std::to_string(code) + ";";
   }
   std::fprintf(stderr, "figure: power loss:%s at most %d pairs the phone had counted were lost\n",
                figures.c_str(), max_lost);

@@ -25,8 +25,8 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
       const auto parts = fathom::fuzz::SplitParts(text, 2);
       fathom::fuzz::WriteWhole(dir / "cam0.yaml", parts[0]);
       fathom::fuzz::WriteWhole(dir / "cam1.yaml", parts.size() > 1 ? parts[1] : parts[0]);
-      ok = fathom::ImportEurocRig((dir / "cam0.yaml").string(), (dir / "cam1.yaml").string(),
-                                  &rig, &error);
+      ok = fathom::ImportEurocRig((dir / "cam0.yaml").string(), (dir / "cam1.yaml").string(), &rig,
+                                  &error);
       break;
     }
     case 2: {

@@ -10,8 +10,7 @@ extern "C" int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size) {
   const std::string_view text(reinterpret_cast<const char*>(data), size);
   fathom::FathomConfig config;
   std::string error;
-  if (!fathom::ParseConfig(text, "fathom.yaml", "/nonexistent", &config, &error) &&
-      error.empty()) {
+  if (!fathom::ParseConfig(text, "fathom.yaml", "/nonexistent", &config, &error) && error.empty()) {
     __builtin_trap();  // a refusal always says why
   }
   return 0;

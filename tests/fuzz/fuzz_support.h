@@ -19,8 +19,8 @@ namespace fathom::fuzz {
 // A folder of this process under the temporary directory, made on first use.
 inline const std::filesystem::path& ScratchDir() {
   static const std::filesystem::path dir = [] {
-    std::filesystem::path p = std::filesystem::temp_directory_path() /
-                              ("fathom-fuzz-" + std::to_string(::getpid()));
+    std::filesystem::path p =
+        std::filesystem::temp_directory_path() / ("fathom-fuzz-" + std::to_string(::getpid()));
     std::filesystem::create_directories(p);
     return p;
   }();

@@ -40,7 +40,8 @@ class LabelSink : public ReplaySink {
     return true;
   }
   void OnFrame(const ReplayFrame& frame) override {
-    if (frame.report->Trusted()) run_->estimate.push_back({frame.t_ns * 1e-9, frame.world_from_cam0});
+    if (frame.report->Trusted())
+      run_->estimate.push_back({frame.t_ns * 1e-9, frame.world_from_cam0});
   }
   bool End(std::string* error) override {
     Map& map = pipeline_->slam().map();  // mapping has finished (RunReplay)
@@ -58,7 +59,8 @@ class LabelSink : public ReplaySink {
         const MapFeature& f = kf->features[feature];
         Eigen::Vector2d raw;
         if (!pipeline_->RawPixel(0, f.u, f.v, &raw)) continue;
-        const int x = static_cast<int>(std::lround(raw.x())), y = static_cast<int>(std::lround(raw.y()));
+        const int x = static_cast<int>(std::lround(raw.x())),
+                  y = static_cast<int>(std::lround(raw.y()));
         if (x < 0 || y < 0 || x >= labels.cols || y >= labels.rows) continue;
         ++seen;
         const uint8_t label = labels.at<uint8_t>(y, x);
@@ -122,7 +124,8 @@ Score Evaluate(const std::string& name, const WaterRun& run) {
   if (matched_est.size() < 3) return score;
   score.ate = EvaluateTrajectory(matched_gt, matched_est);
   for (size_t i = 1; i < matched_est.size(); ++i) {
-    const Rigid3d d_est = matched_est[i - 1].world_from_cam.Inverse() * matched_est[i].world_from_cam;
+    const Rigid3d d_est =
+        matched_est[i - 1].world_from_cam.Inverse() * matched_est[i].world_from_cam;
     const Rigid3d d_gt = matched_gt[i - 1].world_from_cam.Inverse() * matched_gt[i].world_from_cam;
     const Rigid3d error_step = d_gt.Inverse() * d_est;
     if (error_step.translation().norm() > 0.02 || error_step.AngleRad() > 0.5 * M_PI / 180.0) {
@@ -133,14 +136,14 @@ Score Evaluate(const std::string& name, const WaterRun& run) {
 }
 
 void Report(const std::string& name, const WaterRun& run, const Score& s) {
-  std::printf("water %-22s tracked %lld/%lld lost %lld kf %lld points %lld fish %lld snow %lld "
-              "ATE %.4f %% scale %.4f %% jumps %d\n",
-              name.c_str(), static_cast<long long>(run.stats.frames_tracked),
-              static_cast<long long>(run.stats.frames_in),
-              static_cast<long long>(run.stats.times_lost),
-              static_cast<long long>(run.stats.keyframes), static_cast<long long>(run.points),
-              static_cast<long long>(run.points_on_fish), static_cast<long long>(run.points_on_snow),
-              s.ate.rmse_percent_of_path, s.ate.scale_error_percent, s.jumps);
+  std::printf(
+      "water %-22s tracked %lld/%lld lost %lld kf %lld points %lld fish %lld snow %lld "
+      "ATE %.4f %% scale %.4f %% jumps %d\n",
+      name.c_str(), static_cast<long long>(run.stats.frames_tracked),
+      static_cast<long long>(run.stats.frames_in), static_cast<long long>(run.stats.times_lost),
+      static_cast<long long>(run.stats.keyframes), static_cast<long long>(run.points),
+      static_cast<long long>(run.points_on_fish), static_cast<long long>(run.points_on_snow),
+      s.ate.rmse_percent_of_path, s.ate.scale_error_percent, s.jumps);
   std::fflush(stdout);
 }
 

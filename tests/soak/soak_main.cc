@@ -28,13 +28,13 @@ using namespace fathom::e2e;  // NOLINT(google-build-using-namespace): test help
 namespace http = boost::beast::http;
 
 struct Options {
-  std::string bin;   // folder holding fathomd, fathom, fathom-virtual-rig
-  std::string out;   // run folder: curve.csv, events.csv, summary.txt, logs, data/
+  std::string bin;  // folder holding fathomd, fathom, fathom-virtual-rig
+  std::string out;  // run folder: curve.csv, events.csv, summary.txt, logs, data/
   double hours = 0.05;
   double sample_s = 10;
   double survey_s = 150;  // each survey's length
   double idle_s = 30;     // between surveys (after the map is saved and loaded): more than the
-                         // 12.7 s after which a daemon lost with no survey open starts a new map
+                          // 12.7 s after which a daemon lost with no survey open starts a new map
   int port = 18590;
   int width = 752, height = 480;
   double rate_hz = 10;
@@ -46,7 +46,7 @@ struct Observed {
   std::vector<double> frame_ms;  // stage_ms.frame: the tracking thread's time per pair
   std::vector<double> age_ms;    // trigger -> status received by the phone
   int statuses = 0, tracked = 0;
-  json last;                     // the newest status
+  json last;  // the newest status
   int cmds_ok = 0, cmds_failed = 0, http_ok = 0, http_failed = 0, phone_errors = 0;
 };
 
@@ -59,7 +59,8 @@ double NowUnixMs() {
 double Percentile(std::vector<double> v, double q) {
   if (v.empty()) return 0.0;
   std::sort(v.begin(), v.end());
-  return v[std::min(v.size() - 1, static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5))];
+  return v[std::min(v.size() - 1,
+                    static_cast<size_t>(q * static_cast<double>(v.size() - 1) + 0.5))];
 }
 
 void Record(Observed* seen, const json& s) {
@@ -146,8 +147,8 @@ void ControlPhone(const Options& o, const fs::path& data, const std::string& tok
     const bool ok = r && r->value("type", "") == "reply";
     const double ms = std::chrono::duration<double, std::milli>(Clock::now() - sent).count();
     events->Add(t_s(), cmd, ok,
-                (r ? r->value("message", r->value("type", "")) : std::string("no answer")) +
-                    " (" + std::to_string(static_cast<int>(ms)) + " ms)");
+                (r ? r->value("message", r->value("type", "")) : std::string("no answer")) + " (" +
+                    std::to_string(static_cast<int>(ms)) + " ms)");
     std::lock_guard<std::mutex> lock(seen->mu);
     if (ok) {
       ++seen->cmds_ok;
@@ -208,8 +209,8 @@ void ViewerPhone(const Options& o, std::atomic<bool>* stop, Observed* seen, Even
   while (!stop->load()) {
     Phone phone(o.port);
     if (!phone.Connect(std::chrono::seconds(30)) || !Hello(&phone, "")) {
-      events->Add(std::chrono::duration<double>(Clock::now() - t0).count(), "viewer_connect",
-                  false, "no hello");
+      events->Add(std::chrono::duration<double>(Clock::now() - t0).count(), "viewer_connect", false,
+                  "no hello");
       std::lock_guard<std::mutex> lock(seen->mu);
       ++seen->phone_errors;
       std::this_thread::sleep_for(std::chrono::seconds(5));
@@ -233,8 +234,8 @@ int HttpGet(int port, const std::string& target, const std::string& token) {
   try {
     boost::asio::io_context io;
     tcp::socket socket(io);
-    socket.connect(tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"),
-                                 static_cast<uint16_t>(port)));
+    socket.connect(
+        tcp::endpoint(boost::asio::ip::make_address("127.0.0.1"), static_cast<uint16_t>(port)));
     http::request<http::empty_body> req(http::verb::get, target, 11);
     req.set(http::field::host, "127.0.0.1:" + std::to_string(port));
     if (!token.empty()) req.set(http::field::authorization, "Bearer " + token);
@@ -320,7 +321,8 @@ std::vector<std::string> GrowthVerdict(const std::vector<Row>& rows, std::string
     for (size_t i = from; i < to && i < n; ++i) v.push_back(get(rows[i]));
     return v;
   };
-  const size_t w = n / 5, b_end = std::max(w + 1, 2 * n / 5), e_begin = n - std::max<size_t>(1, n / 5);
+  const size_t w = n / 5, b_end = std::max(w + 1, 2 * n / 5),
+               e_begin = n - std::max<size_t>(1, n / 5);
   auto rss = [](const Row& r) { return static_cast<double>(r.daemon.rss_kb); };
   auto fds = [](const Row& r) { return static_cast<double>(r.daemon.fds); };
   auto thr = [](const Row& r) { return static_cast<double>(r.daemon.threads); };
@@ -329,11 +331,12 @@ std::vector<std::string> GrowthVerdict(const std::vector<Row>& rows, std::string
   const double fds_b = maxof(window(w, b_end, fds)), fds_e = maxof(window(e_begin, n, fds));
   const double thr_b = maxof(window(w, b_end, thr)), thr_e = maxof(window(e_begin, n, thr));
   char line[512];
-  std::snprintf(line, sizeof(line),
-                "growth: RSS median %.1f -> %.1f MiB (limit +%.1f), fds max %.0f -> %.0f (limit "
-                "+4), threads max %.0f -> %.0f (limit +2); baseline samples %zu..%zu, end %zu..%zu\n",
-                rss_b / 1024, rss_e / 1024, std::max(32.0 * 1024, 0.15 * rss_b) / 1024, fds_b,
-                fds_e, thr_b, thr_e, w, b_end - 1, e_begin, n - 1);
+  std::snprintf(
+      line, sizeof(line),
+      "growth: RSS median %.1f -> %.1f MiB (limit +%.1f), fds max %.0f -> %.0f (limit "
+      "+4), threads max %.0f -> %.0f (limit +2); baseline samples %zu..%zu, end %zu..%zu\n",
+      rss_b / 1024, rss_e / 1024, std::max(32.0 * 1024, 0.15 * rss_b) / 1024, fds_b, fds_e, thr_b,
+      thr_e, w, b_end - 1, e_begin, n - 1);
   *report += line;
   if (rss_e > rss_b + std::max(32.0 * 1024, 0.15 * rss_b)) failures.push_back("RSS grew");
   if (fds_e > fds_b + 4) failures.push_back("open file descriptors grew");
@@ -363,13 +366,20 @@ void LatencyReport(const std::vector<Row>& rows, std::string* report) {
 bool ParseOptions(int argc, char** argv, Options* o) {
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string k = argv[i], v = argv[i + 1];
-    if (k == "--bin") o->bin = v;
-    else if (k == "--out") o->out = v;
-    else if (k == "--hours") o->hours = std::atof(v.c_str());
-    else if (k == "--sample-s") o->sample_s = std::atof(v.c_str());
-    else if (k == "--survey-s") o->survey_s = std::atof(v.c_str());
-    else if (k == "--idle-s") o->idle_s = std::atof(v.c_str());
-    else if (k == "--port") o->port = std::atoi(v.c_str());
+    if (k == "--bin")
+      o->bin = v;
+    else if (k == "--out")
+      o->out = v;
+    else if (k == "--hours")
+      o->hours = std::atof(v.c_str());
+    else if (k == "--sample-s")
+      o->sample_s = std::atof(v.c_str());
+    else if (k == "--survey-s")
+      o->survey_s = std::atof(v.c_str());
+    else if (k == "--idle-s")
+      o->idle_s = std::atof(v.c_str());
+    else if (k == "--port")
+      o->port = std::atoi(v.c_str());
     else {
       std::fprintf(stderr, "fathom-soak: unknown option %s\n", k.c_str());
       return false;
@@ -400,13 +410,30 @@ void WriteConfig(const Options& o, const fs::path& dir) {
 pid_t StartRig(const Options& o, const fs::path& dir) {
   const fs::path calib = dir / "rig.yaml";
   fs::remove(calib);
-  const pid_t rig =
-      Spawn({o.bin + "/fathom-virtual-rig", "--scene", "tunnel", "--time", "realtime", "--rate",
-             std::to_string(o.rate_hz), "--width", std::to_string(o.width), "--height",
-             std::to_string(o.height), "--format", "BayerRG8", "--address0", "127.0.0.51",
-             "--address1", "127.0.0.52", "--serial0", "FATHOM-SOAK0", "--serial1", "FATHOM-SOAK1",
-             "--calibration-out", calib.string()},
-            (dir / "virtual-rig.log").string());
+  const pid_t rig = Spawn({o.bin + "/fathom-virtual-rig",
+                           "--scene",
+                           "tunnel",
+                           "--time",
+                           "realtime",
+                           "--rate",
+                           std::to_string(o.rate_hz),
+                           "--width",
+                           std::to_string(o.width),
+                           "--height",
+                           std::to_string(o.height),
+                           "--format",
+                           "BayerRG8",
+                           "--address0",
+                           "127.0.0.51",
+                           "--address1",
+                           "127.0.0.52",
+                           "--serial0",
+                           "FATHOM-SOAK0",
+                           "--serial1",
+                           "FATHOM-SOAK1",
+                           "--calibration-out",
+                           calib.string()},
+                          (dir / "virtual-rig.log").string());
   for (int i = 0; i < 300 && !fs::exists(calib); ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
@@ -517,7 +544,8 @@ int main(int argc, char** argv) {
   std::string report;
   char line[512];
   const double run_s = rows.empty() ? 0 : rows.back().t_s;
-  std::snprintf(line, sizeof(line), "soak: %.0f s (%.2f h) of fathomd on the virtual rig "
+  std::snprintf(line, sizeof(line),
+                "soak: %.0f s (%.2f h) of fathomd on the virtual rig "
                 "(%dx%d BayerRG8 at %.0f Hz), %zu samples every %.0f s\n",
                 run_s, run_s / 3600, o.width, o.height, o.rate_hz, rows.size(), o.sample_s);
   report += line;
@@ -539,7 +567,8 @@ int main(int argc, char** argv) {
   LatencyReport(rows, &report);
   std::vector<std::string> failures = GrowthVerdict(rows, &report);
   if (daemon_died) failures.push_back("fathomd died during the soak (fathomd.log)");
-  if (!daemon_died && (!code || *code != 0)) failures.push_back("fathomd did not exit 0 on SIGTERM");
+  if (!daemon_died && (!code || *code != 0))
+    failures.push_back("fathomd did not exit 0 on SIGTERM");
   if (seen.cmds_failed > 0) failures.push_back("commands failed (events.csv)");
   if (seen.http_failed > 0) failures.push_back("HTTP polls failed");
   if (seen.phone_errors > 0) failures.push_back("a phone lost its connection (events.csv)");
