@@ -7,13 +7,14 @@ else()
   set(fathom_gpiod_lib "")
 endif()
 fathom_module(NAME fathom_drivers_gpio
-  SOURCES button_debouncer.cc led_pattern.cc gpio_lines.cc gpio_panel.cc ${fathom_gpiod_source}
+  SOURCES button_debouncer.cc led_pattern.cc gpio_lines.cc file_gpio_lines.cc gpio_panel.cc ${fathom_gpiod_source}
   DEPS Threads::Threads
   PRIVATE_DEPS ${fathom_gpiod_lib})
 
 fathom_test(NAME button_debouncer_test SOURCES button_debouncer_test.cc DEPS fathom_drivers_gpio)
 fathom_test(NAME led_pattern_test SOURCES led_pattern_test.cc DEPS fathom_drivers_gpio)
 fathom_test(NAME gpio_panel_test SOURCES gpio_panel_test.cc DEPS fathom_drivers_gpio)
+fathom_test(NAME file_gpio_lines_test SOURCES file_gpio_lines_test.cc DEPS fathom_drivers_gpio)
 if(TARGET PkgConfig::GPIOD AND FATHOM_BUILD_TESTS)
   # Its own main: exits 77 when the machine has no gpiochip.
   add_executable(drivers_gpio_gpiod_device_test gpiod_device_test.cc)

@@ -6,6 +6,14 @@
 namespace fathom {
 
 bool ValidateGpioPanelConfig(const GpioPanelConfig& config, std::string* error) {
+  if (config.backend != "gpiod" && config.backend != "fake") {
+    *error = "gpio.backend: expected gpiod or fake, got '" + config.backend + "'";
+    return false;
+  }
+  if (config.backend == "fake" && config.fake_dir.empty()) {
+    *error = "gpio.fake_dir: expected the folder of the fake lines' files (gpio.backend: fake)";
+    return false;
+  }
   if (config.debounce_ms < 0 || config.debounce_ms > 1000) {
     *error = "gpio.debounce_ms: expected 0..1000 ms, got " + std::to_string(config.debounce_ms);
     return false;

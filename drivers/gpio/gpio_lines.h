@@ -31,6 +31,10 @@ struct GpioOutputConfig {
 // GpioConfig) is turned into this by the daemon: one button per configured line, named by its
 // action ("start_stop", "pause", "mark"), and the LED.
 struct GpioPanelConfig {
+  // "gpiod": the chip through libgpiod; "fake": lines simulated through the files of
+  // `fake_dir` (drivers/gpio/file_gpio_lines.h), for end-to-end tests without a chip.
+  std::string backend = "gpiod";
+  std::string fake_dir;
   // gpiod chip: a name ("gpiochip0"), a path ("/dev/gpiochip4"), a label ("pinctrl-rp1") or
   // a number. Raspberry Pi 4: gpiochip0. Raspberry Pi 5: the header is on the RP1, whose chip
   // is gpiochip4 on kernels before 6.6.45 and gpiochip0 after: the label "pinctrl-rp1" works

@@ -1,6 +1,8 @@
 // GpioPanel: the housing's buttons and status LED: debounced button events out, LED patterns in.
 #include "drivers/gpio/gpio_panel.h"
 
+#include "drivers/gpio/file_gpio_lines.h"
+
 #include <algorithm>
 #include <cassert>
 #include <chrono>
@@ -27,7 +29,9 @@ GpioPanel::~GpioPanel() {
 
 std::unique_ptr<GpioPanel> GpioPanel::Open(const GpioPanelConfig& config, std::string* error) {
   if (!ValidateGpioPanelConfig(config, error)) return nullptr;
-  std::unique_ptr<GpioLines> lines = OpenGpiodLines(config, error);
+  std::unique_ptr<GpioLines> lines = config.backend == "fake"
+                                         ? OpenFileGpioLines(config, config.fake_dir, error)
+                                         : OpenGpiodLines(config, error);
   if (lines == nullptr) return nullptr;
   return std::make_unique<GpioPanel>(config, std::move(lines));
 }

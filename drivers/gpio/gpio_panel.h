@@ -44,7 +44,8 @@ class GpioPanel {
   GpioPanel(const GpioPanel&) = delete;
   GpioPanel& operator=(const GpioPanel&) = delete;
 
-  // Opens the configured chip through libgpiod; nullptr and *error when it cannot.
+  // Opens the configured lines (libgpiod's chip, or the fake's files when config.backend is
+  // "fake"); nullptr and *error when it cannot.
   static std::unique_ptr<GpioPanel> Open(const GpioPanelConfig& config, std::string* error);
 
   void Start();

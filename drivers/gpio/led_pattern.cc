@@ -16,6 +16,9 @@ constexpr std::array<int64_t, 2> kFast = {100, 100};
 constexpr std::array<int64_t, 4> kDouble = {100, 200, 100, 1100};
 constexpr std::array<int64_t, 6> kTriple = {100, 200, 100, 200, 100, 1300};
 constexpr std::array<int64_t, 2> kHeart = {50, 2950};
+constexpr std::array<int64_t, 8> kQuad = {100, 200, 100, 200, 100, 200, 100, 1500};
+constexpr std::array<int64_t, 2> kLong = {600, 1400};
+constexpr std::array<int64_t, 4> kLongShortPhases = {600, 200, 100, 1100};
 constexpr std::array<int64_t, 18> kSosPhases = {150, 150, 150, 150, 150, 450,    // · · ·
                                                 450, 150, 450, 150, 450, 450,    // — — —
                                                 150, 150, 150, 150, 150, 1500};  // · · ·
@@ -34,6 +37,12 @@ std::span<const int64_t> Phases(LedPattern pattern) {
       return kHeart;
     case LedPattern::kSos:
       return kSosPhases;
+    case LedPattern::kQuadFlash:
+      return kQuad;
+    case LedPattern::kLongFlash:
+      return kLong;
+    case LedPattern::kLongShort:
+      return kLongShortPhases;
     case LedPattern::kOff:
     case LedPattern::kSolid:
       break;
@@ -45,7 +54,7 @@ struct PatternName {
   LedPattern pattern;
   std::string_view name;
 };
-constexpr std::array<PatternName, 8> kNames = {{
+constexpr std::array<PatternName, 11> kNames = {{
     {LedPattern::kOff, "off"},
     {LedPattern::kSolid, "solid"},
     {LedPattern::kSlowBlink, "slow-blink"},
@@ -54,6 +63,9 @@ constexpr std::array<PatternName, 8> kNames = {{
     {LedPattern::kTripleFlash, "triple-flash"},
     {LedPattern::kHeartbeat, "heartbeat"},
     {LedPattern::kSos, "sos"},
+    {LedPattern::kQuadFlash, "quad-flash"},
+    {LedPattern::kLongFlash, "long-flash"},
+    {LedPattern::kLongShort, "long-short"},
 }};
 
 }  // namespace

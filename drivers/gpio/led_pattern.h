@@ -17,6 +17,9 @@ enum class LedPattern : uint8_t {
   kTripleFlash,  // three 100 ms flashes each 2 s: tracking lost
   kHeartbeat,    // 50 ms flash each 3 s: alive, minimal power
   kSos,          // · · · — — — · · · then a pause: error, needs attention
+  kQuadFlash,    // four 100 ms flashes each 2.5 s: too close (back off)
+  kLongFlash,    // one 600 ms flash each 2 s: too far (come closer)
+  kLongShort,    // a 600 ms and a 100 ms flash each 2 s: storage low
 };
 
 // Whether the LED is on `t_ns` after the pattern started (t_ns ≥ 0; negative counts as 0).
@@ -26,7 +29,8 @@ int64_t LedPatternPeriodNs(LedPattern pattern);
 // The first time > t_ns (since start) at which the LED level changes, or INT64_MAX if never.
 int64_t LedPatternNextChangeNs(LedPattern pattern, int64_t t_ns);
 
-// "off", "solid", "slow-blink", "fast-blink", "double-flash", "triple-flash", "heartbeat", "sos".
+// "off", "solid", "slow-blink", "fast-blink", "double-flash", "triple-flash", "heartbeat", "sos",
+// "quad-flash", "long-flash", "long-short".
 std::string_view LedPatternName(LedPattern pattern);
 // Parses a name as above; false for an unknown one.
 bool ParseLedPattern(std::string_view name, LedPattern* pattern);

@@ -10,10 +10,11 @@ namespace {
 
 constexpr int64_t kMs = 1'000'000;
 
-const std::vector<LedPattern> kAll = {LedPattern::kOff,         LedPattern::kSolid,
-                                      LedPattern::kSlowBlink,   LedPattern::kFastBlink,
-                                      LedPattern::kDoubleFlash, LedPattern::kTripleFlash,
-                                      LedPattern::kHeartbeat,   LedPattern::kSos};
+const std::vector<LedPattern> kAll = {
+    LedPattern::kOff,       LedPattern::kSolid,       LedPattern::kSlowBlink,
+    LedPattern::kFastBlink, LedPattern::kDoubleFlash, LedPattern::kTripleFlash,
+    LedPattern::kHeartbeat, LedPattern::kSos,         LedPattern::kQuadFlash,
+    LedPattern::kLongFlash, LedPattern::kLongShort};
 
 // Number of off→on transitions in one period, sampled each millisecond.
 int FlashesPerPeriod(LedPattern pattern) {
@@ -57,6 +58,17 @@ TEST(LedPatternTest, RhythmsAreAsDocumented) {
   EXPECT_EQ(FlashesPerPeriod(LedPattern::kTripleFlash), 3);
   EXPECT_EQ(FlashesPerPeriod(LedPattern::kHeartbeat), 1);
   EXPECT_EQ(FlashesPerPeriod(LedPattern::kSos), 9);
+  // The guidance patterns (too close, too far, storage low) differ from each other and from the
+  // survey's by their flash count or flash length, so a diver tells them apart by rhythm alone.
+  EXPECT_EQ(LedPatternPeriodNs(LedPattern::kQuadFlash), 2500 * kMs);
+  EXPECT_EQ(FlashesPerPeriod(LedPattern::kQuadFlash), 4);
+  EXPECT_EQ(LedPatternPeriodNs(LedPattern::kLongFlash), 2000 * kMs);
+  EXPECT_EQ(FlashesPerPeriod(LedPattern::kLongFlash), 1);
+  EXPECT_DOUBLE_EQ(DutyCycle(LedPattern::kLongFlash), 0.3);
+  EXPECT_EQ(FlashesPerPeriod(LedPattern::kLongShort), 2);
+  EXPECT_TRUE(LedPatternOn(LedPattern::kLongShort, 599 * kMs));
+  EXPECT_FALSE(LedPatternOn(LedPattern::kLongShort, 700 * kMs));
+  EXPECT_TRUE(LedPatternOn(LedPattern::kLongShort, 850 * kMs));
   EXPECT_DOUBLE_EQ(DutyCycle(LedPattern::kSlowBlink), 0.5);
   EXPECT_DOUBLE_EQ(DutyCycle(LedPattern::kFastBlink), 0.5);
   // Every pattern starts its cycle with the LED on, so a change is visible at once.

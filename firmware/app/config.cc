@@ -141,6 +141,8 @@ std::vector<Key> Schema(FathomConfig* c) {
   }
   std::vector<std::pair<std::string, std::string>> backends;
   for (const char* b : {"aravis", "libcamera", "v4l2", "replay"}) backends.emplace_back(b, b);
+  std::vector<std::pair<std::string, std::string>> gpio_backends;
+  for (const char* b : {"gpiod", "fake"}) gpio_backends.emplace_back(b, b);
   std::vector<std::pair<std::string, CaptureMode>> capture_modes;
   for (CaptureMode m : {CaptureMode::kOverlap, CaptureMode::kNewPoints, CaptureMode::kTargets,
                         CaptureMode::kTimed}) {
@@ -175,6 +177,8 @@ std::vector<Key> Schema(FathomConfig* c) {
       BoolKey("cameras.replay.survey_only", &c->cameras.replay.survey_only),
 
       BoolKey("gpio.enabled", &c->gpio.enabled),
+      ChoiceKey("gpio.backend", &c->gpio.backend, gpio_backends),
+      StringKey("gpio.fake_dir", &c->gpio.fake_dir, true),
       StringKey("gpio.chip", &c->gpio.chip, false),
       IntKey("gpio.start_stop_line", &c->gpio.start_stop_line, 0, 511),
       IntKey("gpio.pause_line", &c->gpio.pause_line, 0, 511),
@@ -183,6 +187,7 @@ std::vector<Key> Schema(FathomConfig* c) {
       BoolKey("gpio.active_low", &c->gpio.active_low),
       IntKey("gpio.debounce_ms", &c->gpio.debounce_ms, 0, 1000),
       IntKey("gpio.long_press_ms", &c->gpio.long_press_ms, 100, 10000),
+      IntKey("gpio.storage_low_min", &c->gpio.storage_low_min, 0, 100000),
 
       IntKey("tracking.width", &c->tracking.width, 0, kMaxSize),
       IntKey("tracking.features", &c->tracking.features, 100, 20000),
@@ -360,6 +365,11 @@ bool ValidateConfig(const FathomConfig& c, std::string_view source_name, std::st
                                         ", expected a different line for each button and the LED");
       }
     }
+  }
+  if (g.enabled && g.backend == "fake" && g.fake_dir.empty()) {
+    return fail("gpio.fake_dir",
+                "expected the folder of the fake lines' files with gpio.backend "
+                "fake");
   }
   if (g.long_press_ms <= g.debounce_ms) {
     return fail("gpio.long_press_ms", "expected more than gpio.debounce_ms (" +

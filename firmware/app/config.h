@@ -51,6 +51,10 @@ struct CamerasConfig {
 
 struct GpioConfig {
   bool enabled = false;
+  // "gpiod" (the chip) or "fake": lines simulated through the files of fake_dir, for tests
+  // without a GPIO chip (drivers/gpio/file_gpio_lines.h).
+  std::string backend = "gpiod";
+  std::string fake_dir;
   std::string chip = "gpiochip0";
   int start_stop_line = 17;
   int pause_line = 27;
@@ -59,6 +63,9 @@ struct GpioConfig {
   bool active_low = true;  // buttons pull the line to ground (reed switches to GND)
   int debounce_ms = 30;
   int long_press_ms = 1000;
+  // While surveying, the LED says "storage low" when the storage lasts less than this at the
+  // current saving rate.
+  int storage_low_min = 10;
 };
 
 struct TrackingConfig {

@@ -265,6 +265,11 @@ INSTANTIATE_TEST_SUITE_P(
         BadConfig{"SharedGpioLine", "gpio: {pause_line: 17}\n",
                   "fathom.yaml: gpio.pause_line: line 17 is already gpio.start_stop_line, "
                   "expected a different line for each button and the LED."},
+        BadConfig{"FakeGpioWithoutFolder", "gpio: {enabled: true, backend: fake}\n",
+                  "fathom.yaml: gpio.fake_dir: expected the folder of the fake lines' files "
+                  "with gpio.backend fake."},
+        BadConfig{"UnknownGpioBackend", "gpio: {backend: sysfs}\n",
+                  "fathom.yaml: gpio.backend: expected gpiod or fake, got \"sysfs\"."},
         BadConfig{"LongPressShorterThanDebounce", "gpio: {debounce_ms: 500, long_press_ms: 400}\n",
                   "fathom.yaml: gpio.long_press_ms: expected more than gpio.debounce_ms (500 "
                   "ms), got 400 ms."},

@@ -38,6 +38,8 @@ cameras:
 
 gpio:
   enabled: false                # use libgpiod buttons and the status LED
+  backend: gpiod                # gpiod, or fake: lines simulated through files (tests)
+  fake_dir: ""                  # the fake's folder (inputs, outputs), with backend fake
   chip: "gpiochip0"             # the GPIO chip (name or /dev/gpiochipN)
   start_stop_line: 17           # line offsets, [0, 511], all different
   pause_line: 27
@@ -46,6 +48,7 @@ gpio:
   active_low: true              # buttons (reed switches) pull the line to ground
   debounce_ms: 30               # [0, 1000]
   long_press_ms: 1000           # [100, 10000], more than debounce_ms
+  storage_low_min: 10           # LED "storage low" below this many minutes left; 0 never
 
 tracking:
   width: 0                      # image width tracking works at; 0 = full resolution,

@@ -270,6 +270,8 @@ void DaemonImpl::OpenGpio() {
   const FathomConfig& config = options.config;
   if (!config.gpio.enabled) return;
   GpioPanelConfig g;
+  g.backend = config.gpio.backend;
+  g.fake_dir = config.gpio.fake_dir;
   g.chip = config.gpio.chip;
   g.debounce_ms = config.gpio.debounce_ms;
   g.long_press_ms = config.gpio.long_press_ms;

@@ -182,19 +182,38 @@ void Housekeeping::HandleButtons() {
 }
 
 // The LED shows the survey's state; a camera fault, under-voltage or a survey that stopped
-// saving is the fault pattern.
+// saving is the fault pattern; while surveying, guidance's too fast / too close / too far and
+// storage running low (the last status's classes) have patterns of their own.
 void Housekeeping::ShowLed(const SystemStatus& s) {
   bool tracking, saving_stopped;
+  LedGuidance guidance;
   {
     std::lock_guard<std::mutex> lock(parts_.stats->mutex);
     tracking = parts_.stats->tracking_ok;
     saving_stopped = parts_.stats->saving_stopped;
+    const web::Status& st = parts_.stats->last_status;
+    if (Seconds(Clock::now() - parts_.stats->last_status_time) <= 1.0) {
+      guidance.too_close = st.gsd_class == web::GsdClass::kTooClose;
+      guidance.too_far = st.gsd_class == web::GsdClass::kTooFar;
+      guidance.too_fast = st.speed_class == web::SpeedClass::kTooFast;
+      guidance.storage_low =
+          st.storage_left_s > 0 && st.storage_left_s < 60.0 * parts_.config->gpio.storage_low_min;
+    }
   }
   const SurveyView survey = parts_.control->Survey();
   const bool fault = parts_.camera_fault->load() ||
                      (s.has_throttle_flags && s.under_voltage_now()) ||
                      (survey.open && saving_stopped);
-  parts_.gpio->SetLedPattern(PatternFor(IndicationFor(survey.state, tracking, fault)));
+  const LedPattern pattern = PatternFor(IndicationFor(survey.state, tracking, fault, guidance));
+  if (pattern != parts_.gpio->led_pattern()) {
+    // A dive's log tells afterwards what the diver was shown.
+    spdlog::info(
+        "fathomd: status LED {} (survey {}, tracking {}, fault {}, too close {}, too far "
+        "{}, too fast {}, storage low {})",
+        LedPatternName(pattern), SurveyStateName(survey.state), tracking, fault, guidance.too_close,
+        guidance.too_far, guidance.too_fast, guidance.storage_low);
+  }
+  parts_.gpio->SetLedPattern(pattern);
 }
 
 // The watchdog is fed only while the tracking loop turns.

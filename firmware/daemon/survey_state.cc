@@ -136,4 +136,15 @@ LedIndication IndicationFor(SurveyState state, bool tracking_ok, bool fault) {
   return LedIndication::kIdle;
 }
 
+LedIndication IndicationFor(SurveyState state, bool tracking_ok, bool fault,
+                            const LedGuidance& guidance) {
+  const LedIndication base = IndicationFor(state, tracking_ok, fault);
+  if (base != LedIndication::kSurveying) return base;
+  if (guidance.too_fast) return LedIndication::kTooFast;
+  if (guidance.too_close) return LedIndication::kTooClose;
+  if (guidance.too_far) return LedIndication::kTooFar;
+  if (guidance.storage_low) return LedIndication::kStorageLow;
+  return base;
+}
+
 }  // namespace fathom

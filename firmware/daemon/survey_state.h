@@ -62,14 +62,31 @@ bool CommandForButton(SurveyState state, SurveyButton button, ButtonGesture gest
                       SurveyCommand* command);
 
 // What the status LED shows: one indication per situation, in priority order (a fault beats
-// a lost track beats the survey state).
+// a lost track beats guidance beats the survey state). The patterns are firmware/daemon/wire.h's
+// PatternFor (docs/hardware.md "Buttons and LED").
 enum class LedIndication : uint8_t {
-  kIdle,       // slow blink: tracking, not surveying
-  kSurveying,  // solid: saving
-  kPaused,     // double flash
-  kLost,       // fast blink: tracking lost / relocalising
-  kFault,      // very fast blink: a camera or storage fault
+  kIdle,        // slow blink: tracking, not surveying
+  kSurveying,   // double flash: saving, in range
+  kPaused,      // solid
+  kLost,        // triple flash: tracking lost / relocalising
+  kFault,       // SOS: a camera fault, under-voltage, or the survey stopped saving
+  kTooClose,    // quad flash: surveying nearer than the target GSD
+  kTooFar,      // long flash: surveying further than the target GSD
+  kTooFast,     // fast blink: surveying faster than the blur tolerance allows
+  kStorageLow,  // long-short: surveying, the storage lasts less than gpio.storage_low_min
 };
 LedIndication IndicationFor(SurveyState state, bool tracking_ok, bool fault);
+
+// What guidance says of the current view, for the LED while surveying.
+struct LedGuidance {
+  bool too_close = false;
+  bool too_far = false;
+  bool too_fast = false;
+  bool storage_low = false;
+};
+// As above; while surveying and tracking, too fast beats too close beats too far beats storage
+// low beats plain surveying (the momentary, actionable cue first).
+LedIndication IndicationFor(SurveyState state, bool tracking_ok, bool fault,
+                            const LedGuidance& guidance);
 
 }  // namespace fathom

@@ -84,6 +84,24 @@ TEST(SurveyStateMachineTest, LedPriorityFaultThenLostThenState) {
   EXPECT_EQ(IndicationFor(SurveyState::kStopped, true, false), LedIndication::kIdle);
 }
 
+TEST(SurveyStateMachineTest, LedGuidanceOnlyWhileSurveyingAndTracking) {
+  LedGuidance all;
+  all.too_close = all.too_far = all.too_fast = all.storage_low = true;
+  EXPECT_EQ(IndicationFor(SurveyState::kSurveying, true, true, all), LedIndication::kFault);
+  EXPECT_EQ(IndicationFor(SurveyState::kSurveying, false, false, all), LedIndication::kLost);
+  EXPECT_EQ(IndicationFor(SurveyState::kPaused, true, false, all), LedIndication::kPaused);
+  EXPECT_EQ(IndicationFor(SurveyState::kIdle, true, false, all), LedIndication::kIdle);
+  EXPECT_EQ(IndicationFor(SurveyState::kSurveying, true, false, all), LedIndication::kTooFast);
+  LedGuidance g;
+  EXPECT_EQ(IndicationFor(SurveyState::kSurveying, true, false, g), LedIndication::kSurveying);
+  g.storage_low = true;
+  EXPECT_EQ(IndicationFor(SurveyState::kSurveying, true, false, g), LedIndication::kStorageLow);
+  g.too_far = true;
+  EXPECT_EQ(IndicationFor(SurveyState::kSurveying, true, false, g), LedIndication::kTooFar);
+  g.too_close = true;
+  EXPECT_EQ(IndicationFor(SurveyState::kSurveying, true, false, g), LedIndication::kTooClose);
+}
+
 TEST(SurveyStateMachineTest, CommandNamesRoundTrip) {
   for (SurveyCommand c :
        {SurveyCommand::kStart, SurveyCommand::kStop, SurveyCommand::kPause, SurveyCommand::kResume,

@@ -46,6 +46,14 @@ inline LedPattern PatternFor(LedIndication indication) {
       return LedPattern::kTripleFlash;
     case LedIndication::kFault:
       return LedPattern::kSos;
+    case LedIndication::kTooClose:
+      return LedPattern::kQuadFlash;
+    case LedIndication::kTooFar:
+      return LedPattern::kLongFlash;
+    case LedIndication::kTooFast:
+      return LedPattern::kFastBlink;
+    case LedIndication::kStorageLow:
+      return LedPattern::kLongShort;
   }
   return LedPattern::kSlowBlink;
 }

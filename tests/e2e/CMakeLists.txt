@@ -19,6 +19,14 @@ if(TARGET tests_e2e_fathomd_watchdog_test)
   add_dependencies(tests_e2e_fathomd_watchdog_test fathomd fathom-virtual-rig)
   set_tests_properties(tests/e2e/fathomd_watchdog_test PROPERTIES RESOURCE_LOCK gige)
 endif()
+# Under water the buttons are the whole interface: fathomd's GPIO panel on fake lines (files),
+# no phone: start, mark, pause, stop by button and the LED's patterns (issue 22).
+fathom_test(NAME fathomd_gpio_test SOURCES fathomd_gpio_test.cc
+  DEPS nlohmann_json::nlohmann_json Boost::headers Threads::Threads TIMEOUT 600)
+if(TARGET tests_e2e_fathomd_gpio_test)
+  add_dependencies(tests_e2e_fathomd_gpio_test fathomd fathom fathom-virtual-rig)
+  set_tests_properties(tests/e2e/fathomd_gpio_test PROPERTIES RESOURCE_LOCK gige)
+endif()
 # fathomd under field faults on the virtual rig (disk full, ...): what the phone sees.
 fathom_test(NAME fathomd_faults_test SOURCES fathomd_faults_test.cc
   DEPS nlohmann_json::nlohmann_json Boost::headers Threads::Threads TIMEOUT 300)
