@@ -29,4 +29,6 @@ pkg_check_modules(SYSTEMD IMPORTED_TARGET libsystemd)
 pkg_check_modules(LIBDEFLATE REQUIRED IMPORTED_TARGET libdeflate)
 # SHA-256 for the survey downloads' checksum list.
 pkg_check_modules(NETTLE REQUIRED IMPORTED_TARGET nettle)
+# GeoTIFF output of fathom quicklook (firmware/quicklook; libgdal-dev, GDAL 3.6's CMake config).
+find_package(GDAL CONFIG QUIET)
 find_package(Ceres QUIET)

@@ -25,6 +25,12 @@ target_link_libraries(fathom PRIVATE fathom_firmware_daemon fathom_slam_track fa
 # export colmap|metashape, survey check (engineer G).
 target_sources(fathom PRIVATE export_command.cc survey_command.cc report_command.cc)
 target_link_libraries(fathom PRIVATE fathom_firmware_survey)
+# fathom quicklook: dense height map and orthophoto (firmware/quicklook, needs GDAL).
+if(TARGET fathom_firmware_quicklook)
+  target_sources(fathom PRIVATE quicklook_command.cc)
+  target_link_libraries(fathom PRIVATE fathom_firmware_quicklook)
+  set_source_files_properties(fathom_main.cc PROPERTIES COMPILE_DEFINITIONS FATHOM_HAVE_QUICKLOOK)
+endif()
 
 # fathom capture: bench check of a rig through the StereoSource factory (engineer K).
 target_sources(fathom PRIVATE capture_command.cc token_command.cc)

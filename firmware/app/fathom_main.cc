@@ -19,6 +19,9 @@ int main(int argc, char** argv) {
   fathom::RegisterExportCommands(app);
   fathom::RegisterSurveyCommands(app);
   fathom::RegisterReportCommands(app);
+#ifdef FATHOM_HAVE_QUICKLOOK
+  fathom::RegisterQuicklookCommands(app);
+#endif
   fathom::RegisterCaptureCommands(app);
   fathom::RegisterTokenCommands(app);
   fathom::RegisterDoctorCommands(app);

@@ -16,6 +16,66 @@ using json = nlohmann::json;
 
 double Round(double v, double step) { return std::round(v / step) * step; }
 
+std::string Base64(const std::string& bytes) {
+  static const char* kAlphabet = "ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
+  std::string out;
+  out.reserve((bytes.size() + 2) / 3 * 4);
+  for (size_t i = 0; i < bytes.size(); i += 3) {
+    uint32_t n = static_cast<uint8_t>(bytes[i]) << 16;
+    if (i + 1 < bytes.size()) n |= static_cast<uint8_t>(bytes[i + 1]) << 8;
+    if (i + 2 < bytes.size()) n |= static_cast<uint8_t>(bytes[i + 2]);
+    out += kAlphabet[(n >> 18) & 63];
+    out += kAlphabet[(n >> 12) & 63];
+    out += i + 1 < bytes.size() ? kAlphabet[(n >> 6) & 63] : '=';
+    out += i + 2 < bytes.size() ? kAlphabet[n & 63] : '=';
+  }
+  return out;
+}
+
+// The quick-look's previews and figures (`fathom quicklook`, SURVEY/quicklook/), when present.
+json QuicklookData(const std::string& survey_dir) {
+  const std::string dir = survey_dir + "/quicklook/";
+  std::string summary, height, ortho;
+  if (!ReadTextFile(dir + "quicklook.json", &summary) ||
+      !ReadTextFile(dir + "height.png", &height) || !ReadTextFile(dir + "ortho.png", &ortho)) {
+    return nullptr;
+  }
+  json q = json::parse(summary, nullptr, false);
+  if (!q.is_object()) return nullptr;
+  return {{"cell_m", q.value("cell_m", 0.0)},
+          {"width", q.value("width", 0)},
+          {"height", q.value("height", 0)},
+          {"pairs_used", q.value("pairs_used", 0)},
+          {"covered_share", q.value("covered_share", 0.0)},
+          {"covered2_share", q.value("covered2_share", 0.0)},
+          {"surface", q.value("surface", "")},
+          {"height_range_m", q.value("preview_height_range_m", json::array())},
+          {"height_png", "data:image/png;base64," + Base64(height)},
+          {"ortho_png", "data:image/png;base64," + Base64(ortho)}};
+}
+
+// The quick-look section: both previews on a checkerboard, so the holes show.
+void QuicklookHtml(const json& q, std::ostringstream& h) {
+  char caption[256];
+  const json& range = q["height_range_m"];
+  std::snprintf(caption, sizeof(caption),
+                "%d x %d cells of %.1f mm over the %s, %.1f %% seen by a pair, %.1f %% by two or "
+                "more; height colours from %.3f m to %.3f m",
+                q["width"].get<int>(), q["height"].get<int>(), q["cell_m"].get<double>() * 1e3,
+                q["surface"].get<std::string>().c_str(), 100 * q["covered_share"].get<double>(),
+                100 * q["covered2_share"].get<double>(),
+                range.size() == 2 ? range[0].get<double>() : 0.0,
+                range.size() == 2 ? range[1].get<double>() : 0.0);
+  const char* style =
+      "max-width:100%;background:repeating-conic-gradient(#bbb 0 25%,#eee 0 50%) 0 0/16px 16px";
+  h << "<section id=\"quicklook\"><h2>Quick-look</h2>\n<p>" << caption << "</p>\n"
+    << "<figure><img id=\"quicklook-height\" alt=\"height map\" style=\"" << style << "\" src=\""
+    << q["height_png"].get<std::string>() << "\"><figcaption>height map</figcaption></figure>\n"
+    << "<figure><img id=\"quicklook-ortho\" alt=\"orthophoto\" style=\"" << style << "\" src=\""
+    << q["ortho_png"].get<std::string>() << "\"><figcaption>orthophoto</figcaption></figure>"
+    << "</section>\n";
+}
+
 // A number from fathom.yaml's text in survey.json (config.fathom_yaml), e.g. "gsd_min_mm".
 double YamlNumber(const std::string& yaml, const std::string& key, double fallback) {
   const size_t at = yaml.find("\n  " + key + ":");
@@ -318,7 +378,13 @@ std::string SurveyReportHtml(const nlohmann::json& data, std::string_view script
   h << "</table>\n";
   for (const auto& w : s["warnings"])
     h << "<p class=\"warn\">" << Escape(w.get<std::string>()) << "</p>\n";
-  std::string blob = data.dump();
+  json page_data = data;
+  if (data.contains("quicklook") && data["quicklook"].is_object()) {
+    QuicklookHtml(data["quicklook"], h);
+    page_data["quicklook"].erase("height_png");  // in the page once, as the images
+    page_data["quicklook"].erase("ortho_png");
+  }
+  std::string blob = page_data.dump();
   for (size_t at = 0; (at = blob.find("</", at)) != std::string::npos; at += 3)
     blob.replace(at, 2, "<\\/");
   h << "<div id=\"plots\"></div>\n<script type=\"application/json\" id=\"fathom-report-data\">"
@@ -343,7 +409,9 @@ bool MakeSurveyReport(const std::string& survey_dir, const std::string& ui_dir, 
     *error = ui_dir + ": report.js or report.css missing (the viewer's bundle, built by ui_web)";
     return false;
   }
-  *html = SurveyReportHtml(SurveyReportData(survey, map), script, css);
+  json data = SurveyReportData(survey, map);
+  data["quicklook"] = QuicklookData(survey_dir);
+  *html = SurveyReportHtml(data, script, css);
   return true;
 }
 

@@ -47,3 +47,15 @@ if(TARGET fathom AND TARGET fathom_drivers_virtual_render AND FATHOM_BUILD_TESTS
   target_compile_definitions(tests_survey_sparse_accuracy_test PRIVATE FATHOM_BIN="$<TARGET_FILE:fathom>")
   add_dependencies(tests_survey_sparse_accuracy_test fathom)
 endif()
+# The quick-look's height map against the rendered facade's and seabed's true geometry
+# (firmware/quicklook; fixtures quicklook_<scene>, reused when unchanged); reads height.tif back
+# through Debian's gdal-bin.
+if(TARGET fathom AND TARGET fathom_firmware_quicklook AND TARGET fathom_drivers_virtual_render
+   AND FATHOM_BUILD_TESTS)
+  fathom_test(NAME quicklook_accuracy_test SOURCES quicklook_accuracy_test.cc
+    DEPS fathom_firmware_quicklook fathom_firmware_survey fathom_drivers_virtual_render
+         fathom_tests_eval nlohmann_json::nlohmann_json TIMEOUT 600)
+  target_compile_definitions(tests_survey_quicklook_accuracy_test PRIVATE
+    FATHOM_BIN="$<TARGET_FILE:fathom>")
+  add_dependencies(tests_survey_quicklook_accuracy_test fathom)
+endif()
