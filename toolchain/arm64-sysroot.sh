@@ -143,6 +143,19 @@ while ((${#queue[@]})); do
   done < <(readelf -d "$so" | sed -n 's/.*(NEEDED).*\[\(.*\)\]/\1/p')
 done
 
+# What the -dev packages' maintainer scripts would do (nothing of theirs runs here):
+# update-alternatives' libblas.so / liblapack.so links from the reference BLAS and LAPACK's
+# subfolders into the library folder.
+for so in "$libdir"/blas/*.so "$libdir"/lapack/*.so; do
+  [[ -e $so && ! -e $libdir/$(basename "$so") ]] &&
+    ln -s "$(basename "$(dirname "$so")")/$(basename "$so")" "$libdir/$(basename "$so")"
+done
+# An exported CMake target naming a library by its absolute path (CeresTargets.cmake:
+# /usr/lib/aarch64-linux-gnu/liblapack.so) would point into the host: prefix the sysroot.
+grep -rlE ';/usr/lib/' "$libdir/cmake" 2>/dev/null | while IFS= read -r f; do
+  sed -i 's|;/usr/lib/|;${CMAKE_SYSROOT}/usr/lib/|g' "$f"
+done
+
 rm -rf "$debs"/*.files
 echo "arm64-sysroot: ${#unpacked[@]} packages in $sysroot ($(du -sh --exclude=.debs "$sysroot" | cut -f1)," \
   "downloads $(du -sh "$debs" | cut -f1))"
