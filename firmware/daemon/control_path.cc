@@ -319,6 +319,10 @@ web::CommandReply ControlPath::CloseSurvey() {
     r.writer->Close(r.summary, &r.corrections);
     const SurveyWriterStatus ws = r.writer->status();
     reply.data["pairs_saved"] = ws.pairs_written;
+    if (parts_.stats != nullptr) {  // closed: every pair written is on the card
+      std::lock_guard<std::mutex> lock(parts_.stats->mutex);
+      parts_.stats->pairs_durable = static_cast<int>(ws.pairs_written);
+    }
     reply.data["saving_stopped"] = ws.saving_stopped;
     spdlog::info("fathomd: survey closed: {}", dir);
   }

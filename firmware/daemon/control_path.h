@@ -6,6 +6,7 @@
 
 #include "firmware/app/config.h"
 #include "firmware/daemon/command_queue.h"
+#include "firmware/daemon/daemon_stats.h"
 #include "firmware/daemon/survey_state.h"
 #include "firmware/daemon/tracking_actions.h"
 #include "firmware/guidance/capture_policy.h"
@@ -60,6 +61,7 @@ class ControlPath {
     TrackingPipeline* pipeline = nullptr;
     web::WebServer* web = nullptr;       // the phone's clock for survey names; may be null
     TrackingActions* actions = nullptr;  // to the tracking thread
+    DaemonStats* stats = nullptr;        // the closed survey's durable pairs; may be null
   };
   ControlPath(Parts parts, LiveSettings settings);
   ~ControlPath();

@@ -377,6 +377,7 @@ bool Daemon::Start(std::string* error) {
   c.rig = d.rig;
   c.pipeline = d.pipeline.get();
   c.actions = &d.actions;
+  c.stats = &d.stats;
   // The web server's clock is read through this pointer only once both exist.
   d.control = std::make_unique<ControlPath>(std::move(c), settings);
   if (!d.OpenWeb(error)) return false;

@@ -42,6 +42,7 @@ nlohmann::json DaemonStats::CountersJson(int tracking_decimation) const {
   j["relocalizations"] = relocalizations;
   j["map"] = {{"loaded", loaded_map}, {"loads", maps_loaded}, {"new_maps", new_maps}};
   j["pairs_saved"] = pairs_saved;
+  j["pairs_durable"] = pairs_durable;
   j["loops"] = {{"enabled", loops.enabled},
                 {"detected", loops.detected},
                 {"verified", loops.verified},

@@ -51,6 +51,9 @@ struct DaemonStats {
   int64_t new_maps = 0;    // maps dropped after a loss while idle (StartNewMap)
   std::string loaded_map;  // name of the last map loaded, "" when none
   int pairs_saved = 0;
+  // Of those, the ones the writer has made durable (SurveyWriterStatus::pairs_written): set by
+  // the tracking thread while the survey is open, by the control thread once it is closed.
+  int pairs_durable = 0;
   LoopCounts loops;  // refreshed once a second by the tracking thread
   double fps = 0.0;
   TimingWindow t_grey, t_rectify, t_features, t_track, t_guidance, t_frame;

@@ -30,6 +30,7 @@ void SurveySaving::Attach(std::unique_ptr<SurveyWriter> writer) {
   {
     std::lock_guard<std::mutex> lock(parts_.stats->mutex);
     parts_.stats->pairs_saved = 0;
+    parts_.stats->pairs_durable = 0;
     parts_.stats->saving_stopped = false;
     parts_.stats->saving_warning.clear();
   }
@@ -137,6 +138,12 @@ void SurveySaving::FillStatus(web::Status* st) {
   }
   st->saving_stopped = ws.saving_stopped;
   st->saving_warning = ws.warning;
+  // Only what the writer has fsynced counts as durable (not what is queued for it).
+  st->pairs_durable = static_cast<int>(ws.pairs_written);
+  {
+    std::lock_guard<std::mutex> lock(parts_.stats->mutex);
+    parts_.stats->pairs_durable = st->pairs_durable;
+  }
   if (ws.saving_stopped && !warned_stopped_) {
     warned_stopped_ = true;
     spdlog::error("fathomd: SAVING STOPPED in survey {}: {}", writer_->dir(), ws.warning);

@@ -249,6 +249,7 @@ web::Status TrackingLoop::BuildStatus(const StereoFrame& frame, const FrameRepor
     const DaemonStats& s = *parts_.stats;
     std::lock_guard<std::mutex> lock(s.mutex);
     st.pairs_saved = s.pairs_saved;
+    st.pairs_durable = s.pairs_durable;
     st.loops_closed = static_cast<int>(s.loops.applied);
     st.storage_free_bytes = static_cast<double>(s.system.storage_free_bytes);
     st.temperature_c = s.system.has_temperature ? s.system.cpu_temp_c : 0.0;

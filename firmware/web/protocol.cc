@@ -440,6 +440,7 @@ nlohmann::json StatusJson(const Status& s) {
       {"confidence", s.confidence},
       {"tracked_points", s.tracked_points},
       {"pairs_saved", s.pairs_saved},
+      {"pairs_durable", s.pairs_durable},
       {"loops_closed", s.loops_closed},
       {"targets_left", s.targets_left},
       {"storage_free_bytes", s.storage_free_bytes},

@@ -179,8 +179,9 @@ struct Status {
   double overlap = 0;
   double confidence = 0;  // tracking confidence in [0, 1]
   int tracked_points = 0;
-  int pairs_saved = 0;
-  int loops_closed = 0;  // loops the global map accepted and applied (tracking.loop_closing)
+  int pairs_saved = 0;    // kept for the survey (queued for the writer)
+  int pairs_durable = 0;  // of those, on the card: images fsynced and listed in images.csv
+  int loops_closed = 0;   // loops the global map accepted and applied (tracking.loop_closing)
   int targets_left = 0;
   double storage_free_bytes = 0;
   double storage_left_s = 0;  // at the current saving rate

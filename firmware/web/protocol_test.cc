@@ -197,27 +197,17 @@ TEST(ProtocolTest, StatusJsonHasTheDocumentedFields) {
   s.stage_ms = {{"track", 12.5}};
   s.drops = {{"capture", 3}};
   const nlohmann::json j = StatusJson(s);
-  for (const char* key : {"state",
-                          "pose",
-                          "gsd_mm",
-                          "gsd_class",
-                          "distance_m",
-                          "speed_mps",
-                          "v_max_mps",
-                          "speed_class",
-                          "blur_px",
-                          "angular_rate_radps",
-                          "exposure_us",
-                          "gain_db",
-                          "confidence",
-                          "pairs_saved",
-                          "loops_closed",
-                          "targets_left",
-                          "storage_free_bytes",
-                          "temperature_c",
-                          "fps",
-                          "stage_ms",
-                          "drops"}) {
+  for (const char* key : {"state",         "pose",
+                          "gsd_mm",        "gsd_class",
+                          "distance_m",    "speed_mps",
+                          "v_max_mps",     "speed_class",
+                          "blur_px",       "angular_rate_radps",
+                          "exposure_us",   "gain_db",
+                          "confidence",    "pairs_saved",
+                          "pairs_durable", "loops_closed",
+                          "targets_left",  "storage_free_bytes",
+                          "temperature_c", "fps",
+                          "stage_ms",      "drops"}) {
     EXPECT_TRUE(j.contains(key)) << key;
   }
   EXPECT_EQ(j["gsd_class"], "in_range");

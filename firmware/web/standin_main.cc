@@ -216,6 +216,7 @@ class StandIn {
     s.confidence = 0.75 + 0.2 * std::sin(t_s_ / 2.0);
     s.tracked_points = 400 + static_cast<int>(100 * std::sin(t_s_));
     s.pairs_saved = pairs_saved_;
+    s.pairs_durable = pairs_saved_;  // no writer here: saved at once
     s.targets_left = std::max(0, 120 - pairs_saved_);
     std::error_code ec;
     const auto space = fs::space(options_.surveys_dir, ec);

@@ -139,7 +139,7 @@ test('HUD values update and agree with the status fathomd sends', async () => {
     assert.equal(shown.exposure, fmt.exposure(s.exposure_us, s.gain_db));
     assert.equal(shown.state, fmt.state(s.state));
     assert.equal(shown.confidence, fmt.confidence(s.confidence));
-    assert.equal(shown.pairs, fmt.pairs(s.pairs_saved, s.targets_left));
+    assert.equal(shown.pairs, fmt.pairs(s.pairs_saved, s.targets_left, s.pairs_durable, s.saving_stopped));
     assert.equal(shown.storage, fmt.storage(s.storage_free_bytes, s.storage_left_s));
     assert.equal(shown.temperature, fmt.temperature(s.temperature_c, s.throttled));
     assert.equal(shown.fps, fmt.fps(s.fps));

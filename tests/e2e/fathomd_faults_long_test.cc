@@ -6,8 +6,8 @@
 //   SIGTERM and SIGKILL at random moments during map save and map load;
 //   power loss: fault_shim.c journals every fsync and rename, fathomd is killed at a random
 //   moment, everything not fsynced is dropped (files rolled back to their last synced size,
-//   never-synced files removed), then `fathom survey check` must pass and at most the pairs in
-//   flight may be missing.
+//   never-synced files removed), then `fathom survey check` must pass, every pair the phone saw
+//   as durable must be there, and only the writer's pairs in flight may be missing.
 #include "e2e_support.h"
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
@@ -328,19 +328,25 @@ std::pair<int, int> DropUnsynced(const fs::path& journal, const fs::path& folder
   return {cut, removed};
 }
 
-// Power lost at random moments mid-survey, three times: after each cut the survey folder,
-// reduced to what had been fsynced, checks out and lacks at most the pairs in flight (queued
-// for the writer or being written; see below).
-TEST_F(FathomdFaultsLongTest, PowerLossMidSurveyLosesAtMostThePairsInFlight) {
+// Power lost at random moments mid-survey, five times, on a card slow enough (50 ms per write)
+// that a pair is usually being written at the cut: after each cut the survey folder, reduced to
+// what had been fsynced, checks out; every pair the phone was told is durable (`pairs_durable`,
+// counted only once fsynced) is there, and of the pairs kept (`pairs_saved`) only those the
+// writer still held are missing: the pair in flight and the ones queued behind it.
+TEST_F(FathomdFaultsLongTest, PowerLossMidSurveyLosesNothingThePhoneSawAsDurable) {
   std::mt19937 random(77);
   std::uniform_int_distribution<int> survey_ms(500, 8000);
+  // SurveyWriterOptions::pair_slots: the pairs the writer holds (queued or being written).
+  constexpr int kWriterSlots = 4;
+  constexpr int kRounds = 5;
   std::string figures;
-  int max_lost = 0;
-  for (int round = 0; round < 3; ++round) {
+  int max_lost_kept = 0, max_lost_durable = 0, rounds_in_flight = 0;
+  for (int round = 0; round < kRounds; ++round) {
     const fs::path journal = dir_ / ("journal-" + std::to_string(round) + ".txt");
     setenv("LD_PRELOAD", FATHOM_FAULT_SHIM, 1);
     setenv("FATHOM_SHIM_DIR", (fs::canonical(dir_) / "data" / "surveys").c_str(), 1);
     setenv("FATHOM_SHIM_JOURNAL", journal.c_str(), 1);
+    setenv("FATHOM_SHIM_WRITE_DELAY_MS", "50", 1);
     fs::create_directories(dir_ / "data" / "surveys");
     Phone phone(kPort);
     const bool started = StartAndConnect(&phone);
@@ -352,15 +358,17 @@ TEST_F(FathomdFaultsLongTest, PowerLossMidSurveyLosesAtMostThePairsInFlight) {
     // Saving first (the cameras may take seconds to deliver on a loaded machine), then the cut
     // a random 0.5-8 s later.
     auto saving = WatchUntil(
-        &phone, [](const json& s) { return s.value("pairs_saved", 0) >= 2; },
+        &phone, [](const json& s) { return s.value("pairs_durable", 0) >= 2; },
         std::chrono::seconds(120));
     ASSERT_TRUE(saving) << DaemonLog();
     const auto cut_at = Clock::now() + std::chrono::milliseconds(survey_ms(random));
-    int pairs = saving->value("pairs_saved", 0);
+    int kept = saving->value("pairs_saved", 0), durable = saving->value("pairs_durable", 0);
     while (Clock::now() < cut_at) {
       auto s = phone.NextOfType("status", std::chrono::seconds(5));
       ASSERT_TRUE(s) << DaemonLog();
-      pairs = s->value("pairs_saved", 0);
+      kept = s->value("pairs_saved", 0);
+      durable = s->value("pairs_durable", 0);
+      EXPECT_LE(durable, kept) << s->dump();
     }
     kill(daemon_, SIGKILL);
     WaitExit(daemon_, std::chrono::seconds(10));
@@ -371,21 +379,26 @@ TEST_F(FathomdFaultsLongTest, PowerLossMidSurveyLosesAtMostThePairsInFlight) {
     EXPECT_EQ(code, 0) << "round " << round << ": " << check;
     const int listed =
         fs::exists(folder / "images.csv") ? CountLines(folder / "images.csv") - 1 : 0;
-    // In flight: the phone counts a pair once it is queued for the writer, which holds up to
-    // SurveyWriterOptions::pair_slots (4) pairs, each fsynced with its images.csv row once
-    // written; so a cut may lose the queued pairs and the one being written, nothing else.
-    constexpr int kInFlight = 4 + 1;
-    EXPECT_GE(listed, pairs - kInFlight)
-        << "round " << round << ": more than the pairs in flight lost";
-    max_lost = std::max(max_lost, pairs - listed);
+    EXPECT_GE(listed, durable) << "round " << round
+                               << ": a pair the phone was told is durable was lost";
+    EXPECT_GE(listed, kept - kWriterSlots)
+        << "round " << round << ": more than the writer's pairs in flight lost";
+    max_lost_durable = std::max(max_lost_durable, durable - listed);
+    max_lost_kept = std::max(max_lost_kept, kept - listed);
+    rounds_in_flight += kept > durable;
     // Every listed pair's images are there and whole (the check reads them).
-    figures += " round " + std::to_string(round) + ": " + std::to_string(pairs) + " pairs shown, " +
-               std::to_string(listed) + " listed after the cut (" + std::to_string(cut) +
-               " files cut, " + std::to_string(removed) + " never-synced removed), check exit " +
+    figures += " round " + std::to_string(round) + ": phone showed " + std::to_string(durable) +
+               " durable of " + std::to_string(kept) + " kept, " + std::to_string(listed) +
+               " listed after the cut (" + std::to_string(cut) + " files cut, " +
+               std::to_string(removed) + " never-synced removed), check exit " +
                std::to_string(code) + ";";
   }
-  std::fprintf(stderr, "figure: power loss:%s at most %d pairs the phone had counted were lost\n",
-               figures.c_str(), max_lost);
+  std::fprintf(stderr,
+               "figure: power loss (50 ms per write), %d rounds:%s lost of the durable pairs the "
+               "phone saw: at most %d; lost of the kept pairs (pairs_saved - listed): at most %d; "
+               "%d of %d rounds had pairs in flight at the last status\n",
+               kRounds, figures.c_str(), max_lost_durable, max_lost_kept, rounds_in_flight,
+               kRounds);
 }
 
 }  // namespace

@@ -7,7 +7,12 @@ export const fmt = {
   speed: (v, vmax) => `${v.toFixed(2)} / ${vmax > 0 ? vmax.toFixed(2) : '–'} m/s`,
   exposure: (us, db) => `${us >= 1000 ? (us / 1000).toFixed(1) + ' ms' : Math.round(us) + ' µs'} · ${db.toFixed(1)} dB`,
   confidence: (c) => `${Math.round(100 * c)} %`,
-  pairs: (saved, left) => `${saved} saved · ${left} left`,
+  // Pairs on the card (durable); those kept but still with the writer are shown apart, as
+  // "writing" (a power cut may lose them). Once saving stopped, nothing more is being written.
+  pairs: (kept, left, durable = kept, stopped = false) => {
+    const writing = stopped ? 0 : kept - durable;
+    return `${durable} saved${writing > 0 ? ` +${writing} writing` : ''} · ${left} left`;
+  },
   // Free space, and the time it lasts at the current saving rate when the device knows it.
   storage: (bytes, seconds) => {
     const gb = bytes / 1e9;

@@ -42,8 +42,9 @@ export class Hud {
     this.set('exposure_mode', s.exposure_mode);
     this.set('state', fmt.state(s.state), s.state);
     this.set('confidence', fmt.confidence(s.confidence), s.confidence < 0.4 ? 'low' : 'ok');
-    this.set('pairs', fmt.pairs(s.pairs_saved, s.targets_left));
-    this.set('pairs_saved', String(s.pairs_saved));
+    const durable = s.pairs_durable ?? s.pairs_saved;
+    this.set('pairs', fmt.pairs(s.pairs_saved, s.targets_left, durable, s.saving_stopped === true));
+    this.set('pairs_saved', String(durable));
     this.set('storage', fmt.storage(s.storage_free_bytes, s.storage_left_s));
     this.set('temperature', fmt.temperature(s.temperature_c, s.throttled), s.throttled || s.temperature_c > 75 ? 'hot' : 'ok');
     this.set('fps', fmt.fps(s.fps));
