@@ -43,7 +43,7 @@ test-asan: deps
 	@cmake --build build-asan -j $(JOBS)
 	@cd build-asan && ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 \
 	  UBSAN_OPTIONS=print_stacktrace=1:halt_on_error=1 \
-	  ctest --output-on-failure --no-tests=error -j $(JOBS) -E $(ASAN_UNITS) -LE faults
+	  ctest --output-on-failure --no-tests=error -j $(JOBS) -E $(ASAN_UNITS) -LE 'faults|fixture'
 
 # libFuzzer harnesses (clang, preset fuzz, build-fuzz/), FUZZ_SECONDS each (tests/fuzz/run.sh).
 FUZZ_SECONDS ?= 60

@@ -191,6 +191,14 @@ std::unique_ptr<VirtualRig> VirtualRig::Start(const VirtualRigOptions& options,
     *error = "--lost-packets: expected a ratio in [0, 1)";
     return nullptr;
   }
+  if (options.only_camera < -1 || options.only_camera > 1) {
+    *error = "--camera: expected left, right or both";
+    return nullptr;
+  }
+  if (options.clock_origin_ns < 0 || options.clock_origin_ns > MonotonicNs()) {
+    *error = "--clock-origin-ns: expected a CLOCK_MONOTONIC time in ns, not in the future";
+    return nullptr;
+  }
   if (options.width < 0 || options.height < 0 || options.width > 2048 || options.height > 2048) {
     *error = "--width/--height: expected a size up to 2048 (the fake camera's sensor)";
     return nullptr;
@@ -221,6 +229,7 @@ std::unique_ptr<VirtualRig> VirtualRig::Start(const VirtualRigOptions& options,
   }
 
   for (int c = 0; c < 2; ++c) {
+    if (!rig->serves(c)) continue;
     const std::string& address = options.addresses[c];
     in_addr parsed;
     if (inet_pton(AF_INET, address.c_str(), &parsed) != 1) {
@@ -255,8 +264,9 @@ std::unique_ptr<VirtualRig> VirtualRig::Start(const VirtualRigOptions& options,
       return nullptr;
     }
   }
-  rig->start_ns_ = MonotonicNs();
+  rig->start_ns_ = options.clock_origin_ns > 0 ? options.clock_origin_ns : MonotonicNs();
   for (int c = 0; c < 2; ++c) {
+    if (!rig->serves(c)) continue;
     Camera& camera = rig->cameras_[c];
     camera.rig = rig.get();
     camera.index = c;

@@ -33,6 +33,12 @@ struct VirtualRigOptions {
   std::string calibration_path;  // written at start (once frames come without delay): rig YAML
   bool add_addresses = true;     // add missing 127.0.0.x to `lo` (needs root); removed at stop
   bool noise = true;
+  // Which cameras this process serves: both (-1), only cam0 (0) or only cam1 (1). One camera
+  // per process lets a test unplug one camera alone (kill its process); give both processes
+  // the same `clock_origin_ns` so that their realtime frames show the same moment.
+  int only_camera = -1;
+  // kRealtime: the CLOCK_MONOTONIC time (ns) of path time 0; 0 = when Start() is called.
+  int64_t clock_origin_ns = 0;
 };
 
 // Two ArvGvFakeCamera objects whose fill callbacks render the scene. Each camera renders the
@@ -62,7 +68,11 @@ class VirtualRig {
   // is ready, so the next frame is served without waiting for it.
   void WaitUntilRendering() const { renderer_ready_.wait(); }
 
-  // Frames each camera has rendered.
+  // Whether this process serves `camera` (VirtualRigOptions::only_camera).
+  bool serves(int camera) const {
+    return options_.only_camera < 0 || options_.only_camera == camera;
+  }
+  // Frames each camera has rendered (0 for a camera not served).
   uint64_t frames_served(int camera) const { return cameras_[camera].served.load(); }
 
   static uint64_t FrameSeed(int camera, uint64_t index) { return index * 2 + camera + 1; }

@@ -36,12 +36,22 @@ int main(int argc, char** argv) {
                  "and cam0's pose, TUM order)");
   app.add_option("--calibration-out", options.calibration_path,
                  "Write the served rig's calibration (fathom rig YAML) here");
+  std::string camera = "both";
+  app.add_option("--camera", camera,
+                 "Serve both cameras, or only the left (cam0) or the right (cam1) one, e.g. to "
+                 "unplug one camera alone by stopping its process")
+      ->check(CLI::IsMember({"both", "left", "right"}))
+      ->capture_default_str();
+  app.add_option("--clock-origin-ns", options.clock_origin_ns,
+                 "Realtime: the CLOCK_MONOTONIC time (ns) of path time 0, the same for two "
+                 "one-camera processes (default: at start)");
   bool no_noise = false;
   app.add_flag("--no-noise", no_noise, "Noise-free pixels");
   CLI11_PARSE(app, argc, argv);
   options.time = time == "realtime" ? fathom::VirtualRigOptions::Time::kRealtime
                                     : fathom::VirtualRigOptions::Time::kTriggered;
   options.noise = !no_noise;
+  options.only_camera = camera == "left" ? 0 : camera == "right" ? 1 : -1;
   if (!fathom::ParsePixelFormat(format, &options.format) ||
       (options.format != fathom::PixelFormat::kMono8 &&
        options.format != fathom::PixelFormat::kBayerRG8)) {
@@ -68,12 +78,14 @@ int main(int argc, char** argv) {
   // The cameras answer discovery already; "ready" also means frames come without delay.
   rig->WaitUntilRendering();
   const fathom::RigCalibration calibration = rig->Calibration();
-  std::printf(
-      "fathom-virtual-rig: serving '%s' as %s on %s and %s on %s (%dx%d %s, %s, %.1f Hz); "
-      "ready\n",
-      rig->scene()->name.c_str(), options.serials[0].c_str(), options.addresses[0].c_str(),
-      options.serials[1].c_str(), options.addresses[1].c_str(), calibration.cameras[0].width,
-      calibration.cameras[0].height, format.c_str(), time.c_str(), rig->rate_hz());
+  std::string served;
+  for (int c = 0; c < 2; ++c) {
+    if (!rig->serves(c)) continue;
+    served += (served.empty() ? "" : " and ") + options.serials[c] + " on " + options.addresses[c];
+  }
+  std::printf("fathom-virtual-rig: serving '%s' as %s (%dx%d %s, %s, %.1f Hz); ready\n",
+              rig->scene()->name.c_str(), served.c_str(), calibration.cameras[0].width,
+              calibration.cameras[0].height, format.c_str(), time.c_str(), rig->rate_hz());
   std::fflush(stdout);
   int signal_number = 0;
   sigwait(&stop_signals, &signal_number);

@@ -11,6 +11,7 @@
 #include <unistd.h>
 
 #include <cstring>
+#include <ctime>
 #include <fstream>
 #include <sstream>
 #include <string>
@@ -189,6 +190,56 @@ TEST(VirtualRigTest, SaysWhyWhenTheAddressIsTaken) {
   std::unique_ptr<VirtualRig> second = VirtualRig::Start(TestOptions(), &error);
   EXPECT_EQ(second, nullptr);
   EXPECT_NE(error.find("127.0.0.1:3956 cannot be bound"), std::string::npos) << error;
+}
+
+// One camera per rig (as two fathom-virtual-rig processes with --camera left/right): each binds
+// only its own address, serves only its camera, and on a shared clock origin the realtime
+// frames show the path at the origin's time (here 10 s before the start), not the start's.
+TEST(VirtualRigTest, OneCameraPerRigOnASharedClock) {
+  if (!CanServeSecondAddress()) GTEST_SKIP() << "127.0.0.2 is absent and adding it needs root";
+  std::string error;
+  std::unique_ptr<VirtualRig> rigs[2];
+  timespec now;
+  clock_gettime(CLOCK_MONOTONIC, &now);
+  const int64_t origin_ns = (static_cast<int64_t>(now.tv_sec) - 10) * 1000000000LL + now.tv_nsec;
+  for (int c = 0; c < 2; ++c) {
+    VirtualRigOptions options = TestOptions();
+    options.only_camera = c;
+    options.time = VirtualRigOptions::Time::kRealtime;
+    options.clock_origin_ns = origin_ns;
+    options.ground_truth_path = ::testing::TempDir() + "virtual_rig_one_" + std::to_string(c);
+    rigs[c] = VirtualRig::Start(options, &error);
+    ASSERT_NE(rigs[c], nullptr) << "camera " << c << ": " << error;
+    EXPECT_TRUE(rigs[c]->serves(c));
+    EXPECT_FALSE(rigs[c]->serves(1 - c));
+  }
+  Client clients[2];
+  ASSERT_TRUE(clients[0].Open("127.0.0.1", 3000.0, 0, &error)) << error;
+  ASSERT_TRUE(clients[1].Open("127.0.0.2", 3000.0, 0, &error)) << error;
+  for (int c = 0; c < 2; ++c) {
+    clients[c].Trigger();
+    ArvBuffer* buffer = arv_stream_timeout_pop_buffer(clients[c].stream, 5000000);
+    ASSERT_NE(buffer, nullptr) << "camera " << c << " sent no frame";
+    arv_stream_push_buffer(clients[c].stream, buffer);
+    EXPECT_EQ(rigs[c]->frames_served(c), 1u);
+    EXPECT_EQ(rigs[c]->frames_served(1 - c), 0u);
+    std::ifstream gt(::testing::TempDir() + "virtual_rig_one_" + std::to_string(c));
+    std::string line;
+    std::getline(gt, line);  // the header
+    ASSERT_TRUE(std::getline(gt, line)) << "camera " << c << ": no ground-truth line";
+    std::istringstream in(line);
+    int camera;
+    unsigned long long frame_id, index;
+    long long timestamp_ns;
+    double t;
+    in >> camera >> frame_id >> index >> timestamp_ns >> t;
+    EXPECT_EQ(camera, c);
+    EXPECT_GE(t, 10.0) << "the frame's path time must count from the shared origin";
+  }
+  VirtualRigOptions future = TestOptions();
+  future.clock_origin_ns = origin_ns + 3600LL * 1000000000LL;
+  EXPECT_EQ(VirtualRig::Start(future, &error), nullptr);
+  EXPECT_NE(error.find("--clock-origin-ns"), std::string::npos) << error;
 }
 
 TEST(VirtualRigTest, RejectsAnUnknownScene) {

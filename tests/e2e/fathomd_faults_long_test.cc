@@ -16,8 +16,10 @@
 #include <algorithm>
 #include <chrono>
 #include <cstdio>
+#include <ctime>
 #include <filesystem>
 #include <map>
+#include <optional>
 #include <random>
 #include <set>
 #include <string>
@@ -52,6 +54,7 @@ class FathomdFaultsLongTest : public RigAndDaemonTest {
                          "FATHOM-FAULT") {}
   void TearDown() override {
     RigAndDaemonTest::TearDown();
+    StopOneCamera(&right_rig_);
     for (const char* v :
          {"LD_PRELOAD", "FATHOM_SHIM_DIR", "FATHOM_SHIM_WRITE_DELAY_MS", "FATHOM_SHIM_JOURNAL"}) {
       unsetenv(v);
@@ -109,7 +112,59 @@ class FathomdFaultsLongTest : public RigAndDaemonTest {
     return s;
   }
 
+  // A rig process serving only the `side` camera (0 left, 1 right) of the fixture's rig, its
+  // realtime path counted from `origin_ns` (CLOCK_MONOTONIC) so that two such processes show the
+  // same moment; its pid once it serves, or -1.
+  pid_t StartOneCamera(int side, int64_t origin_ns) {
+    const char* name = side == 0 ? "left" : "right";
+    const fs::path calib = dir_ / (std::string("rig-") + name + ".yaml");
+    fs::remove(calib);
+    const pid_t pid = Spawn({kBin + "fathom-virtual-rig",
+                             "--scene",
+                             "facade",
+                             "--time",
+                             "realtime",
+                             "--rate",
+                             "8",
+                             "--width",
+                             "320",
+                             "--height",
+                             "256",
+                             "--camera",
+                             name,
+                             "--clock-origin-ns",
+                             std::to_string(origin_ns),
+                             "--address0",
+                             address0_,
+                             "--address1",
+                             address1_,
+                             "--serial0",
+                             serial_ + "0",
+                             "--serial1",
+                             serial_ + "1",
+                             "--calibration-out",
+                             calib.string()},
+                            (dir_ / (std::string("virtual-rig-") + name + ".log")).string());
+    for (int i = 0; i < 100 && !fs::exists(calib); ++i) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+    if (fs::exists(calib)) return pid;
+    kill(pid, SIGKILL);
+    WaitExit(pid, std::chrono::seconds(5));
+    return -1;
+  }
+  void StopOneCamera(pid_t* pid) {
+    if (*pid <= 0) return;
+    kill(*pid, SIGTERM);
+    if (!WaitExit(*pid, std::chrono::seconds(5))) {
+      kill(*pid, SIGKILL);
+      WaitExit(*pid, std::chrono::seconds(5));
+    }
+    *pid = -1;
+  }
+
   int next_id_ = 1;
+  pid_t right_rig_ = -1;  // the right camera's own process (OneCameraUnplugged...)
   std::set<std::string> states_seen_;
 };
 
@@ -163,6 +218,96 @@ TEST_F(FathomdFaultsLongTest, BothCamerasUnpluggedMidSurveyAndBack) {
                "the rig was back; %d pairs before, %d listed at the end (lost 0 of those saved); "
                "check: %s\n",
                shown_s, StatesSeen().c_str(), recovered_s, pairs_before, listed, check.c_str());
+}
+
+int64_t MonotonicNowNs() {
+  timespec ts;
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return static_cast<int64_t>(ts.tv_sec) * 1000000000LL + ts.tv_nsec;
+}
+
+// One camera alone goes away mid-survey: each camera is served by its own rig process (as two
+// cameras on their own cables), and only the right one's is killed, then started again. The
+// phone shows the fault, no pair is kept while one camera is missing (pairing never makes a
+// half pair), nothing saved before is lost, and saving resumes once the camera is back.
+TEST_F(FathomdFaultsLongTest, OneCameraUnpluggedMidSurveyAndBack) {
+  StopRig();  // the fixture's two-camera rig: one process per camera instead
+  const int64_t origin_ns = MonotonicNowNs();
+  rig_ = StartOneCamera(0, origin_ns);
+  ASSERT_GT(rig_, 0) << ReadFile(dir_ / "virtual-rig-left.log");
+  right_rig_ = StartOneCamera(1, origin_ns);
+  ASSERT_GT(right_rig_, 0) << ReadFile(dir_ / "virtual-rig-right.log");
+  Phone phone(kPort);
+  ASSERT_TRUE(StartAndConnect(&phone)) << DaemonLog();
+  const json r = Command(&phone, "start");
+  ASSERT_EQ(r.value("type", ""), "reply") << r.dump();
+  const fs::path folder = dir_ / "data" / "surveys" / r.value("survey", "");
+  auto before = WatchUntil(
+      &phone, [](const json& s) { return s.value("pairs_durable", 0) >= 4; },
+      std::chrono::seconds(120));
+  ASSERT_TRUE(before) << DaemonLog();
+  const int durable_before = before->value("pairs_durable", 0);
+
+  kill(right_rig_, SIGKILL);
+  WaitExit(right_rig_, std::chrono::seconds(10));
+  right_rig_ = -1;
+  const auto unplugged = Clock::now();
+  auto shown = WatchUntil(
+      &phone, [](const json& s) { return s.value("state", "") == "camera_disconnected"; },
+      std::chrono::seconds(60));
+  ASSERT_TRUE(shown) << "the phone never showed the right camera gone: " << DaemonLog();
+  const double shown_s = SecondsSince(unplugged);
+  EXPECT_NE(shown->value("survey", ""), "") << "the survey must stay open";
+  // While the right camera is away, nothing is kept: the left camera's frames alone make no
+  // pair.
+  const int kept_at_fault = shown->value("pairs_saved", 0);
+  int statuses_during = 0;
+  WatchUntil(
+      &phone,
+      [&](const json& s) {
+        EXPECT_EQ(s.value("state", ""), "camera_disconnected");
+        EXPECT_EQ(s.value("pairs_saved", 0), kept_at_fault) << "a pair kept with one camera away";
+        return ++statuses_during >= 10;
+      },
+      std::chrono::seconds(30));
+
+  right_rig_ = StartOneCamera(1, origin_ns);
+  ASSERT_GT(right_rig_, 0) << ReadFile(dir_ / "virtual-rig-right.log");
+  const auto replugged = Clock::now();
+  // Frames come again at once; tracking may need to relocalise first (the rig moved on while
+  // the camera was away), and only a tracked pair is saved.
+  std::optional<double> frames_back_s, tracking_back_s;
+  auto back = WatchUntil(
+      &phone,
+      [&](const json& s) {
+        const bool frames =
+            s.value("state", "") != "camera_disconnected" && s.value("fps", 0.0) > 0;
+        if (frames && !frames_back_s) frames_back_s = SecondsSince(replugged);
+        if (frames && s["pose"].is_array() && !tracking_back_s) {
+          tracking_back_s = SecondsSince(replugged);
+        }
+        return frames && s.value("pairs_durable", 0) > shown->value("pairs_durable", 0) &&
+               s.value("pairs_saved", 0) > kept_at_fault;
+      },
+      std::chrono::seconds(120));
+  ASSERT_TRUE(back) << "saving never resumed: " << DaemonLog();
+  const double recovered_s = SecondsSince(replugged);
+  const json closed = Command(&phone, "stop");
+  ASSERT_EQ(closed.value("type", ""), "reply") << closed.dump();
+  std::string check;
+  EXPECT_EQ(SurveyCheck(folder, &check), 0) << check;
+  const int listed = CountLines(folder / "images.csv") - 1;
+  EXPECT_GE(listed, durable_before);
+  // Every listed pair has both images (the check reads them); none is left over unlisted.
+  EXPECT_FALSE(fs::exists(folder / "images" / "unlisted")) << "a half pair was written";
+  std::fprintf(stderr,
+               "figure: right camera unplugged alone: the phone showed camera_disconnected %.1f s "
+               "after the unplug (states seen: %s), the survey stayed open, %d statuses during "
+               "the outage kept no pair; after the camera was back: frames %.1f s, tracked %.1f s, "
+               "saving resumed (a new durable pair) %.1f s; %d pairs durable before, %d listed at "
+               "the end (lost 0 of those); check: %s\n",
+               shown_s, StatesSeen().c_str(), statuses_during, frames_back_s.value_or(-1.0),
+               tracking_back_s.value_or(-1.0), recovered_s, durable_before, listed, check.c_str());
 }
 
 // The card slows to a crawl (every write to the survey folder sleeps 150 ms): tracking keeps its
