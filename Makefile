@@ -11,7 +11,7 @@ export CCACHE_BASEDIR  := $(CURDIR)
 export CCACHE_NOHASHDIR := 1
 
 .PHONY: all deps configure build test test-arm deb test-install bench demo format lint clean \
-        soak fuzz test-asan test-faults
+        soak fuzz test-asan test-faults bench-photogrammetry
 
 all: build
 
@@ -72,6 +72,13 @@ soak: configure
 
 bench: build
 	@tests/bench/run.sh $(BUILD)
+
+# The photogrammetric result (tests/survey/photogrammetry_bench.cc, tens of minutes): smart against
+# timed 1 Hz capture on rendered facade, seabed and tunnel walks, through COLMAP. Not in make test.
+PHOTOGRAMMETRY_FRAMES ?= 600
+bench-photogrammetry: build
+	@$(BUILD)/bin/photogrammetry_bench $(BUILD)/bin/fathom $(BUILD)/bench/photogrammetry \
+	  $(PHOTOGRAMMETRY_FRAMES)
 
 demo: build
 	@firmware/app/demo.sh $(BUILD)

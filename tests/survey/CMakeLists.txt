@@ -31,12 +31,9 @@ if(TARGET fathom AND TARGET fathomd AND FATHOM_BUILD_TESTS)
   target_compile_definitions(tests_survey_live_replay_survey_test PRIVATE
     FATHOM_FIXTURE_DIR="${CMAKE_BINARY_DIR}/fixtures/slam_tunnel_752x480")
   add_dependencies(tests_survey_live_replay_survey_test fathom fathomd)
-  # DISABLED for now: it passed on the tree this work started from (f7bc47a), but after rebasing
-  # onto main at 60df9ee the two runs diverge at frame 137 of the tunnel (fathom replay loses
-  # trust at 7.80/7.90/8.05 s, fathomd does not; 147 against 150 trajectory rows). Run it by hand
-  # (build/tests/tests_survey_live_replay_survey_test) while the cause is found.
-  set_tests_properties(tests/survey/live_replay_survey_test PROPERTIES FIXTURES_REQUIRED slam_tunnel
-    DISABLED TRUE)
+  # Disabled from 3e1f846 (the two runs diverged at frame 137 of the tunnel after the rebase onto
+  # 60df9ee); on be45252 it passed 3 runs of 3 (44-45 s each), so it runs again.
+  set_tests_properties(tests/survey/live_replay_survey_test PROPERTIES FIXTURES_REQUIRED slam_tunnel)
 endif()
 # The sparse cloud against the rendered scenes' true surfaces, before and after the export
 # filter (firmware/survey/sparse_filter.h): renders facade, seabed and tunnel (fixtures
@@ -58,4 +55,13 @@ if(TARGET fathom AND TARGET fathom_firmware_quicklook AND TARGET fathom_drivers_
   target_compile_definitions(tests_survey_quicklook_accuracy_test PRIVATE
     FATHOM_BIN="$<TARGET_FILE:fathom>")
   add_dependencies(tests_survey_quicklook_accuracy_test fathom)
+endif()
+# make bench-photogrammetry (not a test): smart against timed 1 Hz capture on rendered surveys,
+# COLMAP triangulation and rig bundle adjustment, points against the true surfaces.
+if(TARGET fathom AND TARGET fathom_drivers_virtual_render)
+  add_executable(photogrammetry_bench photogrammetry_bench.cc)
+  target_link_libraries(photogrammetry_bench PRIVATE fathom_firmware_survey
+    fathom_drivers_virtual_render fathom_tests_eval)
+  fathom_apply_warnings(photogrammetry_bench)
+  add_dependencies(photogrammetry_bench fathom)
 endif()
