@@ -15,7 +15,9 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <map>
 #include <string>
@@ -40,6 +42,10 @@ double Quantile(std::vector<double> v, double q) {
 
 class SparseAccuracyTest : public testing::TestWithParam<const char*> {
  protected:
+  // FATHOM_SPARSE_DUMP=FILE: one line per measured point of sparse.ply (id, mm, GSD, depth,
+  // multiplicity, scene x y z, angle between the viewing ray and the surface's normal, degrees),
+  // for looking into the outliers (FILE.<scene>).
+  FILE* dump_ = nullptr;
   // Distances of `points` to the scene, each through its nearest viewing frame.
   Accuracy Measure(const Scene& scene, const Survey& survey, const std::vector<StampedPose>& truth,
                    const std::vector<SparsePoint>& points) {
@@ -61,7 +67,7 @@ class SparseAccuracyTest : public testing::TestWithParam<const char*> {
     std::vector<double> mm, gsd;
     for (const SparsePoint& p : points) {
       double best_z = 1e9;
-      Eigen::Vector3d best_scene;
+      Eigen::Vector3d best_scene = Eigen::Vector3d::Zero(), best_centre = Eigen::Vector3d::Zero();
       for (const View& v : views) {
         const Eigen::Vector3d x = v.cam_from_survey * p.position;
         Eigen::Vector2d px;
@@ -69,11 +75,26 @@ class SparseAccuracyTest : public testing::TestWithParam<const char*> {
         if (px.x() < 0 || px.y() < 0 || px.x() > cam.width || px.y() > cam.height) continue;
         best_z = x.z();
         best_scene = v.scene_from_cam * x;
+        best_centre = v.scene_from_cam.translation();
       }
       if (best_z >= 1e9) continue;
       const double d = caster.Distance(best_scene);
       mm.push_back(d * 1e3);
       gsd.push_back(d / (best_z / cam.fx));
+      if (dump_) {  // with the angle between the viewing ray and the surface it meets
+        const Eigen::Vector3d ray = (best_scene - best_centre).normalized();
+        int piece = -1;
+        caster.Cast(best_centre, ray, &piece);
+        double incidence_deg = -1;
+        if (piece >= 0) {
+          const ScenePiece& sp = scene.pieces[piece];
+          const Eigen::Vector3d n = sp.edge_u.cross(sp.edge_v).normalized();
+          incidence_deg = std::acos(std::min(1.0, std::abs(n.dot(ray)))) * 180 / 3.14159265358979;
+        }
+        std::fprintf(dump_, "%llu %.5f %.3f %.4f %u %.4f %.4f %.4f %.1f\n",
+                     static_cast<unsigned long long>(p.id), d * 1e3, gsd.back(), best_z,
+                     p.multiplicity, best_scene.x(), best_scene.y(), best_scene.z(), incidence_deg);
+      }
     }
     Accuracy a;
     a.points = static_cast<int>(mm.size());
@@ -129,7 +150,11 @@ TEST_P(SparseAccuracyTest, FilteredCloudLiesOnTheTrueSurface) {
   ASSERT_TRUE(ReadTumTrajectory((fixture / "groundtruth.tum").string(), &truth, &error)) << error;
 
   const Accuracy before = Measure(scene, survey, truth, map);
+  if (const char* dump = std::getenv("FATHOM_SPARSE_DUMP")) {
+    dump_ = std::fopen((std::string(dump) + "." + name).c_str(), "w");
+  }
   const Accuracy after = Measure(scene, survey, truth, survey.points);
+  if (dump_) std::fclose(dump_), dump_ = nullptr;
   Print(name, "sparse_map.ply", static_cast<int>(map.size()), before);
   Print(name, "sparse.ply", static_cast<int>(survey.points.size()), after);
   // The filter's settings around the defaults, on the same map (figures for fathom.yaml).
@@ -147,6 +172,16 @@ TEST_P(SparseAccuracyTest, FilteredCloudLiesOnTheTrueSurface) {
         Print(name, "filtered", static_cast<int>(kept.size()), a);
       }
     }
+  }
+  // The same filter from the left cameras' observations only (no stereo right keypoints).
+  {
+    Survey left_only = survey;
+    left_only.observations.clear();
+    for (const Observation& o : survey.observations) {
+      if (o.camera == 0) left_only.observations.push_back(o);
+    }
+    const std::vector<SparsePoint> kept = FilterSurveyPoints(left_only, map, {}, nullptr);
+    Print(name, "left-only", static_cast<int>(kept.size()), Measure(scene, survey, truth, kept));
   }
   ASSERT_GT(after.points, 100) << "the filter kept too few points to be tie points";
   EXPECT_LT(survey.points.size(), map.size());
