@@ -1,6 +1,7 @@
 // The survey report in Chromium: `fathom replay` surveys the rendered tunnel fixture, `fathom
-// report` writes report.html, which must render its plots from a file:// URL (no network) with
-// no console error; then fathomd (replay backend, idle) serves the same survey's report at
+// quicklook` adds its previews, `fathom report` writes report.html, which must render its plots
+// and show the previews from a file:// URL (no network) with no console error; then fathomd
+// (replay backend, idle) serves the same survey's report at
 // /api/surveys/<name>/report.html under its CSP, and refuses it for a survey still open.
 // Screenshots: build/tests/artifacts/report*.png. Exit 77 when chromium is absent.
 import assert from 'node:assert/strict';
@@ -34,6 +35,11 @@ async function renders(browser, url, screenshot) {
   const canvases = await page.locator('canvas').count();
   assert.ok(canvases >= 9, `expected every plot drawn, got ${canvases} canvases`);
   assert.match(await page.locator('#summary').innerText(), /pairs saved/);
+  // fathom quicklook's previews (PNG data URLs; fathomd's CSP allows img-src data:), decoded.
+  for (const id of ['#quicklook-height', '#quicklook-ortho']) {
+    const size = await page.locator(id).evaluate((img) => (img.complete ? img.naturalWidth : 0));
+    assert.ok(size > 0, `${id} not shown`);
+  }
   await page.screenshot({ path: join(env.artifacts, screenshot), fullPage: true });
   assert.deepEqual(errors, [], `console errors: ${errors.join('\n')}`);
   assert.deepEqual(requests.filter((u) => u !== url), [], 'the report fetched something');
@@ -46,6 +52,7 @@ test('fathom report renders offline; fathomd serves it for a closed survey only'
   const survey = join(dir, 'data', 'surveys', 'tunnel-replay');
   mkdirSync(join(dir, 'data', 'surveys'), { recursive: true });
   run(['replay', fixture, '--out', survey]);
+  console.log(run(['quicklook', survey, '--quiet']).trim());
   const html = join(env.artifacts, 'report.html');
   console.log(run(['report', survey, '--out', html, '--ui', env.uiDir]).trim());
   const text = readFileSync(html, 'utf8');
