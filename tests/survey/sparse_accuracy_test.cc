@@ -43,7 +43,8 @@ double Quantile(std::vector<double> v, double q) {
 class SparseAccuracyTest : public testing::TestWithParam<const char*> {
  protected:
   // FATHOM_SPARSE_DUMP=FILE: one line per measured point of sparse.ply (id, mm, GSD, depth,
-  // multiplicity, scene x y z, angle between the viewing ray and the surface's normal, degrees),
+  // multiplicity, scene x y z, angle between the viewing ray and the surface's normal in degrees,
+  // the pixel in that nearest frame's left image),
   // for looking into the outliers (FILE.<scene>).
   FILE* dump_ = nullptr;
   // Distances of `points` to the scene, each through its nearest viewing frame.
@@ -68,6 +69,7 @@ class SparseAccuracyTest : public testing::TestWithParam<const char*> {
     for (const SparsePoint& p : points) {
       double best_z = 1e9;
       Eigen::Vector3d best_scene = Eigen::Vector3d::Zero(), best_centre = Eigen::Vector3d::Zero();
+      Eigen::Vector2d best_px = Eigen::Vector2d::Zero();
       for (const View& v : views) {
         const Eigen::Vector3d x = v.cam_from_survey * p.position;
         Eigen::Vector2d px;
@@ -76,6 +78,7 @@ class SparseAccuracyTest : public testing::TestWithParam<const char*> {
         best_z = x.z();
         best_scene = v.scene_from_cam * x;
         best_centre = v.scene_from_cam.translation();
+        best_px = px;
       }
       if (best_z >= 1e9) continue;
       const double d = caster.Distance(best_scene);
@@ -91,9 +94,10 @@ class SparseAccuracyTest : public testing::TestWithParam<const char*> {
           const Eigen::Vector3d n = sp.edge_u.cross(sp.edge_v).normalized();
           incidence_deg = std::acos(std::min(1.0, std::abs(n.dot(ray)))) * 180 / 3.14159265358979;
         }
-        std::fprintf(dump_, "%llu %.5f %.3f %.4f %u %.4f %.4f %.4f %.1f\n",
+        std::fprintf(dump_, "%llu %.5f %.3f %.4f %u %.4f %.4f %.4f %.1f %.1f %.1f\n",
                      static_cast<unsigned long long>(p.id), d * 1e3, gsd.back(), best_z,
-                     p.multiplicity, best_scene.x(), best_scene.y(), best_scene.z(), incidence_deg);
+                     p.multiplicity, best_scene.x(), best_scene.y(), best_scene.z(), incidence_deg,
+                     best_px.x(), best_px.y());
       }
     }
     Accuracy a;
@@ -125,9 +129,14 @@ TEST_P(SparseAccuracyTest, FilteredCloudLiesOnTheTrueSurface) {
   const fs::path out = fs::path(FATHOM_BINARY_DIR) / "tests/survey/sparse_accuracy" / name;
   fs::remove_all(out);
   fs::create_directories(out.parent_path());
+  // FATHOM_SPARSE_RENDER_ARGS: more `fathom render` options, for investigations (e.g. a shorter
+  // exposure); the fixture is rendered anew when they change.
+  const char* extra = std::getenv("FATHOM_SPARSE_RENDER_ARGS");
+  const std::string render_args = extra ? std::string(" ") + extra : "";
   std::string log;
   ASSERT_EQ(RunCommand(std::string(FATHOM_BIN) + " render " + name + " --out " + fixture.string() +
-                           " --frames 150 --width 640 --height 512 --if-changed --quiet",
+                           " --frames 150 --width 640 --height 512 --if-changed --quiet" +
+                           render_args,
                        &log),
             0)
       << log;
