@@ -49,7 +49,8 @@ struct FishView {
     settings.gain_db = gain_db;
     Image image = rig->Render(0, t_s, settings, 1);
     *labels = rig->Labels(0);
-    const CameraModel& camera = rig->Calibration().cameras[0];
+    // A copy: Calibration() returns by value (a reference into it dangles: ASan).
+    const CameraModel camera = rig->Calibration().cameras[0];
     points->clear();
     for (int y = 6; y < kH - 6; y += 8) {
       for (int x = 6; x < kW - 6; x += 8) {
