@@ -197,6 +197,7 @@ std::vector<Key> Schema(FathomConfig* c) {
       BoolKey("tracking.threaded_mapping", &c->tracking.threaded_mapping),
       BoolKey("tracking.loop_closing", &c->tracking.loop_closing),
       BoolKey("tracking.reject_moving_points", &c->tracking.reject_moving_points),
+      DoubleKey("tracking.near_point_ratio", &c->tracking.near_point_ratio, 0.0, 0.95),
       IntKey("tracking.replay_mapping_lag_keyframes", &c->tracking.replay_mapping_lag_keyframes, -1,
              8),
 

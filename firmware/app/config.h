@@ -85,6 +85,11 @@ struct TrackingConfig {
   // Under water: map points the pose keeps rejecting (fish, drifting snow) or no longer finds
   // where they are are erased, and rejected features make no new points (TrackerOptions).
   bool reject_moving_points = true;
+  // Under water: map points nearer than this × the frame's far depth (the 90th percentile of
+  // its stereo depths) are in the water column (marine snow, backscatter), not on the surveyed
+  // surface: none is made and those in view are erased. 0 = off (on land a near wall beside a
+  // far view is surface).
+  double near_point_ratio = 0.0;
   // `fathom replay` only (fathomd never waits): with threaded mapping, the tracker waits while
   // local mapping holds more than this many keyframes, and local BA always runs; −1 lets
   // mapping fall behind and skip BA as on the device (figures then vary with the load).

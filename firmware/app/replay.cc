@@ -303,6 +303,7 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
   pipeline_options.threaded_mapping = config.tracking.threaded_mapping;
   pipeline_options.loop_closing = config.tracking.loop_closing;
   pipeline_options.reject_moving_points = config.tracking.reject_moving_points;
+  pipeline_options.near_point_ratio = config.tracking.near_point_ratio;
   pipeline_options.max_mapping_lag_keyframes = config.tracking.replay_mapping_lag_keyframes;
   std::unique_ptr<TrackingPipeline> pipeline =
       TrackingPipeline::Create(rig, pipeline_options, nullptr, error);

@@ -64,6 +64,8 @@ tracking:
                                 # validated (docs/slam-issue15.md)
   reject_moving_points: true    # erase map points that move (fish, drifting snow) or are no
                                 # longer found; keep rejected features out of new points
+  near_point_ratio: 0           # under water: no map points nearer than this x the far depth
+                                # (marine snow); 0.7 for seabed surveys, 0 off, [0, 0.95]
   replay_mapping_lag_keyframes: 2  # fathom replay, threaded: the tracker waits while mapping
                                 # holds more keyframes, BA always runs; -1: as live, [-1, 8]
 

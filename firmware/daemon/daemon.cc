@@ -367,6 +367,7 @@ bool Daemon::Start(std::string* error) {
   tp.threaded_mapping = config.tracking.threaded_mapping;
   tp.loop_closing = config.tracking.loop_closing;
   tp.reject_moving_points = config.tracking.reject_moving_points;
+  tp.near_point_ratio = config.tracking.near_point_ratio;
   d.pipeline = TrackingPipeline::Create(d.rig, tp, &d, error);
   if (!d.pipeline) return false;
 

@@ -58,6 +58,7 @@ std::unique_ptr<TrackingPipeline> TrackingPipeline::Create(const RigCalibration&
   slam_options.threaded_mapping = options.threaded_mapping;
   slam_options.loop_closing = options.loop_closing;
   slam_options.tracker.reject_moving_points = options.reject_moving_points;
+  slam_options.tracker.near_point_ratio = static_cast<float>(options.near_point_ratio);
   slam_options.max_mapping_lag_keyframes = options.max_mapping_lag_keyframes;
   p->slam_ = std::make_unique<StereoSlam>(camera, rect.CxOffsetPx(), slam_options, publisher);
   // World = cam0's frame at the first pair: rect0_from_world = rect0_from_cam0.

@@ -28,6 +28,7 @@ struct TrackingPipelineOptions {
   bool threaded_mapping = true;        // local mapping on its own thread
   bool loop_closing = false;           // StereoSlamOptions::loop_closing
   bool reject_moving_points = true;    // TrackerOptions::reject_moving_points
+  double near_point_ratio = 0.0;       // TrackerOptions::near_point_ratio (0: off)
   int max_mapping_lag_keyframes = -1;  // StereoSlamOptions' (replays: ≥ 0)
 };
 

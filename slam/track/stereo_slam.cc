@@ -112,6 +112,7 @@ void StereoSlam::Finish() {
   WaitIdle();
   if (loop_closer_) loop_closer_->Stop();
   mapper_.Stop();
+  tracker_.EraseWaterColumnPoints();
 }
 
 }  // namespace fathom

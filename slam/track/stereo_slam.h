@@ -62,7 +62,8 @@ class StereoSlam {
   // empties the map (its keyframes and points freed) and makes the tracker start a new map
   // from the next frame with enough stereo matches (fathomd, lost for long with no survey).
   void Reset();
-  // Lets local mapping and loop closing finish what is queued, then stops their threads.
+  // Lets local mapping and loop closing finish what is queued, then stops their threads; then
+  // the water-column points still in view leave the map (TrackerOptions::near_point_ratio).
   void Finish();
   // Blocks until local mapping and loop closing have nothing queued (replays, tests).
   void WaitIdle();

@@ -50,10 +50,61 @@ void Tracker::BuildFrame(const StereoFeatures& f, int64_t t_ns) {
     }
   }
   if (options_.reject_floating_points) DropFloatingStereo();
+  near_limit_m_ = NearLimitM();
   std::copy(f.left.descriptors.begin(), f.left.descriptors.begin() + n, frame_.descriptors.begin());
   frame_.grid.Build(n, camera_.width, camera_.height, [this](int i) {
     return Eigen::Vector2f(frame_.features[i].u, frame_.features[i].v);
   });
+}
+
+float Tracker::NearLimitM() {
+  if (options_.near_point_ratio <= 0.0f) return 0.0f;
+  scratch_depths_.clear();
+  for (const MapFeature& m : frame_.features) {
+    if (m.depth > 0.0f) scratch_depths_.push_back(m.depth);
+  }
+  if (static_cast<int>(scratch_depths_.size()) < options_.near_min_stereo) return 0.0f;
+  const size_t k = static_cast<size_t>(options_.far_depth_quantile *
+                                       static_cast<float>(scratch_depths_.size() - 1));
+  std::nth_element(scratch_depths_.begin(), scratch_depths_.begin() + k, scratch_depths_.end());
+  return options_.near_point_ratio * scratch_depths_[k];
+}
+
+void Tracker::EraseNearPoints() {
+  // Points in view nearer than the limit are in the water column: they may hold the pose while
+  // in view (a particle barely moves in a second) but leave the map with the view.
+  for (PointId id : visible_) {
+    const MapPoint* p = map_->point(id);
+    if (p != nullptr && (frame_.cam_from_world * p->position_world).z() < near_limit_m_) {
+      near_points_.insert(id);
+    }
+  }
+  for (auto it = near_points_.begin(); it != near_points_.end();) {
+    const MapPoint* p = map_->point(*it);
+    Eigen::Vector3d uvr;
+    if (p != nullptr && camera_.Project(frame_.cam_from_world * p->position_world, &uvr) &&
+        uvr.x() >= 0.0 && uvr.y() >= 0.0 && uvr.x() < camera_.width && uvr.y() < camera_.height) {
+      ++it;  // still in the image
+      continue;
+    }
+    if (p != nullptr) {
+      map_->ErasePoint(*it);
+      rejections_.erase(*it);
+      ++stats_.near_points_erased;
+    }
+    it = near_points_.erase(it);
+  }
+}
+
+void Tracker::EraseWaterColumnPoints() {
+  std::lock_guard lock(map_->mutex());
+  for (PointId id : near_points_) {
+    if (map_->point(id) == nullptr) continue;
+    map_->ErasePoint(id);
+    rejections_.erase(id);
+    ++stats_.near_points_erased;
+  }
+  near_points_.clear();
 }
 
 void Tracker::DropFloatingStereo() {
@@ -157,6 +208,10 @@ FrameReport Tracker::Track(const StereoFeatures& features, int64_t t_ns) {
     if (confident && options_.reject_moving_points) {
       std::lock_guard lock(map_->mutex());
       EraseMovingPoints();
+    }
+    if (confident && near_limit_m_ > 0.0f) {
+      std::lock_guard lock(map_->mutex());
+      EraseNearPoints();
     }
     // A low-confidence frame makes no keyframe: its points would carry its pose's error.
     if (confident && NeedKeyframe()) {
@@ -281,6 +336,7 @@ void Tracker::Reset() {
 }
 
 void Tracker::ResetToLoadedMap(const Rigid3d& hint) {
+  near_points_.clear();
   state_ = TrackingState::kLost;
   have_velocity_ = false;
   velocity_ = Rigid3d();

@@ -14,6 +14,7 @@
 
 #include <cstdint>
 #include <unordered_map>
+#include <unordered_set>
 #include <vector>
 
 namespace fathom {
@@ -104,6 +105,18 @@ struct TrackerOptions {
   // (tests/slam/README.md, "Under water").
   bool reject_floating_points = false;
   float floating_depth_ratio = 0.6f;
+  // Under water: points in the water column (marine snow lit by the rig's light, fish passing
+  // near the lens) are nearer than the surface surveyed. With `near_point_ratio` > 0 a frame's
+  // far depth is the `far_depth_quantile` of its stereo depths (with at least
+  // `near_min_stereo` of them); a map point in view of a trusted frame nearer than ratio × far
+  // depth is a water-column point: it may hold the pose while in view (a particle barely moves
+  // in a second, and without them a murky seabed under caustics does not track) but it is
+  // erased as soon as a trusted frame no longer predicts it in view, and the rest by
+  // EraseWaterColumnPoints (StereoSlam::Finish). 0 (off, the default): on land a near wall
+  // beside a far view is surface.
+  float near_point_ratio = 0.0f;
+  float far_depth_quantile = 0.9f;
+  int near_min_stereo = 30;
   int floating_min_neighbours = 8;
   int moving_outlier_frames = 3;
   int stale_min_visible = 12;
@@ -132,6 +145,7 @@ struct TrackerStats {
   int64_t moving_points_erased = 0;      // map points erased as moving (TrackerOptions)
   int64_t stale_points_erased = 0;       // map points erased as no longer found where they are
   int64_t floating_stereo_dropped = 0;   // stereo depths dropped as floating (marine snow)
+  int64_t near_points_erased = 0;        // map points erased as in the water column (near)
 };
 
 // Tracks one stereo camera; call Track from one thread (the tracking thread). It reads and
@@ -159,6 +173,9 @@ class Tracker {
   // After the map was emptied (StereoSlam::Reset): back to kNotInitialized, so the next frame
   // with enough stereo matches starts a new map at the initial pose. Statistics are kept.
   void Reset();
+  // TrackerOptions::near_point_ratio: erases the water-column points still in view (at the end
+  // of a run, StereoSlam::Finish, so the map left holds the surface only). Takes the map's lock.
+  void EraseWaterColumnPoints();
 
   TrackingState state() const { return state_; }
   const TrackerStats& stats() const { return stats_; }
@@ -302,6 +319,12 @@ class Tracker {
   std::unordered_map<PointId, int> rejections_;
   void EraseMovingPoints();   // the caller holds the map's lock
   void DropFloatingStereo();  // on frame_'s features
+  // TrackerOptions::near_point_ratio: the frame's near limit (0: none) and the erasure of the
+  // visible map points nearer than it (the caller holds the map's lock).
+  float NearLimitM();
+  void EraseNearPoints();
+  float near_limit_m_ = 0.0f;
+  std::unordered_set<PointId> near_points_;  // water-column points still in view
   std::vector<std::vector<float>> cell_depths_;
   std::vector<float> scratch_depths_;
   std::vector<int> candidates_;

@@ -11,6 +11,7 @@
 
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <map>
@@ -87,11 +88,21 @@ class LabelSink : public ReplaySink {
   std::map<int64_t, cv::Mat> labels_;
 };
 
+// The renders: the test fixtures, or FATHOM_WATER_FIXTURES's folder of water_* renders (the
+// 1280×1024 figures, tests/slam/README.md "Under water").
+fs::path FixtureRoot() {
+  const char* root = std::getenv("FATHOM_WATER_FIXTURES");
+  return root != nullptr ? fs::path(root) : fs::path(FATHOM_FIXTURE_ROOT);
+}
+
+// A seabed survey's tracking settings: points in the water column kept out of the map.
+constexpr char kSeabed[] = "  near_point_ratio: 0.7\n";
+
 // Replays `name`'s fixture with local mapping on the tracking thread (a run repeats exactly)
 // and `extra_config` appended to the tracking section.
-WaterRun Replay(const std::string& name, const std::string& extra_config = "") {
+WaterRun Replay(const std::string& name, const std::string& extra_config = kSeabed) {
   WaterRun run;
-  const fs::path dataset = fs::path(FATHOM_FIXTURE_ROOT) / name;
+  const fs::path dataset = FixtureRoot() / name;
   EXPECT_TRUE(fs::exists(dataset / "groundtruth.tum")) << dataset << ": render fixture missing";
   const fs::path out = fs::path(FATHOM_BINARY_DIR) / "tests/slam/water_out" / name;
   fs::create_directories(out);
@@ -117,7 +128,7 @@ Score Evaluate(const std::string& name, const WaterRun& run) {
   Score score;
   std::vector<StampedPose> gt, matched_gt, matched_est;
   std::string error;
-  const fs::path truth = fs::path(FATHOM_FIXTURE_ROOT) / name / "groundtruth.tum";
+  const fs::path truth = FixtureRoot() / name / "groundtruth.tum";
   EXPECT_TRUE(ReadTumTrajectory(truth.string(), &gt, &error)) << error;
   AssociateByTime(gt, run.estimate, 0.002, &matched_gt, &matched_est);
   EXPECT_EQ(matched_est.size(), run.estimate.size());
@@ -158,15 +169,13 @@ TEST_P(WaterTrackingTest, EveryFrameTrackedNoJumpNoPointsOnMovingThings) {
   EXPECT_EQ(run.stats.frames_tracked, run.stats.frames_in);
   EXPECT_EQ(run.stats.times_lost, 0);
   EXPECT_EQ(score.jumps, 0);
-  // Fish alone: none of their points is kept. With every effect on a few remain (3 of 1696
-  // measured): at most 0.5 % of the map.
-  if (name == "water_fish") {
-    EXPECT_EQ(run.points_on_fish, 0) << "map points on fish kept after they left";
-  } else {
-    EXPECT_LE(200 * run.points_on_fish, run.points) << "map points on fish kept after they left";
-  }
-  // Not met yet: marine snow lit by the rig's light stays in the map (about half of it,
-  // tests/slam/README.md "Under water"); reported, not asserted.
+  // No map point on a fish at the end: fish are erased as they move or leave. Marine snow:
+  // water-column points (near_point_ratio) leave the map with the view; what stays are flakes
+  // as far as the seabed (measured 69 of 1114 alone, 109 of 587 with every effect; without the
+  // rule 1063 of 2177 and 1162 of 1696): held to 10 % and 25 % of the map, the target 0 not met.
+  EXPECT_EQ(run.points_on_fish, 0) << "map points on fish kept after they left";
+  EXPECT_LE((name == "water_all" ? 4 : 10) * run.points_on_snow, run.points)
+      << "map points on marine snow kept";
   // Within the 0.1 % of the path where measured so; caustics and snow, measured at
   // 0.12-0.16 % and 0.10-0.13 %, are held to 0.2 %.
   const bool hard = name == "water_caustics" || name == "water_snow";
@@ -180,6 +189,15 @@ TEST(WaterTrackingRobustnessTest, FailsWithMovingPointRejectionOff) {
   const Score score = Evaluate(name, run);
   Report(name + " (off)", run, score);
   EXPECT_GT(run.points_on_fish, 0) << "the fish's points stay without the rejection";
+}
+
+// The check bites: without the water-column rule about half the map is marine snow.
+TEST(WaterTrackingRobustnessTest, SnowStaysWithNearPointsOff) {
+  const std::string name = "water_snow";
+  const WaterRun run = Replay(name, "  near_point_ratio: 0\n");
+  const Score score = Evaluate(name, run);
+  Report(name + " (near off)", run, score);
+  EXPECT_GT(run.points_on_snow, 0) << "marine snow stays in the map without the rule";
 }
 
 INSTANTIATE_TEST_SUITE_P(Seabed, WaterTrackingTest,
