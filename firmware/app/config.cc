@@ -196,6 +196,7 @@ std::vector<Key> Schema(FathomConfig* c) {
       DoubleKey("tracking.fisheye_hfov_deg", &c->tracking.fisheye_hfov_deg, 30.0, 150.0),
       BoolKey("tracking.threaded_mapping", &c->tracking.threaded_mapping),
       BoolKey("tracking.loop_closing", &c->tracking.loop_closing),
+      DoubleKey("tracking.revisit_defer_s", &c->tracking.revisit_defer_s, 0.0, 120.0),
       BoolKey("tracking.reject_moving_points", &c->tracking.reject_moving_points),
       DoubleKey("tracking.near_point_ratio", &c->tracking.near_point_ratio, 0.0, 0.95),
       IntKey("tracking.replay_mapping_lag_keyframes", &c->tracking.replay_mapping_lag_keyframes, -1,

@@ -82,6 +82,9 @@ struct TrackingConfig {
   // The global map: place index, loop detection and pose-graph correction (slam/loop). false
   // keeps the map local: revisits are joined only by the tracker's nearby-keyframe search.
   bool loop_closing = false;
+  // With loop closing: how long a revisit is left to the loop closer before the tracker joins
+  // the earlier pass by itself (StereoSlamOptions::revisit_defer_s); 0 joins it at once.
+  double revisit_defer_s = 10.0;
   // Under water: map points the pose keeps rejecting (fish, drifting snow) or no longer finds
   // where they are are erased, and rejected features make no new points (TrackerOptions).
   bool reject_moving_points = true;

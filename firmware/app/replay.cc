@@ -302,6 +302,7 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
   pipeline_options.fisheye_hfov_deg = config.tracking.fisheye_hfov_deg;
   pipeline_options.threaded_mapping = config.tracking.threaded_mapping;
   pipeline_options.loop_closing = config.tracking.loop_closing;
+  pipeline_options.revisit_defer_s = config.tracking.revisit_defer_s;
   pipeline_options.reject_moving_points = config.tracking.reject_moving_points;
   pipeline_options.near_point_ratio = config.tracking.near_point_ratio;
   pipeline_options.max_mapping_lag_keyframes = config.tracking.replay_mapping_lag_keyframes;
@@ -481,6 +482,8 @@ bool RunReplay(const ReplayOptions& options, const std::vector<ReplaySink*>& ext
   stats->frames_tracked = ts.frames_tracked;
   stats->times_lost = ts.times_lost;
   stats->keyframes_created = ts.keyframes_created;
+  stats->revisits_deferred = ts.revisits_deferred;
+  stats->revisits_joined_after_loop = ts.revisits_joined_after_loop;
   {
     std::lock_guard lock(slam.map().mutex());
     stats->keyframes = static_cast<int64_t>(slam.map().NumKeyframes());
@@ -536,6 +539,8 @@ void WriteLoopStats(const ReplayStats& s, std::ostream& o) {
     << ", \"rejected_drift\": " << s.loops_rejected_drift
     << ", \"rejected_consistency\": " << s.loops_rejected << ", \"applied\": " << s.loops_applied
     << ", \"corrections\": " << s.loop_corrections
+    << ", \"revisits_deferred\": " << s.revisits_deferred
+    << ", \"revisits_joined_after_loop\": " << s.revisits_joined_after_loop
     << ", \"last_join_error_before_m\": " << s.loop_join_before_m
     << ", \"last_join_error_after_m\": " << s.loop_join_after_m
     << ", \"per_keyframe_ms\": {\"median\": " << s.loop_keyframe.median_ms

@@ -123,6 +123,9 @@ struct ReplayStats {
   int64_t loops_detected = 0, loops_verified = 0, loops_rejected = 0, loops_applied = 0;
   int64_t loops_rejected_drift = 0;
   int64_t loop_corrections = 0;
+  // Revisits the tracker left to the loop closer first, and of those, joined after a
+  // correction rather than after the delay (TrackerOptions::revisit_defer_s).
+  int64_t revisits_deferred = 0, revisits_joined_after_loop = 0;
   double loop_join_before_m = 0.0, loop_join_after_m = 0.0;
   StageTiming loop_keyframe;  // loop-closing time per keyframe
   // One line scoring the trajectory against the dataset's ground truth (OUT/ate.json), empty

@@ -366,6 +366,7 @@ bool Daemon::Start(std::string* error) {
   tp.fisheye_hfov_deg = config.tracking.fisheye_hfov_deg;
   tp.threaded_mapping = config.tracking.threaded_mapping;
   tp.loop_closing = config.tracking.loop_closing;
+  tp.revisit_defer_s = config.tracking.revisit_defer_s;
   tp.reject_moving_points = config.tracking.reject_moving_points;
   tp.near_point_ratio = config.tracking.near_point_ratio;
   d.pipeline = TrackingPipeline::Create(d.rig, tp, &d, error);

@@ -57,6 +57,7 @@ std::unique_ptr<TrackingPipeline> TrackingPipeline::Create(const RigCalibration&
   slam_options.mapper.close_depth_m = 40.0 * rect.baseline_m;
   slam_options.threaded_mapping = options.threaded_mapping;
   slam_options.loop_closing = options.loop_closing;
+  slam_options.revisit_defer_s = options.revisit_defer_s;
   slam_options.tracker.reject_moving_points = options.reject_moving_points;
   slam_options.tracker.near_point_ratio = static_cast<float>(options.near_point_ratio);
   slam_options.max_mapping_lag_keyframes = options.max_mapping_lag_keyframes;

@@ -27,6 +27,7 @@ struct TrackingPipelineOptions {
   bool parallel_front_end = true;      // right image's ORB on a second thread
   bool threaded_mapping = true;        // local mapping on its own thread
   bool loop_closing = false;           // StereoSlamOptions::loop_closing
+  double revisit_defer_s = 10.0;       // StereoSlamOptions::revisit_defer_s
   bool reject_moving_points = true;    // TrackerOptions::reject_moving_points
   double near_point_ratio = 0.0;       // TrackerOptions::near_point_ratio (0: off)
   int max_mapping_lag_keyframes = -1;  // StereoSlamOptions' (replays: ≥ 0)

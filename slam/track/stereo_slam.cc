@@ -10,6 +10,16 @@ LocalMapperOptions MapperOptions(const StereoSlamOptions& options) {
   return mapper;
 }
 
+TrackerOptions TrackerOptionsFor(const StereoSlamOptions& options) {
+  TrackerOptions tracker = options.tracker;
+  // With the loop closer, a revisit is first left to it (TrackerOptions::revisit_defer_s), so
+  // the drift around the loop is corrected instead of absorbed at the join.
+  if (options.loop_closing && tracker.revisit_defer_s <= 0.0) {
+    tracker.revisit_defer_s = options.revisit_defer_s;
+  }
+  return tracker;
+}
+
 }  // namespace
 
 StereoSlam::StereoSlam(const StereoIntrinsics& camera, double cx_offset_px,
@@ -20,7 +30,7 @@ StereoSlam::StereoSlam(const StereoIntrinsics& camera, double cx_offset_px,
       mapper_(camera, &map_, publisher != nullptr ? publisher : &null_publisher_,
               MapperOptions(options)),
       tracker_(camera, cx_offset_px, &map_, &mapper_,
-               publisher != nullptr ? publisher : &null_publisher_, options.tracker) {
+               publisher != nullptr ? publisher : &null_publisher_, TrackerOptionsFor(options)) {
   if (options_.loop_closing) {
     loop_closer_ = std::make_unique<LoopCloser>(camera, &map_, place_index_.get(), options_.loop,
                                                 MakeLoopHooks());

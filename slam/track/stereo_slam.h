@@ -28,9 +28,12 @@ struct StereoSlamOptions {
   int max_mapping_lag_keyframes = -1;
   // The global map: a place index of every keyframe, and a loop-closing thread (or, when
   // mapping is not threaded, loop closing right after local mapping on the caller's thread).
-  // Off by default until revisits stop growing the map with it on (docs/slam-issue15.md): the
-  // tracker's nearby-keyframe search still re-attaches revisits either way.
+  // Off by default until revisits stop growing the map with it on (docs/slam-issue15.md). With
+  // it on, the tracker's nearby-keyframe search re-attaches a revisit only after
+  // `revisit_defer_s` (or at once after a correction), so the loop closer sees the revisit as
+  // a loop first (TrackerOptions::revisit_defer_s; a value set there wins).
   bool loop_closing = false;
+  double revisit_defer_s = 10.0;
   LoopCloserOptions loop;
   HashedPlaceIndexOptions place;
 };

@@ -164,6 +164,12 @@ void Tracker::FollowMapCorrection(bool current_frame) {
   };
   last_pose_ = last_pose_ * old_from_new;
   reference_pose_ = reference_pose_ * old_from_new;
+  frames_since_correction_ = 0;
+  rejections_.clear();
+  if (revisit_seen_ns_ >= 0 && !revisit_released_) {
+    revisit_released_ = true;  // the loop closer has joined the passes: the earlier one may join
+    ++stats_.revisits_joined_after_loop;
+  }
   move(&last_frame_);
   if (current_frame) move(&frame_);
 }
@@ -207,12 +213,17 @@ FrameReport Tracker::Track(const StereoFeatures& features, int64_t t_ns) {
     // What the frame's final pose rejected, judged only when that pose is trusted.
     if (confident && options_.reject_moving_points) {
       std::lock_guard lock(map_->mutex());
-      EraseMovingPoints();
+      if (frames_since_correction_ >= options_.moving_hold_frames_after_correction) {
+        EraseMovingPoints();
+      } else {
+        rejected_points_.clear();
+      }
     }
     if (confident && near_limit_m_ > 0.0f) {
       std::lock_guard lock(map_->mutex());
       EraseNearPoints();
     }
+    frames_since_correction_ = std::min(frames_since_correction_ + 1, 1 << 30);
     // A low-confidence frame makes no keyframe: its points would carry its pose's error.
     if (confident && NeedKeyframe()) {
       CreateKeyframe();
@@ -347,6 +358,10 @@ void Tracker::ResetToLoadedMap(const Rigid3d& hint) {
   local_points_.clear();
   local_keyframes_.clear();
   nearby_keyframes_.clear();
+  revisit_seen_ns_ = revisit_last_ns_ = -1;
+  revisit_released_ = false;
+  odometer_started_ = false;
+  keyframe_odometer_m_.clear();
   last_frame_.Reset(0);
   global_relocalization_ = true;
   global_cursor_ = 0;
@@ -366,6 +381,7 @@ bool Tracker::Initialize() {
     kf->features = frame_.features;
     kf->descriptors = frame_.descriptors;
     Keyframe* k = map_->AddKeyframe(std::move(kf), camera_.width, camera_.height);
+    AdvanceOdometer(*k);
     const Rigid3d world_from_cam = k->cam_from_world.Inverse();
     for (size_t i = 0; i < frame_.features.size(); ++i) {
       const MapFeature& m = frame_.features[i];
@@ -749,6 +765,24 @@ void Tracker::UpdateLocalMap() {
       }
     }
   }
+  AddNearbyKeyframes();
+  local_points_.clear();
+  for (KeyframeId id : local_keyframes_) {
+    Keyframe* kf = map_->keyframe(id);
+    if (kf == nullptr) continue;
+    for (PointId pid : kf->point_ids) {
+      if (pid == kNoId) continue;
+      MapPoint* p = map_->point(pid);
+      if (p == nullptr || p->last_frame_seen == stamp) continue;
+      p->last_frame_seen = stamp;
+      local_points_.push_back(LocalPoint{p->id, p->position_world, p->normal, p->min_distance_m,
+                                         p->max_distance_m, p->descriptor});
+      if (local_points_.size() >= static_cast<size_t>(options_.max_local_points)) return;
+    }
+  }
+}
+
+void Tracker::AddNearbyKeyframes() {
   // Keyframes near the current pose that the covisibility graph does not link (an area mapped
   // on an earlier pass): their points join the local map, so revisits re-use the map instead
   // of duplicating it. The scan over keyframe centres runs every few frames only.
@@ -777,28 +811,64 @@ void Tracker::UpdateLocalMap() {
                       nearby_keyframes_.end());
     nearby_keyframes_.resize(n);
   }
+  if (revisit_seen_ns_ >= 0) {
+    // Still on the revisit while covisibility brings the earlier pass (after it joined).
+    for (KeyframeId id : local_keyframes_) {
+      const Keyframe* kf = map_->keyframe(id);
+      if (kf != nullptr && IsEarlierPass(*kf)) {
+        revisit_last_ns_ = frame_.t_ns;
+        break;
+      }
+    }
+  }
   int added = 0;
   for (const auto& [d2, id] : nearby_keyframes_) {
     if (added >= options_.max_nearby_keyframes) break;
     if (std::find(local_keyframes_.begin(), local_keyframes_.end(), id) != local_keyframes_.end()) {
       continue;
     }
-    if (map_->keyframe(id) == nullptr) continue;
+    const Keyframe* kf = map_->keyframe(id);
+    if (kf == nullptr || !RevisitMayJoin(*kf)) continue;
     local_keyframes_.push_back(id);
     ++added;
   }
-  local_points_.clear();
-  for (KeyframeId id : local_keyframes_) {
-    Keyframe* kf = map_->keyframe(id);
-    if (kf == nullptr) continue;
-    for (PointId pid : kf->point_ids) {
-      if (pid == kNoId) continue;
-      MapPoint* p = map_->point(pid);
-      if (p == nullptr || p->last_frame_seen == stamp) continue;
-      p->last_frame_seen = stamp;
-      local_points_.push_back(LocalPoint{p->id, p->position_world, p->normal, p->min_distance_m,
-                                         p->max_distance_m, p->descriptor});
-      if (local_points_.size() >= static_cast<size_t>(options_.max_local_points)) return;
+}
+
+bool Tracker::RevisitMayJoin(const Keyframe& kf) {
+  if (options_.revisit_defer_s <= 0.0 || !IsEarlierPass(kf)) return true;
+  const int64_t defer_ns = static_cast<int64_t>(options_.revisit_defer_s * 1e9);
+  // A revisit ends when no earlier pass has been near for the delay; the next one is
+  // deferred again.
+  if (revisit_seen_ns_ >= 0 && frame_.t_ns - revisit_last_ns_ > defer_ns) {
+    revisit_seen_ns_ = -1;
+    revisit_released_ = false;
+  }
+  revisit_last_ns_ = frame_.t_ns;
+  if (revisit_seen_ns_ < 0) {
+    revisit_seen_ns_ = frame_.t_ns;
+    ++stats_.revisits_deferred;
+  }
+  return revisit_released_ || frame_.t_ns - revisit_seen_ns_ >= defer_ns;
+}
+
+bool Tracker::IsEarlierPass(const Keyframe& kf) const {
+  const auto it = keyframe_odometer_m_.find(kf.id);
+  if (it == keyframe_odometer_m_.end()) return true;  // loaded with the map
+  const double now_m = odometer_m_ + (frame_.cam_from_world.Inverse().translation() -
+                                      odometer_centre_).norm();
+  return now_m - it->second > options_.revisit_min_path_m;
+}
+
+void Tracker::AdvanceOdometer(const Keyframe& kf) {
+  const Eigen::Vector3d centre = kf.Centre();
+  if (odometer_started_) odometer_m_ += (centre - odometer_centre_).norm();
+  odometer_centre_ = centre;
+  odometer_started_ = true;
+  keyframe_odometer_m_[kf.id] = odometer_m_;
+  // Forget culled keyframes now and then (bounded by the map's size).
+  if (keyframe_odometer_m_.size() > 2 * map_->NumKeyframes() + 1024) {
+    for (auto i = keyframe_odometer_m_.begin(); i != keyframe_odometer_m_.end();) {
+      i = map_->keyframe(i->first) == nullptr ? keyframe_odometer_m_.erase(i) : std::next(i);
     }
   }
 }
@@ -972,6 +1042,7 @@ void Tracker::CreateKeyframe() {
     }
   }
   Keyframe* kf = map_->AddKeyframe(std::move(owned), camera_.width, camera_.height);
+  AdvanceOdometer(*kf);
   // New stereo points, closest first: all close ones, and at least new_points_per_keyframe.
   std::vector<std::pair<float, int>> by_depth;
   for (size_t i = 0; i < kf->features.size(); ++i) {

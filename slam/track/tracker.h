@@ -73,6 +73,16 @@ struct TrackerOptions {
   double nearby_radius_m = 1.5;
   int max_nearby_keyframes = 4;
   int nearby_scan_interval = 5;
+  // With loop closing (StereoSlam sets it; 0 = off): a nearby keyframe of an earlier pass (made
+  // more than `revisit_min_path_m` of the rig's path ago, or loaded with the map) joins the
+  // local map only this long after the first such keyframe came near, or at once after a loop
+  // correction. Re-attached at once,
+  // the revisit's keyframes become covisible with the earlier pass, so the loop closer excludes
+  // them as candidates and the drift around the loop is never corrected; deferred, the revisit
+  // is a loop the closer verifies and corrects first. When no loop comes (none verified, or
+  // one rejected), the earlier pass joins after the delay, as without loop closing.
+  double revisit_defer_s = 0.0;
+  double revisit_min_path_m = 5.0;
   // Confidence from the final pose optimisation's covariance (PoseOptimizerResult): σ_t, the
   // largest translational standard deviation (m), and σ_r, the largest rotational one (rad).
   // With r = max(σ_t / confident_sigma_translation_m, σ_r / confident_sigma_rotation_rad),
@@ -119,6 +129,11 @@ struct TrackerOptions {
   int near_min_stereo = 30;
   int floating_min_neighbours = 8;
   int moving_outlier_frames = 3;
+  // After a loop correction the map near the join moved by more than the frame's own pose did
+  // (Tracker::FollowMapCorrection moves it by its reference keyframe's correction), so for a
+  // few frames points are rejected or missed because of the correction, not because they
+  // move: no point is erased as moving or stale for this many frames, and the counts restart.
+  int moving_hold_frames_after_correction = 10;
   int stale_min_visible = 12;
   float stale_max_found_ratio = 0.3f;
   PoseOptimizerOptions pose;
@@ -146,6 +161,8 @@ struct TrackerStats {
   int64_t stale_points_erased = 0;       // map points erased as no longer found where they are
   int64_t floating_stereo_dropped = 0;   // stereo depths dropped as floating (marine snow)
   int64_t near_points_erased = 0;        // map points erased as in the water column (near)
+  int64_t revisits_deferred = 0;         // revisits left to the loop closer (revisit_defer_s)
+  int64_t revisits_joined_after_loop = 0;  // of which joined once a correction came
 };
 
 // Tracks one stereo camera; call Track from one thread (the tracking thread). It reads and
@@ -255,6 +272,12 @@ class Tracker {
   int MatchLastFrame(float radius);
   int MatchBruteForce(const Keyframe& kf);
   void UpdateLocalMap();
+  // UpdateLocalMap's last step: keyframes near the pose that covisibility did not bring.
+  void AddNearbyKeyframes();
+  // Whether the earlier pass's keyframe `kf` may join the local map now (revisit_defer_s).
+  bool RevisitMayJoin(const Keyframe& kf);
+  bool IsEarlierPass(const Keyframe& kf) const;  // TrackerOptions::revisit_min_path_m
+  void AdvanceOdometer(const Keyframe& kf);      // a keyframe this tracker just made
   int SearchLocalPoints(float radius_scale);
   int Optimize(PoseOptimizerResult* result);
   bool NeedKeyframe() const;
@@ -310,6 +333,17 @@ class Tracker {
   std::vector<LocalPoint> local_points_;
   std::vector<KeyframeId> local_keyframes_;
   std::vector<std::pair<double, KeyframeId>> nearby_keyframes_;  // squared distance, id
+  // Revisit deferral (TrackerOptions::revisit_defer_s): when the current revisit was first
+  // seen (-1: none), and whether a correction since then released it.
+  int64_t revisit_seen_ns_ = -1;
+  int64_t revisit_last_ns_ = -1;  // the last frame on the revisit (an earlier pass in view)
+  bool revisit_released_ = false;
+  // The rig's path length (m) summed keyframe to keyframe, and at each keyframe this tracker
+  // made: what tells an earlier pass from the current one.
+  double odometer_m_ = 0.0;
+  Eigen::Vector3d odometer_centre_ = Eigen::Vector3d::Zero();
+  bool odometer_started_ = false;
+  std::unordered_map<KeyframeId, double> keyframe_odometer_m_;
   std::vector<PoseObservation> observations_;
   std::vector<int> observation_feature_;
   std::vector<uint8_t> is_outlier_;
@@ -317,6 +351,7 @@ class Tracker {
   // the last pose optimisation, and each point's count of trusted frames it was rejected in.
   std::vector<PointId> rejected_points_;
   std::unordered_map<PointId, int> rejections_;
+  int frames_since_correction_ = 1 << 30;  // frames since FollowMapCorrection moved the tracker
   void EraseMovingPoints();   // the caller holds the map's lock
   void DropFloatingStereo();  // on frame_'s features
   // TrackerOptions::near_point_ratio: the frame's near limit (0: none) and the erasure of the

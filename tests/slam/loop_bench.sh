@@ -63,6 +63,7 @@ print(f"loops {mode}: {s['frames_tracked']}/{s['frames_in']} tracked, lost {s['t
       f"max {a['ate_max_m'] * 1e3:.1f} mm, scale {a['scale_error_percent']:.4f} % | "
       f"join error {join * 1e3:.1f} mm | detected {l['detected']} verified {l['verified']} "
       f"rejected drift {l['rejected_drift']} consistency {l['rejected_consistency']} applied {l['applied']} corrections {l['corrections']} "
+      f"revisits deferred {l.get('revisits_deferred', 0)} joined after loop {l.get('revisits_joined_after_loop', 0)} "
       f"| loop ms/keyframe median {l['per_keyframe_ms']['median']:.2f} "
       f"p90 {l['per_keyframe_ms']['p90']:.2f} | {s['pairs_per_second']:.1f} pairs/s, "
       f"process CPU {s['cpu_ms_per_pair']['process']:.1f} ms/pair, peak {s['peak_rss_mb']:.0f} MB")

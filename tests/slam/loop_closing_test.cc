@@ -1,7 +1,8 @@
 // Loop closing end to end on the synthetic ring corridor: the loop is found and applied on every
-// lap and the map's error at the join falls by more than 3x (the issue's 1 cm is not reached
-// yet: 15 mm measured, docs/slam-issue15.md); look-alike places never make a loop; tracking goes
-// on through corrections; unthreaded runs repeat exactly.
+// lap and the map's error at the join falls by more than 3x (9-15 mm measured against the
+// issue's 1 cm, docs/slam-issue15.md); a revisit the tracker's nearby search finds is closed as
+// a loop; look-alike places never make a loop; tracking goes on through corrections with
+// moving-point rejection on; unthreaded runs repeat exactly.
 #include "slam/track/stereo_slam.h"
 #include "tests/slam/ring_world.h"
 
@@ -10,6 +11,8 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
+#include <functional>
 #include <map>
 
 namespace fathom {
@@ -39,6 +42,7 @@ struct LoopRun {
   int tracked = 0;
   int lost_after_first_track = 0;
   LoopCloserStats loop;
+  TrackerStats tracker;
   // Keyframes at the end: id → (estimated, true) world_from_cam and the arclength at capture.
   struct KeyframePose {
     Rigid3d estimated, truth;
@@ -48,8 +52,11 @@ struct LoopRun {
   std::vector<LoopEdge> loop_edges;
 };
 
+// `nearby_search`: the tracker's nearby-keyframe search on (the default outside these tests);
+// `tweak`, if set, changes the options last.
 LoopRun RunRing(const RingWorldOptions& world_options, const FeatureNoise& noise, double laps,
-                bool loop_closing, bool threaded) {
+                bool loop_closing, bool threaded, bool nearby_search = false,
+                const std::function<void(StereoSlamOptions*)>& tweak = {}) {
   const StereoIntrinsics camera = Camera();
   const RingWorld world = ring::MakeRingWorld(world_options);
   StereoSlamOptions options;
@@ -57,12 +64,9 @@ LoopRun RunRing(const RingWorldOptions& world_options, const FeatureNoise& noise
   options.loop_closing = loop_closing;
   // Revisits joined by verified loops only (the tracker's nearby search would re-attach a drift
   // under 1.5 m by itself, before any loop is found).
-  if (loop_closing) options.tracker.nearby_radius_m = 0.0;
-  // Not yet together with loop corrections: with the tracker erasing map points its pose
-  // rejects (issue 22's moving-point rejection), threaded runs lost 1-27 frames around
-  // corrections (docs/slam-issue15.md). The static ring has nothing that moves.
-  options.tracker.reject_moving_points = false;
+  if (loop_closing && !nearby_search) options.tracker.nearby_radius_m = 0.0;
   if (threaded) options.max_mapping_lag_keyframes = 2;  // a replay's bound: no frame dropped
+  if (tweak) tweak(&options);
   StereoSlam slam(camera, 0.0, options);
   slam.SetInitialPose(RingPose(0.0, world_options).Inverse());
   std::mt19937 rng(world_options.seed + 7);
@@ -81,6 +85,7 @@ LoopRun RunRing(const RingWorldOptions& world_options, const FeatureNoise& noise
     }
   }
   slam.WaitIdle();
+  r.tracker = slam.tracker().stats();
   if (const LoopCloser* lc = slam.loop_closer()) r.loop = lc->Stats();
   std::lock_guard lock(slam.map().mutex());
   for (const auto& [id, kf] : slam.map().keyframes()) {
@@ -178,10 +183,38 @@ TEST(LoopClosingTest, LoopIsClosedOnEveryLapAndTheJoinErrorFalls) {
   EXPECT_LT(WorstLoopEdgeError(with), 0.2);
 }
 
+// The device's configuration: the tracker's nearby search on, which re-attaches a revisit by
+// itself. StereoSlam leaves the revisit to the loop closer first (revisit_defer_s), which
+// corrects the loop; the tracker then joins the earlier pass after the correction, not after
+// the delay. (On the rendered tunnel, re-attached at once, no loop was ever a candidate:
+// docs/slam-issue15.md; on this sparse ring the loop is found either way: 7.4 mm at once.)
+TEST(LoopClosingTest, RevisitFoundByTheNearbySearchIsClosedAsALoop) {
+  const RingWorldOptions world = SparseRing();
+  const double lap_m = 2 * M_PI * world.radius_m;
+  const LoopRun r = RunRing(world, DriftingNoise(), 2.15, true, false, true);
+  Print("nearby search, revisit left to the loop closer", r, lap_m);
+  std::printf("revisits deferred %lld, joined after a correction %lld\n",
+              static_cast<long long>(r.tracker.revisits_deferred),
+              static_cast<long long>(r.tracker.revisits_joined_after_loop));
+  ASSERT_EQ(r.tracked, r.frames);
+  EXPECT_GE(r.tracker.revisits_deferred, 1);
+  EXPECT_GE(r.tracker.revisits_joined_after_loop, 1);
+  EXPECT_GE(r.loop.corrections, 1);
+  EXPECT_LT(JoinError(r, lap_m), kJoinBoundM);
+}
+
+// With the tracker's moving-point rejection on (the default): points a correction moved are
+// rejected by the next poses for a few frames, and erasing them as moving lost 1-27 frames per
+// run (docs/slam-issue15.md) until TrackerOptions::moving_hold_frames_after_correction.
 TEST(LoopClosingTest, ThreadedCorrectionsLoseNoFrame) {
   const RingWorldOptions world = SparseRing();
   const double lap_m = 2 * M_PI * world.radius_m;
-  const LoopRun r = RunRing(world, DriftingNoise(), 2.15, true, true);
+  const char* hold = std::getenv("FATHOM_TEST_MOVING_HOLD");  // to measure without the hold
+  const LoopRun r = RunRing(world, DriftingNoise(), 2.15, true, true, false,
+                            [hold](StereoSlamOptions* o) {
+                              if (hold != nullptr)
+                                o->tracker.moving_hold_frames_after_correction = std::atoi(hold);
+                            });
   Print("threaded", r, lap_m);
   EXPECT_EQ(r.tracked, r.frames);
   EXPECT_EQ(r.lost_after_first_track, 0);
