@@ -62,6 +62,8 @@ tracking:
                                 # thread (slower, a replay then repeats exactly)
   loop_closing: false           # the global map (place index, loops, pose graph); off until
                                 # validated (docs/slam-issue15.md)
+  revisit_defer_s: 10.0         # with loop_closing: seconds a revisit is left to the loop
+                                # closer before the tracker joins the earlier pass itself
   reject_moving_points: true    # erase map points that move (fish, drifting snow) or are no
                                 # longer found; keep rejected features out of new points
   near_point_ratio: 0           # under water: no map points nearer than this x the far depth
