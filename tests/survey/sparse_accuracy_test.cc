@@ -19,6 +19,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <map>
 #include <string>
 #include <vector>
@@ -140,10 +141,17 @@ TEST_P(SparseAccuracyTest, FilteredCloudLiesOnTheTrueSurface) {
                        &log),
             0)
       << log;
-  ASSERT_EQ(
-      RunCommand(std::string(FATHOM_BIN) + " replay " + fixture.string() + " --out " + out.string(),
-                 &log),
-      0)
+  // Local mapping on the replay's thread: the same points every run (threaded, the cloud varied
+  // with the machine's load and the targets passed or failed by chance).
+  const fs::path config = out.parent_path() / ("deterministic_" + name + ".yaml");
+  {
+    std::ofstream c(config);
+    c << "tracking:\n  threaded_mapping: false\n";
+  }
+  ASSERT_EQ(RunCommand(std::string(FATHOM_BIN) + " replay " + fixture.string() + " --out " +
+                           out.string() + " --config " + config.string(),
+                       &log),
+            0)
       << log;
 
   Scene scene;
