@@ -854,8 +854,8 @@ bool Tracker::RevisitMayJoin(const Keyframe& kf) {
 bool Tracker::IsEarlierPass(const Keyframe& kf) const {
   const auto it = keyframe_odometer_m_.find(kf.id);
   if (it == keyframe_odometer_m_.end()) return true;  // loaded with the map
-  const double now_m = odometer_m_ + (frame_.cam_from_world.Inverse().translation() -
-                                      odometer_centre_).norm();
+  const double now_m =
+      odometer_m_ + (frame_.cam_from_world.Inverse().translation() - odometer_centre_).norm();
   return now_m - it->second > options_.revisit_min_path_m;
 }
 

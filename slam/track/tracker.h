@@ -153,15 +153,15 @@ struct TrackerStats {
   int64_t relocalizations = 0;
   int64_t keyframes_created = 0;
   int64_t reference_fallbacks = 0;
-  int64_t low_confidence_frames = 0;     // trusted frames below TrackerOptions::min_confidence
-  int64_t verifications = 0;             // VerifyAgainstMap calls
-  int64_t verification_corrections = 0;  // of which replaced the tracked pose
-  int64_t place_candidates_tried = 0;    // relocalisation candidates from the place index
-  int64_t moving_points_erased = 0;      // map points erased as moving (TrackerOptions)
-  int64_t stale_points_erased = 0;       // map points erased as no longer found where they are
-  int64_t floating_stereo_dropped = 0;   // stereo depths dropped as floating (marine snow)
-  int64_t near_points_erased = 0;        // map points erased as in the water column (near)
-  int64_t revisits_deferred = 0;         // revisits left to the loop closer (revisit_defer_s)
+  int64_t low_confidence_frames = 0;       // trusted frames below TrackerOptions::min_confidence
+  int64_t verifications = 0;               // VerifyAgainstMap calls
+  int64_t verification_corrections = 0;    // of which replaced the tracked pose
+  int64_t place_candidates_tried = 0;      // relocalisation candidates from the place index
+  int64_t moving_points_erased = 0;        // map points erased as moving (TrackerOptions)
+  int64_t stale_points_erased = 0;         // map points erased as no longer found where they are
+  int64_t floating_stereo_dropped = 0;     // stereo depths dropped as floating (marine snow)
+  int64_t near_points_erased = 0;          // map points erased as in the water column (near)
+  int64_t revisits_deferred = 0;           // revisits left to the loop closer (revisit_defer_s)
   int64_t revisits_joined_after_loop = 0;  // of which joined once a correction came
 };
 
@@ -352,8 +352,8 @@ class Tracker {
   std::vector<PointId> rejected_points_;
   std::unordered_map<PointId, int> rejections_;
   int frames_since_correction_ = 1 << 30;  // frames since FollowMapCorrection moved the tracker
-  void EraseMovingPoints();   // the caller holds the map's lock
-  void DropFloatingStereo();  // on frame_'s features
+  void EraseMovingPoints();                // the caller holds the map's lock
+  void DropFloatingStereo();               // on frame_'s features
   // TrackerOptions::near_point_ratio: the frame's near limit (0: none) and the erasure of the
   // visible map points nearer than it (the caller holds the map's lock).
   float NearLimitM();

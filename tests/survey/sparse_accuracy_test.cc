@@ -135,11 +135,11 @@ TEST_P(SparseAccuracyTest, FilteredCloudLiesOnTheTrueSurface) {
   const char* extra = std::getenv("FATHOM_SPARSE_RENDER_ARGS");
   const std::string render_args = extra ? std::string(" ") + extra : "";
   std::string log;
-  ASSERT_EQ(RunCommand(std::string(FATHOM_BIN) + " render " + name + " --out " + fixture.string() +
-                           " --frames 150 --width 640 --height 512 --if-changed --quiet" +
-                           render_args,
-                       &log),
-            0)
+  ASSERT_EQ(
+      RunCommand(std::string(FATHOM_BIN) + " render " + name + " --out " + fixture.string() +
+                     " --frames 150 --width 640 --height 512 --if-changed --quiet" + render_args,
+                 &log),
+      0)
       << log;
   // Local mapping on the replay's thread: the same points every run (threaded, the cloud varied
   // with the machine's load and the targets passed or failed by chance).
