@@ -15,7 +15,7 @@ void RegisterReplayCommands(CLI::App& app);     // replay DATASET --out DIR (rep
 void RegisterExportCommands(CLI::App& app);     // export colmap|metashape (export_command.cc)
 void RegisterSurveyCommands(CLI::App& app);     // survey check DIR (survey_command.cc)
 void RegisterReportCommands(CLI::App& app);     // report SURVEY [--out FILE] (report_command.cc)
-void RegisterQuicklookCommands(CLI::App& app);  // quicklook SURVEY [--out DIR] (quicklook_command.cc)
+void RegisterQuicklookCommands(CLI::App& app);  // quicklook SURVEY (quicklook_command.cc)
 void RegisterCaptureCommands(CLI::App& app);    // capture --config FILE (capture_command.cc)
 void RegisterTokenCommands(CLI::App& app);      // token [--config FILE] (token_command.cc)
 void RegisterDoctorCommands(CLI::App& app);     // doctor [--config FILE] (doctor_command.cc)
